@@ -1,0 +1,28 @@
+"""Tessera: a software rasterizer with a NumPy/C core.
+
+The pipeline follows the rasterization and shading notes stage by stage:
+camera/viewport (camera.py), clipping (clip.py), rasterization (raster.py,
+kernels/raster.c), the depth buffer (depth.py), perspective-correct
+interpolation (interpolate.py), Blinn-Phong shading (shade.py), texture
+mapping with mipmaps (texture.py), anti-aliasing (aa.py) and output (post.py).
+This package never imports bpy; the Blender add-on lives in addon/.
+"""
+from . import _kernels
+from .limits import check_against as _check_against
+
+_check_against(_kernels)
+
+from .camera import look_at, orthographic, perspective, viewport_matrix  # noqa: E402
+from .pipeline import Frame, RenderCancelled, estimate_memory, render  # noqa: E402
+from .report import RenderReport  # noqa: E402
+from .scene import (Camera, Material, Mesh, PointLight, RenderSettings, Scene,  # noqa: E402
+                    SpotLight, SunLight)
+from .texture import Texture  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Camera", "Frame", "Material", "Mesh", "PointLight", "RenderCancelled", "RenderReport",
+    "RenderSettings", "Scene", "SpotLight", "SunLight", "Texture", "estimate_memory", "look_at",
+    "orthographic", "perspective", "render", "viewport_matrix",
+]

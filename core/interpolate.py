@@ -1,0 +1,86 @@
+"""Attributes for interpolation: every mesh's corners in world space.
+
+All meshes are flattened into one list of triangles with per-corner world
+positions, normals, UVs and colours; the kernel interpolates these with
+perspective-correct weights (kernels/interpolate.c). ``perspective_weights``
+is the same formula in NumPy, used by the reference renderer.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .shade import face_normals, vertex_normals
+
+
+@dataclass
+class Corners:
+    position: np.ndarray     # (T, 9) float32 world positions relative to the camera, 3 corners
+    normal: np.ndarray       # (T, 9) float32 unit world normals
+    uv: np.ndarray           # (T, 6) float32
+    color: np.ndarray        # (T, 9) float32 (ones when no mesh has colours)
+    face_normal: np.ndarray  # (T, 3) float32 unit geometric normals
+    material: np.ndarray     # (T,) int32 index into the scene's materials
+    clip: np.ndarray         # (T, 3, 4) float64 clip coordinates
+    has_uv: bool
+    has_colors: bool
+    computed_normals: int    # triangles whose normals were averaged from faces
+    repaired_normals: int    # corners whose given normal was zero-length
+
+    def __len__(self):
+        return len(self.material)
+
+
+def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
+    """Corners of every mesh, positions relative to ``origin``; ``mvp`` maps those to clip space."""
+    pos, nrm, uv, col, fn, mat, clip = [], [], [], [], [], [], []
+    has_uv = any(m.uvs is not None for m in scene.meshes)
+    has_colors = any(m.colors is not None for m in scene.meshes)
+    computed = repaired = 0
+    for mesh in scene.meshes:
+        tris = mesh.triangles
+        order = np.arange(3)
+        m = mesh.matrix
+        if np.linalg.det(m[:3, :3]) < 0:
+            # A mirroring transform turns counter-clockwise faces clockwise;
+            # reorder the corners so front faces stay front faces.
+            order = np.array([0, 2, 1])
+        tris = tris[:, order]
+        world = mesh.positions.astype(np.float64) @ m[:3, :3].T + (m[:3, 3] - origin)
+        corner_pos = world[tris]                                    # (T, 3, 3)
+        face_n = face_normals(corner_pos)
+        if mesh.normals is None:
+            corner_n = vertex_normals(world, tris, face_n)[tris]
+            computed += len(tris)
+        else:
+            # normals transform with the inverse transpose (row vectors: n @ M^-1)
+            corner_n = mesh.normals[:, order].astype(np.float64) @ np.linalg.inv(m[:3, :3])
+            length = np.linalg.norm(corner_n, axis=-1, keepdims=True)
+            bad = ~(length[..., 0] > 1e-30)
+            repaired += int(bad.sum())
+            corner_n = np.where(bad[..., None], face_n[:, None, :], corner_n / np.where(bad[..., None], 1, length))
+        pos.append(corner_pos.reshape(-1, 9))
+        nrm.append(corner_n.reshape(-1, 9))
+        uv.append((mesh.uvs[:, order] if mesh.uvs is not None else np.zeros((len(tris), 3, 2))).reshape(-1, 6))
+        col.append((mesh.colors[:, order] if mesh.colors is not None else np.ones((len(tris), 3, 3))).reshape(-1, 9))
+        fn.append(face_n)
+        mat.append(mesh.material_indices)
+        world_h = world @ mvp[:, :3].T + mvp[:, 3]
+        clip.append(world_h[tris])
+    if not pos:
+        empty = lambda k: np.zeros((0, k), np.float32)  # noqa: E731
+        return Corners(empty(9), empty(9), empty(6), empty(9), empty(3), np.zeros(0, np.int32),
+                       np.zeros((0, 3, 4)), has_uv, has_colors, 0, 0)
+    f32 = lambda parts: np.ascontiguousarray(np.concatenate(parts), dtype=np.float32)  # noqa: E731
+    return Corners(
+        position=f32(pos), normal=f32(nrm), uv=f32(uv), color=f32(col), face_normal=f32(fn),
+        material=np.ascontiguousarray(np.concatenate(mat), dtype=np.int32),
+        clip=np.concatenate(clip), has_uv=has_uv, has_colors=has_colors,
+        computed_normals=computed, repaired_normals=repaired)
+
+
+def perspective_weights(lam: np.ndarray, inv_w: np.ndarray) -> np.ndarray:
+    """Screen barycentrics (.., 3) and per-vertex 1/w (.., 3) to 3D weights (.., 3)."""
+    s = lam * inv_w
+    return s / s.sum(axis=-1, keepdims=True)

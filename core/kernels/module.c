@@ -1,0 +1,323 @@
+/* Python binding and the tile scheduler.
+ *
+ * Built with the stable ABI (Py_LIMITED_API 3.11) so one binary serves every
+ * Blender from 4.2 to 5.3; arrays arrive through the buffer protocol, which
+ * the limited API has had since 3.11, so NumPy's C API is not needed.
+ * The per-stage files are included here as one translation unit so the
+ * compiler can inline sampling and shading into the tile loops. */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "limits.h"
+#include "bin.c"
+#include "raster.c"
+#include "interpolate.c"
+#include "texture.c"
+#include "shade.c"
+#include "resolve.c"
+
+static int64_t now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
+/* ---- buffers ------------------------------------------------------------ */
+
+typedef struct { Py_buffer view; int held; } Buf;
+
+static int get_buffer(PyObject *obj, Buf *b, int writable, Py_ssize_t min_bytes, const char *name)
+{
+    b->held = 0;
+    if (PyObject_GetBuffer(obj, &b->view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS) < 0) {
+        PyErr_Format(PyExc_TypeError, "tessera kernel: argument '%s' must be a C-contiguous%s buffer",
+                     name, writable ? " writable" : "");
+        return -1;
+    }
+    b->held = 1;
+    if (b->view.len < min_bytes) {
+        PyErr_Format(PyExc_ValueError, "tessera kernel: argument '%s' holds %zd bytes, needs %zd",
+                     name, b->view.len, min_bytes);
+        return -1;
+    }
+    return 0;
+}
+
+static void release_all(Buf *bufs, int n)
+{
+    for (int i = 0; i < n; i++)
+        if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
+}
+
+/* ---- tile workers ------------------------------------------------------- */
+
+typedef struct {
+    const Frame *frame;
+    atomic_int next_tile;
+    int tile_end;
+    int64_t stats[MAX_THREADS][STATS_COUNT];
+    int failed;
+} TileJob;
+
+typedef struct { TileJob *job; int index; } Worker;
+
+static void *tile_worker(void *arg)
+{
+    Worker *w = (Worker *)arg;
+    TileJob *job = w->job;
+    const Frame *f = job->frame;
+    const int samples = f->ip[P_SAMPLES];
+    const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT], tiles_x = f->ip[P_TILES_X];
+    const size_t n = (size_t)TILE_SIZE * TILE_SIZE * samples;
+    float *depth = malloc(n * sizeof(float));
+    int32_t *ids = malloc(n * sizeof(int32_t));
+    int64_t *stats = job->stats[w->index];
+    if (!depth || !ids) { job->failed = 1; free(depth); free(ids); return NULL; }
+    for (;;) {
+        int tile = atomic_fetch_add(&job->next_tile, 1);
+        if (tile >= job->tile_end) break;
+        int tx0 = (tile % tiles_x) * TILE_SIZE, ty0 = (tile / tiles_x) * TILE_SIZE;
+        int tx1 = tx0 + TILE_SIZE < W ? tx0 + TILE_SIZE : W;
+        int ty1 = ty0 + TILE_SIZE < H ? ty0 + TILE_SIZE : H;
+        /* render region: only its pixels are computed and written */
+        if (tx0 < f->ip[P_REGION_X0]) tx0 = f->ip[P_REGION_X0];
+        if (ty0 < f->ip[P_REGION_Y0]) ty0 = f->ip[P_REGION_Y0];
+        if (tx1 > f->ip[P_REGION_X1]) tx1 = f->ip[P_REGION_X1];
+        if (ty1 > f->ip[P_REGION_Y1]) ty1 = f->ip[P_REGION_Y1];
+        if (tx0 >= tx1 || ty0 >= ty1) continue;
+        int64_t t0 = now_ns();
+        for (size_t i = 0; i < n; i++) { depth[i] = -INFINITY; ids[i] = -1; }
+        for (int32_t i = f->tile_offsets[tile]; i < f->tile_offsets[tile + 1]; i++)
+            rasterize_triangle(f, f->tile_triangles[i], tx0, ty0, tx1, ty1, depth, ids, stats);
+        int64_t t1 = now_ns();
+        shade_tile(f, tx0, ty0, tx1, ty1, ids, stats);
+        int64_t t2 = now_ns();
+        stats[S_TRIANGLES_BINNED] += f->tile_offsets[tile + 1] - f->tile_offsets[tile];
+        stats[S_RASTER_NS] += t1 - t0;
+        stats[S_SHADE_NS] += t2 - t1;
+        stats[S_TILES]++;
+    }
+    free(depth);
+    free(ids);
+    return NULL;
+}
+
+/* ---- Python entry points ------------------------------------------------ */
+
+enum {
+    A_IP, A_FP, A_SAMPLE_XY, A_TRI_XY, A_TRI_BBOX, A_TRI_DEPTH, A_TRI_INV_W, A_TRI_BARY, A_TRI_ORIG,
+    A_TILE_OFFSETS, A_TILE_TRIANGLES, A_C_POSITION, A_C_NORMAL, A_C_UV, A_C_COLOR, A_C_LIGHT,
+    A_F_LIGHT, A_F_NORMAL, A_MATERIAL, A_FACING, A_MATERIALS, A_LIGHTS, A_TEXELS, A_LEVEL_TABLE,
+    A_TEXTURE_TABLE, A_OUT_COLOR, A_OUT_DEPTH, A_OUT_NORMAL, A_OUT_UV, A_STATS, RENDER_ARGS
+};
+
+static const char *render_arg_names[RENDER_ARGS] = {
+    "ip", "fp", "sample_xy", "tri_xy", "tri_bbox", "tri_depth", "tri_inv_w", "tri_bary", "tri_orig",
+    "tile_offsets", "tile_triangles", "corner_position", "corner_normal", "corner_uv", "corner_color",
+    "corner_light", "face_light", "face_normal", "material", "facing", "materials", "lights", "texels",
+    "level_table", "texture_table", "out_color", "out_depth", "out_normal", "out_uv", "stats"
+};
+
+static PyObject *py_render_tiles(PyObject *self, PyObject *args)
+{
+    if (!PyTuple_Check(args) || PyTuple_Size(args) != RENDER_ARGS + 2) {
+        PyErr_Format(PyExc_TypeError, "render_tiles takes %d arguments", RENDER_ARGS + 2);
+        return NULL;
+    }
+    Buf b[RENDER_ARGS];
+    memset(b, 0, sizeof b);
+    for (int i = 0; i < RENDER_ARGS; i++) {
+        int writable = i >= A_OUT_COLOR;
+        Py_ssize_t min_bytes = 0;
+        if (i == A_IP) min_bytes = INT_PARAMS * 4;
+        if (i == A_FP) min_bytes = FLOAT_PARAMS * 4;
+        if (i == A_STATS) min_bytes = STATS_COUNT * 8;
+        if (get_buffer(PyTuple_GetItem(args, i), &b[i], writable, min_bytes, render_arg_names[i]) < 0) {
+            release_all(b, RENDER_ARGS);
+            return NULL;
+        }
+    }
+    long tile_begin = PyLong_AsLong(PyTuple_GetItem(args, RENDER_ARGS));
+    long tile_end = PyLong_AsLong(PyTuple_GetItem(args, RENDER_ARGS + 1));
+    if (PyErr_Occurred()) { release_all(b, RENDER_ARGS); return NULL; }
+
+    Frame f;
+#define BUF(i, T) ((T *)b[i].view.buf)
+    f.ip = BUF(A_IP, const int32_t);
+    f.fp = BUF(A_FP, const float);
+    f.sample_xy = BUF(A_SAMPLE_XY, const int32_t);
+    f.tri.xy = BUF(A_TRI_XY, const int32_t);
+    f.tri.bbox = BUF(A_TRI_BBOX, const int32_t);
+    f.tri.depth = BUF(A_TRI_DEPTH, const float);
+    f.tri.inv_w = BUF(A_TRI_INV_W, const float);
+    f.tri.bary = BUF(A_TRI_BARY, const float);
+    f.tri.orig = BUF(A_TRI_ORIG, const int32_t);
+    f.tile_offsets = BUF(A_TILE_OFFSETS, const int32_t);
+    f.tile_triangles = BUF(A_TILE_TRIANGLES, const int32_t);
+    f.corners.position = BUF(A_C_POSITION, const float);
+    f.corners.normal = BUF(A_C_NORMAL, const float);
+    f.corners.uv = BUF(A_C_UV, const float);
+    f.corners.color = BUF(A_C_COLOR, const float);
+    f.corners.light = BUF(A_C_LIGHT, const float);
+    f.corners.face_light = BUF(A_F_LIGHT, const float);
+    f.corners.face_normal = BUF(A_F_NORMAL, const float);
+    f.corners.material = BUF(A_MATERIAL, const int32_t);
+    f.corners.facing = BUF(A_FACING, const float);
+    f.materials = BUF(A_MATERIALS, const float);
+    f.lights = BUF(A_LIGHTS, const float);
+    f.textures.texels = BUF(A_TEXELS, const float);
+    f.textures.level_table = BUF(A_LEVEL_TABLE, const int32_t);
+    f.textures.texture_table = BUF(A_TEXTURE_TABLE, const int32_t);
+    f.out_color = BUF(A_OUT_COLOR, float);
+    f.out_depth = BUF(A_OUT_DEPTH, float);
+    f.out_normal = BUF(A_OUT_NORMAL, float);
+    f.out_uv = BUF(A_OUT_UV, float);
+#undef BUF
+    int64_t *stats_out = (int64_t *)b[A_STATS].view.buf;
+
+    const int samples = f.ip[P_SAMPLES];
+    const int ntiles = f.ip[P_TILES_X] * f.ip[P_TILES_Y];
+    if (samples < 1 || samples > MAX_SAMPLES || tile_begin < 0 || tile_end > ntiles
+        || b[A_TILE_OFFSETS].view.len < (Py_ssize_t)(ntiles + 1) * 4
+        || b[A_OUT_COLOR].view.len < (Py_ssize_t)f.ip[P_WIDTH] * f.ip[P_HEIGHT] * 16) {
+        release_all(b, RENDER_ARGS);
+        PyErr_SetString(PyExc_ValueError, "tessera kernel: inconsistent frame parameters");
+        return NULL;
+    }
+
+    int threads = f.ip[P_THREADS];
+    if (threads < 1) threads = 1;
+    if (threads > MAX_THREADS) threads = MAX_THREADS;
+    TileJob *job = calloc(1, sizeof(TileJob));
+    Worker workers[MAX_THREADS];
+    pthread_t handles[MAX_THREADS];
+    if (!job) { release_all(b, RENDER_ARGS); return PyErr_NoMemory(); }
+    job->frame = &f;
+    atomic_init(&job->next_tile, (int)tile_begin);
+    job->tile_end = (int)tile_end;
+
+    Py_BEGIN_ALLOW_THREADS
+    int started = 0;
+    for (int i = 0; i < threads; i++) {
+        workers[i].job = job;
+        workers[i].index = i;
+        if (i == threads - 1 || pthread_create(&handles[i], NULL, tile_worker, &workers[i]) != 0) {
+            tile_worker(&workers[i]);  /* last worker (or a failed spawn) runs on this thread */
+            break;
+        }
+        started++;
+    }
+    for (int i = 0; i < started; i++) pthread_join(handles[i], NULL);
+    Py_END_ALLOW_THREADS
+
+    for (int i = 0; i < threads; i++)
+        for (int s = 0; s < STATS_COUNT; s++) stats_out[s] += job->stats[i][s];
+    int failed = job->failed;
+    free(job);
+    release_all(b, RENDER_ARGS);
+    if (failed) return PyErr_NoMemory();
+    Py_RETURN_NONE;
+}
+
+static PyObject *py_bin_triangles(PyObject *self, PyObject *args)
+{
+    PyObject *o_bbox, *o_offsets, *o_out;
+    int tiles_x, tiles_y, fill;
+    if (!PyArg_ParseTuple(args, "OiiOOp", &o_bbox, &tiles_x, &tiles_y, &o_offsets, &o_out, &fill))
+        return NULL;
+    Buf b[3];
+    memset(b, 0, sizeof b);
+    int ntiles = tiles_x * tiles_y;
+    if (get_buffer(o_bbox, &b[0], 0, 0, "bbox") < 0
+        || get_buffer(o_offsets, &b[1], !fill, (Py_ssize_t)(ntiles + (fill ? 1 : 0)) * 4, "offsets") < 0
+        || get_buffer(o_out, &b[2], 1, fill ? 0 : 0, "out") < 0) {
+        release_all(b, 3);
+        return NULL;
+    }
+    int64_t n = b[0].view.len / 16;
+    Py_BEGIN_ALLOW_THREADS
+    if (!fill) {
+        bin_count((const int32_t *)b[0].view.buf, n, tiles_x, tiles_y, (int32_t *)b[1].view.buf);
+    } else {
+        int32_t *cursor = malloc(sizeof(int32_t) * (size_t)(ntiles > 0 ? ntiles : 1));
+        if (cursor) {
+            bin_fill((const int32_t *)b[0].view.buf, n, tiles_x, tiles_y, (const int32_t *)b[1].view.buf,
+                     cursor, (int32_t *)b[2].view.buf);
+            free(cursor);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release_all(b, 3);
+    Py_RETURN_NONE;
+}
+
+/* Light sums at arbitrary points: the same light_terms() the Phong path uses,
+ * for Gouraud's vertices and flat shading's face centroids. */
+static PyObject *py_light_points(PyObject *self, PyObject *args)
+{
+    PyObject *o[7];
+    if (!PyArg_ParseTuple(args, "OOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6])) return NULL;
+    static const char *names[7] = {"ip", "fp", "lights", "positions", "normals", "shininess", "out"};
+    Buf b[7];
+    memset(b, 0, sizeof b);
+    for (int i = 0; i < 7; i++)
+        if (get_buffer(o[i], &b[i], i == 6, i == 0 ? INT_PARAMS * 4 : (i == 1 ? FLOAT_PARAMS * 4 : 0), names[i]) < 0) {
+            release_all(b, 7);
+            return NULL;
+        }
+    Frame f;
+    memset(&f, 0, sizeof f);
+    f.ip = (const int32_t *)b[0].view.buf;
+    f.fp = (const float *)b[1].view.buf;
+    f.lights = (const float *)b[2].view.buf;
+    int64_t n = b[3].view.len / 12;
+    if (b[4].view.len < n * 12 || b[5].view.len < n * 4 || b[6].view.len < n * 24) {
+        release_all(b, 7);
+        PyErr_SetString(PyExc_ValueError, "light_points: inconsistent array sizes");
+        return NULL;
+    }
+    const float *pos = b[3].view.buf, *nrm = b[4].view.buf, *shin = b[5].view.buf;
+    float *out = b[6].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (int64_t i = 0; i < n; i++) {
+        Vec3 P = v3_load(pos + 3 * i), nv = v3_load(nrm + 3 * i);
+        double d[3], s[3];
+        /* a negative shininess marks a point whose material has k_s = 0 */
+        int want_specular = shin[i] >= 0;
+        light_terms(&f, P, nv, viewer_direction(&f, P), want_specular ? shin[i] : 0, want_specular, d, s);
+        for (int k = 0; k < 3; k++) { out[6 * i + k] = clamp_color(d[k]); out[6 * i + 3 + k] = clamp_color(s[k]); }
+    }
+    Py_END_ALLOW_THREADS
+    release_all(b, 7);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"render_tiles", py_render_tiles, METH_VARARGS, "Rasterize, shade and resolve a range of tiles."},
+    {"bin_triangles", py_bin_triangles, METH_VARARGS, "Count (fill=False) or fill (fill=True) tile bins."},
+    {"light_points", py_light_points, METH_VARARGS, "Blinn-Phong diffuse and specular light sums at points."},
+    {NULL, NULL, 0, NULL}
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, .m_name = "_kernels", .m_doc = NULL, .m_size = -1, .m_methods = methods,
+};
+
+PyMODINIT_FUNC PyInit__kernels(void)
+{
+    PyObject *m = PyModule_Create(&module);
+    if (!m) return NULL;
+#define CONST(name) PyModule_AddIntConstant(m, #name, name)
+    CONST(SUBPIXEL_BITS); CONST(GUARD_BAND); CONST(TILE_SIZE); CONST(MAX_SAMPLES); CONST(MAX_THREADS);
+    CONST(MATERIAL_STRIDE); CONST(LIGHT_STRIDE); CONST(INT_PARAMS); CONST(FLOAT_PARAMS); CONST(STATS_COUNT);
+#undef CONST
+    PyModule_AddObject(m, "LIGHT_MIN_DISTANCE", PyFloat_FromDouble(LIGHT_MIN_DISTANCE));
+    return m;
+}

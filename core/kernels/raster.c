@@ -1,0 +1,90 @@
+/* Rasterization and the depth test: edge functions over the bounding box.
+ *
+ * The inside test is the notes' cross product, E(p) = (b - a) x (p - a) for each
+ * edge a -> b of a counter-clockwise triangle, evaluated exactly in 64-bit
+ * fixed point. The top-left rule (an edge owns its samples when it is a left
+ * edge, going down, or a top edge, going left) gives a sample on an edge shared
+ * by two triangles to exactly one of them: the shared edge runs in opposite
+ * directions in the two, and the rule is antisymmetric. */
+#include "limits.h"
+
+typedef struct {
+    int64_t a[3], b[3];     /* E_k(p) = a_k * px + b_k * py + c_k, px/py fixed point */
+    int64_t c[3];
+    int64_t bias[3];        /* 0 for top-left edges, -1 otherwise: E + bias >= 0 is inside */
+    double inv_area2;
+} EdgeSetup;
+
+static inline int edge_is_top_left(int64_t dx, int64_t dy)
+{
+    return dy < 0 || (dy == 0 && dx < 0);
+}
+
+/* Edge k is opposite vertex k, so E_k / (2 area) is vertex k's barycentric. */
+static void edge_setup(const int32_t *xy, EdgeSetup *e)
+{
+    for (int k = 0; k < 3; k++) {
+        int i = (k + 1) % 3, j = (k + 2) % 3;
+        int64_t xa = xy[2 * i], ya = xy[2 * i + 1], xb = xy[2 * j], yb = xy[2 * j + 1];
+        e->a[k] = -(yb - ya);
+        e->b[k] = xb - xa;
+        e->c[k] = -(e->a[k] * xa + e->b[k] * ya);
+        e->bias[k] = edge_is_top_left(xb - xa, yb - ya) ? 0 : -1;
+    }
+    int64_t area2 = e->c[0] + e->a[0] * xy[0] + e->b[0] * xy[1];
+    e->inv_area2 = 1.0 / (double)area2;
+}
+
+/* Rasterize screen triangle t into one tile's sample buffers (depth keys and
+ * triangle ids, SAMPLES interleaved per pixel). Reversed Z: larger is nearer;
+ * strict '>' lets the earlier triangle keep a tie. */
+static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int tx1, int ty1,
+                               float *depth, int32_t *ids, int64_t *stats)
+{
+    const int32_t *xy = f->tri.xy + 6 * (int64_t)t;
+    const int32_t *bb = f->tri.bbox + 4 * (int64_t)t;
+    const float *dz = f->tri.depth + 3 * (int64_t)t;
+    const int samples = f->ip[P_SAMPLES];
+    int x0 = bb[0] > tx0 ? bb[0] : tx0, x1 = bb[2] < tx1 ? bb[2] : tx1;
+    int y0 = bb[1] > ty0 ? bb[1] : ty0, y1 = bb[3] < ty1 ? bb[3] : ty1;
+    if (x0 >= x1 || y0 >= y1) return;
+
+    EdgeSetup e;
+    edge_setup(xy, &e);
+    /* Depth as a plane in fixed-point screen coordinates: exact barycentric
+     * weights in double, so the key is as precise as its float32 storage. */
+    const double d0 = dz[0], d1 = dz[1], d2 = dz[2];
+    int64_t sample_e[MAX_SAMPLES][3];
+    for (int s = 0; s < samples; s++)
+        for (int k = 0; k < 3; k++)
+            sample_e[s][k] = e.a[k] * f->sample_xy[2 * s] + e.b[k] * f->sample_xy[2 * s + 1] + e.bias[k];
+
+    const int tile_w = TILE_SIZE;
+    int64_t tested = 0, written = 0;
+    for (int py = y0; py < y1; py++) {
+        int64_t row[3];
+        for (int k = 0; k < 3; k++)
+            row[k] = e.a[k] * ((int64_t)x0 << SUBPIXEL_BITS) + e.b[k] * ((int64_t)py << SUBPIXEL_BITS) + e.c[k];
+        for (int px = x0; px < x1; px++) {
+            int base = ((py - ty0) * tile_w + (px - tx0)) * samples;
+            for (int s = 0; s < samples; s++) {
+                int64_t e0 = row[0] + sample_e[s][0];
+                int64_t e1 = row[1] + sample_e[s][1];
+                int64_t e2 = row[2] + sample_e[s][2];
+                tested++;
+                if ((e0 | e1 | e2) < 0) continue;
+                /* undo the bias so the weights are the true barycentrics */
+                double w0 = (double)(e0 - e.bias[0]), w1 = (double)(e1 - e.bias[1]), w2 = (double)(e2 - e.bias[2]);
+                float key = (float)((w0 * d0 + w1 * d1 + w2 * d2) * e.inv_area2);
+                if (key > depth[base + s]) {
+                    depth[base + s] = key;
+                    ids[base + s] = t;
+                    written++;
+                }
+            }
+            for (int k = 0; k < 3; k++) row[k] += e.a[k] << SUBPIXEL_BITS;
+        }
+    }
+    stats[S_SAMPLES_TESTED] += tested;
+    stats[S_SAMPLES_WRITTEN] += written;
+}

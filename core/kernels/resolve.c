@@ -1,0 +1,165 @@
+/* Shading from the visibility buffer, and the resolve.
+ *
+ * Rasterization leaves each sample with a triangle id. Here every pixel groups
+ * its samples by triangle and shades each triangle once, at the centroid of the
+ * samples it covers (always inside the triangle, so attributes never
+ * extrapolate); the pixel is the coverage-weighted mean (box resolve).
+ * Without anti-aliasing there is one sample at the pixel centre and this is
+ * plain per-pixel shading. */
+#include <math.h>
+#include "limits.h"
+
+typedef struct {
+    double color[3];
+    double normal[3];
+    double uv[2];
+    double depth;       /* axial camera depth */
+} ShadedPoint;
+
+static void shade_point(const Frame *f, int32_t t, double sx, double sy, ShadedPoint *out)
+{
+    const Corners *c = &f->corners;
+    const int64_t orig = f->tri.orig[t];
+    const float *mat = f->materials + (int64_t)MATERIAL_STRIDE * c->material[orig];
+    const int texture = f->ip[P_HAS_TEXTURES] ? (int)mat[MAT_TEXTURE] : -1;
+    const int filter = (int)mat[MAT_FILTER];
+    const int want_derivatives = texture >= 0 && (filter == FILTER_TRILINEAR || !f->ip[P_SKIP_UNUSED]);
+    const int lit = f->ip[P_LIGHTING] == LIGHTING_BLINN_PHONG;
+    const int shading = f->ip[P_SHADING];
+    const double facing = f->ip[P_TWO_SIDED] ? c->facing[orig] : 1.0;
+
+    Barycentrics b;
+    perspective_barycentrics(f, t, sx, sy, want_derivatives, &b);
+
+    double kd[3] = {mat[MAT_KD], mat[MAT_KD + 1], mat[MAT_KD + 2]};
+    if (f->ip[P_HAS_COLORS]) {
+        double col[3];
+        interpolate(c->color + 9 * orig, 3, b.w, 3, col);
+        for (int k = 0; k < 3; k++) kd[k] *= col[k];
+    }
+    double uv[2] = {0, 0};
+    if (texture >= 0 || f->ip[P_PASS_UV]) interpolate(c->uv + 6 * orig, 2, b.w, 2, uv);
+    if (texture >= 0) {
+        double lod = 0;
+        if (want_derivatives) {
+            const float *cuv = c->uv + 6 * orig;
+            double dudx = 0, dvdx = 0, dudy = 0, dvdy = 0;
+            for (int j = 0; j < 3; j++) {
+                dudx += b.dwdx[j] * cuv[2 * j];
+                dvdx += b.dwdx[j] * cuv[2 * j + 1];
+                dudy += b.dwdy[j] * cuv[2 * j];
+                dvdy += b.dwdy[j] * cuv[2 * j + 1];
+            }
+            const int32_t *lv = f->textures.level_table + 4 * f->textures.texture_table[2 * texture];
+            lod = mip_level(dudx, dvdx, dudy, dvdy, lv[1], lv[2]);
+        }
+        Texel tx = sample_texture(&f->textures, texture, filter, (int)mat[MAT_WRAP], uv[0], uv[1], lod);
+        kd[0] *= tx.r; kd[1] *= tx.g; kd[2] *= tx.b;
+    }
+
+    double P[3] = {0, 0, 0};
+    const int need_position = (lit && shading == SHADING_PHONG) || f->ip[P_PASS_DEPTH];
+    if (need_position) interpolate(c->position + 9 * orig, 3, b.w, 3, P);
+    Vec3 n = v3(0, 0, 0);
+    const int need_normal = (lit && shading == SHADING_PHONG) || f->ip[P_PASS_NORMAL];
+    if (need_normal) {
+        double nn[3];
+        if (shading == SHADING_FLAT) {
+            const float *fn = c->face_normal + 3 * orig;
+            nn[0] = fn[0]; nn[1] = fn[1]; nn[2] = fn[2];
+        } else {
+            interpolate(c->normal + 9 * orig, 3, b.w, 3, nn);
+        }
+        const float *fn = c->face_normal + 3 * orig;
+        n = v3_scale(v3_normalize_or(v3(nn[0], nn[1], nn[2]), v3_load(fn)), facing);
+    }
+
+    if (!lit) {
+        for (int k = 0; k < 3; k++) out->color[k] = kd[k];
+    } else {
+        double diffuse[3] = {0, 0, 0}, specular[3] = {0, 0, 0};
+        const int want_specular = mat[MAT_HAS_SPECULAR] != 0 || !f->ip[P_SKIP_UNUSED];
+        if (shading == SHADING_PHONG) {
+            if (f->ip[P_N_LIGHTS] > 0) {
+                Vec3 Pv = v3(P[0], P[1], P[2]);
+                light_terms(f, Pv, n, viewer_direction(f, Pv), mat[MAT_SHININESS], want_specular, diffuse, specular);
+            }
+        } else if (shading == SHADING_GOURAUD) {
+            double terms[6];
+            interpolate(c->light + 18 * orig, 6, b.w, 6, terms);
+            for (int k = 0; k < 3; k++) { diffuse[k] = terms[k]; specular[k] = terms[3 + k]; }
+        } else {
+            const float *fl = c->face_light + 6 * orig;
+            for (int k = 0; k < 3; k++) { diffuse[k] = fl[k]; specular[k] = fl[3 + k]; }
+        }
+        const int ka_follows = mat[MAT_KA_FOLLOWS_KD] != 0;
+        for (int k = 0; k < 3; k++) {
+            double ka = ka_follows ? kd[k] : mat[MAT_KA + k];
+            out->color[k] = ka * f->fp[F_AMBIENT + k] + mat[MAT_EMISSION + k]
+                          + kd[k] * diffuse[k] + mat[MAT_KS + k] * specular[k];
+        }
+    }
+    out->normal[0] = n.x; out->normal[1] = n.y; out->normal[2] = n.z;
+    out->uv[0] = uv[0]; out->uv[1] = uv[1];
+    out->depth = 0;
+    if (f->ip[P_PASS_DEPTH]) {
+        const float *rz = f->fp + F_VIEW_ROW_Z;
+        out->depth = -(rz[0] * P[0] + rz[1] * P[1] + rz[2] * P[2] + rz[3]);
+    }
+}
+
+/* Shade and resolve one tile's pixels into the frame's outputs. */
+static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
+                       const int32_t *ids, int64_t *stats)
+{
+    const int samples = f->ip[P_SAMPLES];
+    const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT];
+    const float *bg = f->fp + F_BACKGROUND;
+    int64_t shades = 0, pixels = 0;
+    for (int py = ty0; py < ty1; py++) {
+        for (int px = tx0; px < tx1; px++) {
+            const int32_t *pid = ids + ((py - ty0) * TILE_SIZE + (px - tx0)) * samples;
+            int32_t uniq[MAX_SAMPLES];
+            int count[MAX_SAMPLES], sum_x[MAX_SAMPLES], sum_y[MAX_SAMPLES], n_uniq = 0, covered = 0;
+            for (int s = 0; s < samples; s++) {
+                int32_t t = pid[s];
+                if (t < 0) continue;
+                covered++;
+                int u = 0;
+                while (u < n_uniq && uniq[u] != t) u++;
+                if (u == n_uniq) { uniq[u] = t; count[u] = 0; sum_x[u] = 0; sum_y[u] = 0; n_uniq++; }
+                count[u]++;
+                sum_x[u] += f->sample_xy[2 * s];
+                sum_y[u] += f->sample_xy[2 * s + 1];
+            }
+            double rgba[4] = {0, 0, 0, 0};
+            ShadedPoint main_point;
+            int main_count = 0;
+            for (int u = 0; u < n_uniq; u++) {
+                ShadedPoint sp;
+                double sx = px + (double)sum_x[u] / (count[u] * (double)SUBPIXEL_ONE);
+                double sy = py + (double)sum_y[u] / (count[u] * (double)SUBPIXEL_ONE);
+                shade_point(f, uniq[u], sx, sy, &sp);
+                double weight = (double)count[u] / samples;
+                for (int k = 0; k < 3; k++) rgba[k] += weight * sp.color[k];
+                rgba[3] += weight;
+                if (count[u] > main_count) { main_count = count[u]; main_point = sp; }
+            }
+            shades += n_uniq;
+            pixels += covered > 0;
+            double empty = (double)(samples - covered) / samples;
+            for (int k = 0; k < 4; k++) rgba[k] += empty * bg[k];
+
+            int64_t o = (int64_t)(H - 1 - py) * W + px;
+            float *oc = f->out_color + 4 * o;
+            for (int k = 0; k < 4; k++) oc[k] = clamp_color(rgba[k]);
+            if (f->ip[P_PASS_DEPTH]) f->out_depth[o] = main_count ? (float)main_point.depth : INFINITY;
+            if (f->ip[P_PASS_NORMAL])
+                for (int k = 0; k < 3; k++) f->out_normal[3 * o + k] = main_count ? (float)main_point.normal[k] : 0.0f;
+            if (f->ip[P_PASS_UV])
+                for (int k = 0; k < 2; k++) f->out_uv[2 * o + k] = main_count ? (float)main_point.uv[k] : 0.0f;
+        }
+    }
+    stats[S_SHADES] += shades;
+    stats[S_PIXELS_SHADED] += pixels;
+}

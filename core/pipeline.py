@@ -1,0 +1,274 @@
+"""The pipeline: transform -> clip -> setup -> bin -> (raster -> shade -> resolve per tile).
+
+Setup runs vectorized in NumPy; the per-pixel stages run in the C kernels,
+multi-threaded over 64x64 tiles with the GIL released. Stages a scene does not
+need are left out, and the report says which and why.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from . import _kernels
+from . import limits as L
+from .aa import sample_offsets
+from .clip import clip_triangles
+from .interpolate import assemble_corners
+from .raster import bin_triangles, setup_triangles, tile_grid
+from .report import RenderReport
+from .scene import RenderSettings, Scene
+from .shade import light_points, pack_lights, pack_materials
+from .texture import pack_textures
+
+
+class RenderCancelled(Exception):
+    """Raised when the ``cancel`` callback asked to stop; no frame is returned."""
+
+
+@dataclass
+class Frame:
+    color: np.ndarray                 # (H, W, 4) float32 linear, premultiplied alpha, top row first
+    depth: Optional[np.ndarray]       # (H, W) float32 axial camera depth, +inf for background
+    normal: Optional[np.ndarray]      # (H, W, 3) float32 world-space shading normal
+    uv: Optional[np.ndarray]          # (H, W, 2) float32
+    report: RenderReport
+
+
+def available_threads() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def estimate_memory(scene: Scene, settings: RenderSettings) -> int:
+    """Bytes the render will hold at its peak, estimated before anything is allocated."""
+    pixels = settings.width * settings.height
+    per_pixel = 16 + 4 * ("depth" in settings.passes) + 12 * ("normal" in settings.passes) + 8 * ("uv" in settings.passes)
+    triangles = sum(len(m.triangles) for m in scene.meshes)
+    # corners (~260 B), clip coordinates and setup temporaries (~400 B), records (~90 B)
+    per_triangle = 750
+    threads = settings.threads or available_threads()
+    tile_buffers = threads * L.TILE_SIZE ** 2 * settings.samples * 8
+    textures = sum(m.texture.levels[0].nbytes * 4 // 3 for m in scene.materials if m.texture is not None)
+    return pixels * per_pixel + triangles * per_triangle + tile_buffers + textures
+
+
+def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, threads):
+    ip = np.zeros(L.INT_PARAMS, np.int32)
+    fp = np.zeros(L.FLOAT_PARAMS, np.float32)
+    tiles_x, tiles_y = tile_grid(settings.width, settings.height)
+    ip[L.P_WIDTH], ip[L.P_HEIGHT], ip[L.P_SAMPLES] = settings.width, settings.height, settings.samples
+    ip[L.P_TILES_X], ip[L.P_TILES_Y] = tiles_x, tiles_y
+    ip[L.P_LIGHTING] = L.LIGHTING_CODES[settings.lighting]
+    ip[L.P_SHADING] = L.SHADING_CODES[settings.shading]
+    ip[L.P_N_LIGHTS], ip[L.P_N_MATERIALS], ip[L.P_THREADS] = n_lights, len(scene.materials), threads
+    ip[L.P_HAS_TEXTURES], ip[L.P_HAS_COLORS] = has_textures, has_colors
+    ip[L.P_TWO_SIDED] = settings.two_sided
+    ip[L.P_ORTHOGRAPHIC] = scene.camera.orthographic
+    ip[L.P_PASS_DEPTH] = "depth" in settings.passes
+    ip[L.P_PASS_NORMAL] = "normal" in settings.passes
+    ip[L.P_PASS_UV] = "uv" in settings.passes
+    ip[L.P_SKIP_UNUSED] = settings.skip_unused
+    ip[L.P_REGION_X0:L.P_REGION_Y1 + 1] = (0, 0, settings.width, settings.height)
+    fp[L.F_AMBIENT:L.F_AMBIENT + 3] = scene.ambient
+    fp[L.F_EYE:L.F_EYE + 3] = scene.camera.position - origin
+    fp[L.F_FORWARD:L.F_FORWARD + 3] = scene.camera.forward
+    fp[L.F_BACKGROUND:L.F_BACKGROUND + 4] = settings.background
+    row = scene.camera.view[2].copy()
+    row[3] += row[:3] @ origin  # positions reach the kernel relative to origin
+    fp[L.F_VIEW_ROW_Z:L.F_VIEW_ROW_Z + 4] = row
+    return ip, fp
+
+
+def _facing(corners, camera, origin) -> np.ndarray:
+    """+1 for faces whose geometric normal points at the viewer, -1 otherwise."""
+    if camera.orthographic:
+        towards = np.broadcast_to(-camera.forward, (len(corners), 3))
+    else:
+        centroid = corners.position.reshape(-1, 3, 3).mean(axis=1)
+        towards = (camera.position - origin) - centroid
+    return np.where((corners.face_normal * towards).sum(axis=1) >= 0, 1.0, -1.0).astype(np.float32)
+
+
+@dataclass
+class Prepared:
+    """Everything the per-pixel stage reads, built by the vectorized setup."""
+    scene: Scene
+    settings: RenderSettings
+    report: RenderReport
+    origin: np.ndarray
+    threads: int
+    corners: object
+    tris: object
+    tile_offsets: np.ndarray
+    tile_triangles: np.ndarray
+    textures: list
+    texture_index: dict
+    materials: np.ndarray
+    lights: np.ndarray
+    ip: np.ndarray
+    fp: np.ndarray
+    facing: np.ndarray
+    corner_light: np.ndarray
+    face_light: np.ndarray
+    texels: np.ndarray
+    level_table: np.ndarray
+    texture_table: np.ndarray
+
+
+def prepare(scene: Scene, settings: RenderSettings) -> Prepared:
+    """Validate the budget, then transform, clip, set up and bin (NumPy), and pack
+    materials, lights and textures for the kernel."""
+    if not isinstance(scene, Scene):
+        raise ValueError(f"render: expected a Scene, got {type(scene).__name__}")
+    if not isinstance(settings, RenderSettings):
+        raise ValueError(f"render: expected RenderSettings, got {type(settings).__name__}")
+    report = RenderReport()
+    need = estimate_memory(scene, settings)
+    if need > settings.memory_budget:
+        raise ValueError(
+            f"render: needs about {need / 2**30:.2f} GiB, over the memory budget of "
+            f"{settings.memory_budget / 2**30:.2f} GiB (RenderSettings.memory_budget); "
+            "reduce the resolution, samples or passes, or raise the budget")
+    threads = min(settings.threads or available_threads(), L.MAX_THREADS)
+    W, H = settings.width, settings.height
+    camera = scene.camera
+    # Everything the kernel sees is relative to the camera: float32 then keeps
+    # its precision where the image is, even for worlds far from the origin.
+    origin = camera.position
+    view_rel = camera.view.copy()
+    view_rel[:3, 3] += view_rel[:3, :3] @ origin
+    mvp = camera.projection @ view_rel
+    with report.stage("transform") as st:
+        corners = assemble_corners(scene, mvp, origin)
+        st.detail = f"{len(corners)} triangles"
+        if corners.computed_normals:
+            st.detail += f", vertex normals averaged from faces for {corners.computed_normals}"
+        if corners.repaired_normals:
+            report.warnings.append(f"{corners.repaired_normals} zero-length normals replaced by face normals")
+    with report.stage("clip") as st:
+        clip, bary, orig, crossing = clip_triangles(corners.clip, W, H)
+        st.detail = f"{crossing} triangles crossed a plane -> {len(orig)} triangles"
+    with report.stage("setup") as st:
+        tris = setup_triangles(clip, bary, orig, W, H, settings.backface_culling)
+        st.detail = (f"{len(tris)} on screen, {tris.degenerate} zero-area after snapping, "
+                     f"{tris.culled} back faces culled, {tris.offscreen} off screen")
+    with report.stage("bin") as st:
+        tile_offsets, tile_triangles = bin_triangles(tris, W, H)
+        st.detail = f"{int(tile_offsets[-1])} triangle-tile pairs over {len(tile_offsets) - 1} tiles"
+
+    used_materials = {int(i) for i in np.unique(corners.material[tris.orig])} if len(tris) else set()
+    textured = [scene.materials[i] for i in sorted(used_materials) if scene.materials[i].texture is not None]
+    textures = list({id(m.texture): m.texture for m in textured}.values())
+    texture_index = {id(t): i for i, t in enumerate(textures)}
+    if textures:
+        with report.stage("texture", f"{len(textures)} textures, mip pyramids packed"):
+            texels, level_table, texture_table = pack_textures(textures)
+    else:
+        report.skip("texture", "no visible material has a texture: no sampling, no UV derivatives")
+        texels, level_table, texture_table = pack_textures([])
+    filters = {m.filter or settings.texture_filter for m in textured}
+    if textures and "TRILINEAR" not in filters and settings.skip_unused:
+        report.skip("uv derivatives", f"texture filter {sorted(filters)} needs no mip level")
+    elif textures:
+        report.mark("uv derivatives", "analytic screen derivatives for trilinear mip selection (in raster+shade)")
+
+    materials = pack_materials(scene.materials, texture_index, settings.texture_filter, settings.skip_unused)
+    lit = settings.lighting == "BLINN_PHONG"
+    n_lights = len(scene.lights) if lit else 0
+    lights = pack_lights(scene.lights, origin)
+    ip, fp = _frame_params(scene, settings, origin, n_lights, bool(textures), corners.has_colors, threads)
+    ip[L.P_NEED_UV_DERIVATIVES] = bool(textures) and ("TRILINEAR" in filters or not settings.skip_unused)
+
+    if not lit:
+        report.skip("lighting", "UNLIT: base colour only")
+    elif not scene.lights:
+        report.skip("light loop", "no lights: ambient and emission only")
+    if lit and scene.lights:
+        no_spec = [scene.materials[i].name for i in sorted(used_materials)
+                   if not (scene.materials[i].ks > 0).any()]
+        if no_spec and settings.skip_unused:
+            report.skip("specular", f"k_s = 0 for materials {no_spec}")
+
+    facing = _facing(corners, camera, origin) if settings.two_sided else np.ones(len(corners), np.float32)
+    corner_light = np.zeros((1, 18), np.float32)
+    face_light = np.zeros((1, 6), np.float32)
+    if lit and scene.lights and settings.shading != "PHONG":
+        with report.stage("vertex lighting" if settings.shading == "GOURAUD" else "face lighting") as st:
+            shin = materials[corners.material, L.MAT_SHININESS].copy()
+            shin[materials[corners.material, L.MAT_HAS_SPECULAR] == 0] = -1
+            if settings.shading == "GOURAUD":
+                n = corners.normal.reshape(-1, 3, 3) * facing[:, None, None]
+                corner_light = light_points(_kernels, ip, fp, lights, corners.position.reshape(-1, 3),
+                                            n.reshape(-1, 3), np.repeat(shin, 3)).reshape(-1, 18)
+                st.detail = f"Blinn-Phong at {3 * len(corners)} corners"
+            else:
+                centroid = corners.position.reshape(-1, 3, 3).mean(axis=1)
+                face_light = light_points(_kernels, ip, fp, lights, centroid,
+                                          corners.face_normal * facing[:, None], shin)
+                st.detail = f"Blinn-Phong at {len(corners)} face centroids"
+
+    return Prepared(scene, settings, report, origin, threads, corners, tris, tile_offsets, tile_triangles,
+                    textures, texture_index, materials, lights, ip, fp, facing, corner_light, face_light,
+                    texels, level_table, texture_table)
+
+
+def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
+           progress: Optional[Callable[[float], None]] = None,
+           cancel: Optional[Callable[[], bool]] = None) -> Frame:
+    """Render ``scene``; ``cancel()`` is polled between tile batches (RenderCancelled)."""
+    settings = settings or RenderSettings()
+    p = prepare(scene, settings)
+    report, corners, tris, threads = p.report, p.corners, p.tris, p.threads
+    W, H = settings.width, settings.height
+    tile_offsets, tile_triangles = p.tile_offsets, p.tile_triangles
+    color = np.empty((H, W, 4), np.float32)
+    color[:] = settings.background
+    depth = np.full((H, W), np.inf, np.float32) if "depth" in settings.passes else np.zeros(1, np.float32)
+    normal = np.zeros((H, W, 3), np.float32) if "normal" in settings.passes else np.zeros(1, np.float32)
+    uv = np.zeros((H, W, 2), np.float32) if "uv" in settings.passes else np.zeros(1, np.float32)
+    stats = np.zeros(L.STATS_COUNT, np.int64)
+    dummy = np.zeros(1, np.float32)
+    args = [p.ip, p.fp, sample_offsets(settings.samples),
+            tris.xy, tris.bbox, tris.depth, tris.inv_w, tris.bary, tris.orig,
+            tile_offsets, tile_triangles,
+            corners.position if len(corners) else np.zeros(9, np.float32),
+            corners.normal if len(corners) else np.zeros(9, np.float32),
+            corners.uv if len(corners) else np.zeros(6, np.float32),
+            corners.color if corners.has_colors else dummy,
+            p.corner_light, p.face_light,
+            corners.face_normal if len(corners) else np.zeros(3, np.float32),
+            corners.material if len(corners) else np.zeros(1, np.int32),
+            p.facing if len(corners) else dummy,
+            p.materials, p.lights, p.texels, p.level_table, p.texture_table,
+            color, depth, normal, uv, stats]
+    ntiles = len(tile_offsets) - 1
+    batch = ntiles if cancel is None and progress is None else max(threads * 2, 1)
+    with report.stage("raster+shade") as st:
+        for begin in range(0, ntiles, batch):
+            if cancel is not None and cancel():
+                raise RenderCancelled("render cancelled")
+            _kernels.render_tiles(*args, begin, min(begin + batch, ntiles))
+            if progress is not None:
+                progress(min(begin + batch, ntiles) / ntiles)
+        st.detail = (f"{threads} threads, {settings.samples} sample(s)/pixel, "
+                     f"{stats[L.S_SHADES]} shades for {stats[L.S_PIXELS_SHADED]} covered pixels")
+    if settings.samples == 1:
+        report.skip("per-sample buffers", "anti-aliasing off: one sample per pixel, shaded in place")
+    for name in ("depth", "normal", "uv"):
+        if name not in settings.passes:
+            report.skip(f"{name} pass", "not requested")
+    report.counters.update(
+        triangles=len(corners), screen_triangles=len(tris),
+        samples_tested=int(stats[L.S_SAMPLES_TESTED]), samples_written=int(stats[L.S_SAMPLES_WRITTEN]),
+        shades=int(stats[L.S_SHADES]),
+        raster_cpu_ms=round(stats[L.S_RASTER_NS] / 1e6, 2), shade_cpu_ms=round(stats[L.S_SHADE_NS] / 1e6, 2))
+    return Frame(color=color,
+                 depth=depth if "depth" in settings.passes else None,
+                 normal=normal if "normal" in settings.passes else None,
+                 uv=uv if "uv" in settings.passes else None,
+                 report=report)

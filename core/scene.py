@@ -1,0 +1,349 @@
+"""The scene model: plain data, validated when constructed.
+
+Every constructor checks shapes, dtypes, index ranges and finiteness and raises
+``ValueError`` naming the object and the first bad element, so that a render
+never starts on data it would have to abandon half way.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+from .texture import FILTERS, WRAP_MODES, Texture
+
+LIGHTING_MODES = ("BLINN_PHONG", "UNLIT")
+SHADING_MODES = ("FLAT", "GOURAUD", "PHONG")
+AA_MODES = ("NONE", "MSAA")
+MSAA_COUNTS = (1, 2, 4, 8, 16)
+PASSES = ("depth", "normal", "uv")
+
+
+def _first_bad(mask: np.ndarray) -> tuple:
+    return tuple(int(i) for i in np.argwhere(mask)[0])
+
+
+def _as_array(what: str, value, dtype, shape_tail: tuple, allow_cast: bool = True) -> np.ndarray:
+    """Convert to a C-contiguous array of ``dtype`` whose trailing shape is ``shape_tail``."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "fiub":
+        raise ValueError(f"{what}: expected numbers, got dtype {arr.dtype}")
+    if np.dtype(dtype).kind == "i" and arr.dtype.kind == "f":
+        if arr.size and not np.all(np.isfinite(arr) & (arr == np.round(arr))):
+            bad = _first_bad(~(np.isfinite(arr) & (arr == np.round(arr))))
+            raise ValueError(f"{what}: expected integers, element {bad} is {arr[bad]}")
+    if arr.ndim != 1 + len(shape_tail) or tuple(arr.shape[1:]) != shape_tail:
+        want = "(N, " + ", ".join(str(s) for s in shape_tail) + ")" if shape_tail else "(N,)"
+        raise ValueError(f"{what}: expected shape {want}, got {arr.shape}")
+    return np.ascontiguousarray(arr, dtype=dtype)
+
+
+def _check_finite(what: str, arr: np.ndarray) -> None:
+    finite = np.isfinite(arr)
+    if not finite.all():
+        bad = _first_bad(~finite)
+        raise ValueError(f"{what}: element {bad} is {arr[bad]} (NaN/Inf not allowed)")
+
+
+def _matrix(what: str, value) -> np.ndarray:
+    m = np.asarray(value, dtype=np.float64)
+    if m.shape != (4, 4):
+        raise ValueError(f"{what}: expected a 4x4 matrix, got shape {m.shape}")
+    _check_finite(what, m)
+    return m
+
+
+def _rgb(what: str, value, allow_negative: bool = False) -> np.ndarray:
+    c = np.asarray(value, dtype=np.float64)
+    if c.ndim == 0:
+        c = np.repeat(c, 3)
+    if c.shape != (3,):
+        raise ValueError(f"{what}: expected a scalar or an RGB triple, got shape {c.shape}")
+    _check_finite(what, c)
+    if not allow_negative and (c < 0).any():
+        raise ValueError(f"{what}: component {int(np.argmax(c < 0))} is {c[c < 0][0]} (must be >= 0)")
+    return c
+
+
+def _scalar(what: str, value, minimum: float = 0.0) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}: expected a number, got {value!r}") from None
+    if not np.isfinite(x) or x < minimum:
+        raise ValueError(f"{what}: {x} is not a finite number >= {minimum}")
+    return x
+
+
+@dataclass
+class Material:
+    """Blinn-Phong coefficients. ``kd`` is an RGB value or a :class:`Texture`.
+
+    ``ka`` defaults to ``kd`` (ambient light lit by the surface colour, as in
+    most renderers); ``emission`` is added to the ambient term.
+    """
+
+    name: str = "material"
+    kd: Union[Sequence[float], Texture] = (0.8, 0.8, 0.8)
+    ks: Sequence[float] = (0.0, 0.0, 0.0)
+    shininess: float = 32.0
+    ka: Optional[Sequence[float]] = None
+    emission: Sequence[float] = (0.0, 0.0, 0.0)
+    wrap: str = "REPEAT"
+    # Per-material texture filter; None follows RenderSettings.texture_filter.
+    filter: Optional[str] = None
+
+    def __post_init__(self):
+        where = f"material '{self.name}'"
+        if isinstance(self.kd, Texture):
+            self.texture: Optional[Texture] = self.kd
+            self.kd_value = np.ones(3)
+        else:
+            self.texture = None
+            self.kd_value = _rgb(f"{where}: kd", self.kd)
+        self.ks = _rgb(f"{where}: ks", self.ks)
+        self.shininess = _scalar(f"{where}: shininess", self.shininess)
+        self.ka = None if self.ka is None else _rgb(f"{where}: ka", self.ka)
+        self.emission = _rgb(f"{where}: emission", self.emission)
+        if self.wrap not in WRAP_MODES:
+            raise ValueError(f"{where}: wrap {self.wrap!r} is not one of {WRAP_MODES}")
+        if self.filter is not None and self.filter not in FILTERS:
+            raise ValueError(f"{where}: filter {self.filter!r} is not one of {FILTERS}")
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh with optional per-corner attributes.
+
+    ``normals``, ``uvs`` and ``colors`` are per corner: shape (T, 3, k) for T
+    triangles, matching ``triangles``. Without normals, vertex normals are the
+    normalized average of the surrounding face normals (see shade.vertex_normals).
+    """
+
+    positions: np.ndarray
+    triangles: np.ndarray
+    name: str = "mesh"
+    normals: Optional[np.ndarray] = None
+    uvs: Optional[np.ndarray] = None
+    colors: Optional[np.ndarray] = None
+    material_indices: Optional[np.ndarray] = None
+    matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    def __post_init__(self):
+        where = f"mesh '{self.name}'"
+        self.positions = _as_array(f"{where}: positions", self.positions, np.float32, (3,))
+        _check_finite(f"{where}: positions", self.positions)
+        self.triangles = _as_array(f"{where}: triangles", self.triangles, np.int32, (3,))
+        n_vert, n_tri = len(self.positions), len(self.triangles)
+        out = (self.triangles < 0) | (self.triangles >= n_vert)
+        if out.any():
+            bad = _first_bad(out)
+            raise ValueError(
+                f"{where}: triangles{list(bad)} = {self.triangles[bad]} is out of range "
+                f"(the mesh has {n_vert} vertices)")
+        for attr, k in (("normals", 3), ("uvs", 2), ("colors", 3)):
+            value = getattr(self, attr)
+            if value is None:
+                continue
+            arr = np.asarray(value)
+            if arr.ndim != 3 or arr.shape[:2] != (n_tri, 3) or arr.shape[2] != k:
+                raise ValueError(
+                    f"{where}: {attr} must be per corner with shape ({n_tri}, 3, {k}), got {arr.shape}")
+            arr = np.ascontiguousarray(arr, dtype=np.float32)
+            _check_finite(f"{where}: {attr}", arr)
+            setattr(self, attr, arr)
+        if self.colors is not None and (self.colors < 0).any():
+            raise ValueError(f"{where}: colors element {_first_bad(self.colors < 0)} is negative")
+        if self.material_indices is None:
+            self.material_indices = np.zeros(n_tri, np.int32)
+        else:
+            self.material_indices = _as_array(
+                f"{where}: material_indices", self.material_indices, np.int32, ())
+            if len(self.material_indices) != n_tri:
+                raise ValueError(
+                    f"{where}: material_indices has {len(self.material_indices)} entries "
+                    f"for {n_tri} triangles")
+        self.matrix = _matrix(f"{where}: matrix", self.matrix)
+        if abs(np.linalg.det(self.matrix[:3, :3])) < 1e-300:
+            raise ValueError(f"{where}: matrix is singular (its 3x3 part has determinant 0)")
+
+
+@dataclass
+class PointLight:
+    """A point light: a surface at distance r receives ``intensity``·``color``/r²."""
+
+    position: Sequence[float]
+    intensity: float = 1.0
+    color: Sequence[float] = (1.0, 1.0, 1.0)
+    name: str = "point light"
+
+    def __post_init__(self):
+        where = f"light '{self.name}'"
+        self.position = _rgb(f"{where}: position", self.position, allow_negative=True)
+        self.intensity = _scalar(f"{where}: intensity", self.intensity)
+        self.color = _rgb(f"{where}: color", self.color)
+
+
+@dataclass
+class SunLight:
+    """A directional light: ``direction`` is where the light travels, ``irradiance`` what a facing surface receives."""
+
+    direction: Sequence[float]
+    irradiance: float = 1.0
+    color: Sequence[float] = (1.0, 1.0, 1.0)
+    name: str = "sun"
+
+    def __post_init__(self):
+        where = f"light '{self.name}'"
+        d = _rgb(f"{where}: direction", self.direction, allow_negative=True)
+        length = np.linalg.norm(d)
+        if length == 0:
+            raise ValueError(f"{where}: direction is the zero vector")
+        self.direction = d / length
+        self.irradiance = _scalar(f"{where}: irradiance", self.irradiance)
+        self.color = _rgb(f"{where}: color", self.color)
+
+
+@dataclass
+class SpotLight:
+    """A point light restricted to a cone: full angle ``cone_angle`` (radians) around
+    ``direction``, with the outer ``blend`` fraction of the cone fading smoothly."""
+
+    position: Sequence[float]
+    direction: Sequence[float]
+    intensity: float = 1.0
+    cone_angle: float = np.pi / 4
+    blend: float = 0.15
+    color: Sequence[float] = (1.0, 1.0, 1.0)
+    name: str = "spot"
+
+    def __post_init__(self):
+        where = f"light '{self.name}'"
+        self.position = _rgb(f"{where}: position", self.position, allow_negative=True)
+        d = _rgb(f"{where}: direction", self.direction, allow_negative=True)
+        length = np.linalg.norm(d)
+        if length == 0:
+            raise ValueError(f"{where}: direction is the zero vector")
+        self.direction = d / length
+        self.intensity = _scalar(f"{where}: intensity", self.intensity)
+        self.cone_angle = _scalar(f"{where}: cone_angle", self.cone_angle)
+        if not 0 < self.cone_angle <= np.pi:
+            raise ValueError(f"{where}: cone_angle {self.cone_angle} must be in (0, pi]")
+        self.blend = _scalar(f"{where}: blend", self.blend)
+        if self.blend > 1:
+            raise ValueError(f"{where}: blend {self.blend} must be in [0, 1]")
+        self.color = _rgb(f"{where}: color", self.color)
+
+
+Light = Union[PointLight, SunLight, SpotLight]
+
+
+@dataclass
+class Camera:
+    """World-to-camera (``view``) and camera-to-clip (``projection``) matrices, OpenGL
+    convention: the camera looks down -z, clip space keeps -w <= x, y, z <= w."""
+
+    view: np.ndarray
+    projection: np.ndarray
+    name: str = "camera"
+
+    def __post_init__(self):
+        where = f"camera '{self.name}'"
+        self.view = _matrix(f"{where}: view", self.view)
+        self.projection = _matrix(f"{where}: projection", self.projection)
+        if abs(np.linalg.det(self.view)) < 1e-300:
+            raise ValueError(f"{where}: view matrix is singular")
+        p = self.projection
+        self.orthographic = bool(np.allclose(p[3], (0, 0, 0, 1)))
+        if not self.orthographic and not np.allclose(p[3], (0, 0, -1, 0)):
+            raise ValueError(
+                f"{where}: projection's last row {p[3].tolist()} is neither perspective "
+                "(0, 0, -1, 0) nor orthographic (0, 0, 0, 1)")
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.linalg.inv(self.view)[:3, 3]
+
+    @property
+    def forward(self) -> np.ndarray:
+        """Unit view direction in world space."""
+        f = -np.linalg.inv(self.view)[:3, 2]
+        return f / np.linalg.norm(f)
+
+
+@dataclass
+class RenderSettings:
+    width: int = 640
+    height: int = 480
+    lighting: str = "BLINN_PHONG"
+    shading: str = "PHONG"
+    aa: str = "NONE"
+    aa_samples: int = 4
+    texture_filter: str = "TRILINEAR"
+    backface_culling: bool = False
+    # Light back faces as if their normal faced the viewer (Blender's default).
+    two_sided: bool = True
+    background: Sequence[float] = (0.0, 0.0, 0.0, 0.0)
+    passes: Sequence[str] = ()
+    threads: int = 0
+    # Skip the stages a scene does not need; False runs everything (for benchmarks).
+    skip_unused: bool = True
+    memory_budget: float = 8 * 2**30
+
+    def __post_init__(self):
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or not 1 <= v <= 65536:
+                raise ValueError(f"render settings: {name} {v!r} must be an integer in [1, 65536]")
+        for name, allowed in (("lighting", LIGHTING_MODES), ("shading", SHADING_MODES),
+                              ("aa", AA_MODES), ("texture_filter", FILTERS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"render settings: {name} {getattr(self, name)!r} is not one of {allowed}")
+        if self.aa == "MSAA" and self.aa_samples not in MSAA_COUNTS:
+            raise ValueError(f"render settings: aa_samples {self.aa_samples!r} must be one of {MSAA_COUNTS} for MSAA")
+        bg = np.asarray(self.background, dtype=np.float64)
+        if bg.shape != (4,) or not np.isfinite(bg).all() or (bg < 0).any():
+            raise ValueError(f"render settings: background {self.background!r} must be 4 finite values >= 0")
+        self.background = bg
+        unknown = set(self.passes) - set(PASSES)
+        if unknown:
+            raise ValueError(f"render settings: unknown passes {sorted(unknown)}; known: {PASSES}")
+        if not isinstance(self.threads, (int, np.integer)) or self.threads < 0:
+            raise ValueError(f"render settings: threads {self.threads!r} must be an integer >= 0 (0 = all cores)")
+        _scalar("render settings: memory_budget", self.memory_budget)
+
+    @property
+    def samples(self) -> int:
+        return self.aa_samples if self.aa == "MSAA" else 1
+
+
+@dataclass
+class Scene:
+    meshes: Sequence[Mesh]
+    materials: Sequence[Material]
+    lights: Sequence[Light]
+    camera: Camera
+    ambient: Sequence[float] = (0.0, 0.0, 0.0)
+    name: str = "scene"
+
+    def __post_init__(self):
+        self.meshes = list(self.meshes)
+        self.materials = list(self.materials) or [Material(name="default")]
+        self.lights = list(self.lights)
+        self.ambient = _rgb(f"scene '{self.name}': ambient", self.ambient)
+        for m in self.meshes:
+            if not isinstance(m, Mesh):
+                raise ValueError(f"scene '{self.name}': meshes must be Mesh objects, got {type(m).__name__}")
+            if len(m.material_indices):
+                hi, lo = int(m.material_indices.max()), int(m.material_indices.min())
+                if lo < 0 or hi >= len(self.materials):
+                    bad = int(np.argmax((m.material_indices < 0) | (m.material_indices >= len(self.materials))))
+                    raise ValueError(
+                        f"mesh '{m.name}': material_indices[{bad}] = {m.material_indices[bad]} is out of range "
+                        f"(the scene has {len(self.materials)} materials)")
+        for light in self.lights:
+            if not isinstance(light, (PointLight, SunLight, SpotLight)):
+                raise ValueError(f"scene '{self.name}': unknown light type {type(light).__name__}")
+        if not isinstance(self.camera, Camera):
+            raise ValueError(f"scene '{self.name}': camera must be a Camera, got {type(self.camera).__name__}")

@@ -35,6 +35,8 @@ class Frame:
     normal: Optional[np.ndarray]      # (H, W, 3) float32 world-space shading normal
     uv: Optional[np.ndarray]          # (H, W, 2) float32
     report: RenderReport
+    # (H, W, samples) int32: triangles covering each sample before the depth test
+    coverage: Optional[np.ndarray] = None
 
 
 def available_threads() -> int:
@@ -72,6 +74,7 @@ def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, t
     ip[L.P_PASS_DEPTH] = "depth" in settings.passes
     ip[L.P_PASS_NORMAL] = "normal" in settings.passes
     ip[L.P_PASS_UV] = "uv" in settings.passes
+    ip[L.P_PASS_COVERAGE] = "coverage" in settings.passes
     ip[L.P_SKIP_UNUSED] = settings.skip_unused
     ip[L.P_REGION_X0:L.P_REGION_Y1 + 1] = (0, 0, settings.width, settings.height)
     fp[L.F_AMBIENT:L.F_AMBIENT + 3] = scene.ambient
@@ -231,10 +234,12 @@ def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
     depth = np.full((H, W), np.inf, np.float32) if "depth" in settings.passes else np.zeros(1, np.float32)
     normal = np.zeros((H, W, 3), np.float32) if "normal" in settings.passes else np.zeros(1, np.float32)
     uv = np.zeros((H, W, 2), np.float32) if "uv" in settings.passes else np.zeros(1, np.float32)
+    coverage = (np.zeros((H, W, settings.samples), np.int32) if "coverage" in settings.passes
+                else np.zeros(1, np.int32))
     stats = np.zeros(L.STATS_COUNT, np.int64)
     dummy = np.zeros(1, np.float32)
     args = [p.ip, p.fp, sample_offsets(settings.samples),
-            tris.xy, tris.bbox, tris.depth, tris.inv_w, tris.bary, tris.orig,
+            tris.xy, tris.screen, tris.bbox, tris.depth, tris.inv_w, tris.bary, tris.orig,
             tile_offsets, tile_triangles,
             corners.position if len(corners) else np.zeros(9, np.float32),
             corners.normal if len(corners) else np.zeros(9, np.float32),
@@ -245,7 +250,7 @@ def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
             corners.material if len(corners) else np.zeros(1, np.int32),
             p.facing if len(corners) else dummy,
             p.materials, p.lights, p.texels, p.level_table, p.texture_table,
-            color, depth, normal, uv, stats]
+            color, depth, normal, uv, coverage, stats]
     ntiles = len(tile_offsets) - 1
     batch = ntiles if cancel is None and progress is None else max(threads * 2, 1)
     with report.stage("raster+shade") as st:
@@ -259,7 +264,7 @@ def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
                      f"{stats[L.S_SHADES]} shades for {stats[L.S_PIXELS_SHADED]} covered pixels")
     if settings.samples == 1:
         report.skip("per-sample buffers", "anti-aliasing off: one sample per pixel, shaded in place")
-    for name in ("depth", "normal", "uv"):
+    for name in ("depth", "normal", "uv", "coverage"):
         if name not in settings.passes:
             report.skip(f"{name} pass", "not requested")
     report.counters.update(
@@ -271,4 +276,5 @@ def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
                  depth=depth if "depth" in settings.passes else None,
                  normal=normal if "normal" in settings.passes else None,
                  uv=uv if "uv" in settings.passes else None,
-                 report=report)
+                 report=report,
+                 coverage=coverage if "coverage" in settings.passes else None)

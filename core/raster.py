@@ -18,6 +18,7 @@ from .limits import SUBPIXEL_ONE, TILE_SIZE
 @dataclass
 class ScreenTriangles:
     xy: np.ndarray        # (N, 6) int32 fixed-point x0 y0 x1 y1 x2 y2, counter-clockwise
+    screen: np.ndarray    # (N, 6) float64 the same vertices unsnapped, in pixels (for interpolation)
     bbox: np.ndarray      # (N, 4) int32 pixel bounds, half-open, clamped to the frame
     depth: np.ndarray     # (N, 3) float32 reversed-Z keys
     inv_w: np.ndarray     # (N, 3) float32
@@ -44,7 +45,8 @@ def snap(screen: np.ndarray) -> np.ndarray:
 
 def setup_triangles(clip, bary, orig, width, height, backface_culling=False, region=None) -> ScreenTriangles:
     """From clipped triangles (T, 3, 4) to the rasterizer's records."""
-    fixed = snap(to_screen(clip, width, height))                      # (T, 3, 2) int64
+    screen = to_screen(clip, width, height)
+    fixed = snap(screen)                                              # (T, 3, 2) int64
     e1 = fixed[:, 1] - fixed[:, 0]
     e2 = fixed[:, 2] - fixed[:, 0]
     area2 = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]                  # exact: < 2^53
@@ -54,11 +56,12 @@ def setup_triangles(clip, bary, orig, width, height, backface_culling=False, reg
     culled = int((back & ~degenerate).sum()) if backface_culling else 0
 
     keep = ~drop
-    fixed, clip, bary, orig, back = fixed[keep], clip[keep], bary[keep], orig[keep], back[keep]
+    fixed, screen, clip, bary, orig, back = fixed[keep], screen[keep], clip[keep], bary[keep], orig[keep], back[keep]
     # Clockwise triangles are reordered (swap vertices 1 and 2) so the kernel
     # only ever sees one winding; their barycentric rows move with them.
     order = np.where(back[:, None], [0, 2, 1], [0, 1, 2])
     fixed = np.take_along_axis(fixed, order[:, :, None], axis=1)
+    screen = np.take_along_axis(screen, order[:, :, None], axis=1)
     clip = np.take_along_axis(clip, order[:, :, None], axis=1)
     bary = np.take_along_axis(bary, order[:, :, None], axis=1)
 
@@ -80,6 +83,10 @@ def setup_triangles(clip, bary, orig, width, height, backface_culling=False, reg
     sel = onscreen
     return ScreenTriangles(
         xy=np.ascontiguousarray(fixed[sel].reshape(-1, 6), dtype=np.int32),
+        # Coverage uses the snapped triangle; interpolation the exact one, since
+        # a 1/512-pixel snap of a near-plane vertex (w ~ near) moves attributes
+        # far away by up to 1e-4 relative (seen on a floor through the camera).
+        screen=np.ascontiguousarray(screen[sel].reshape(-1, 6), dtype=np.float64),
         bbox=np.ascontiguousarray(bbox[sel], dtype=np.int32),
         depth=np.ascontiguousarray(reversed_depth(clip[sel]), dtype=np.float32),
         inv_w=np.ascontiguousarray(1.0 / clip[sel][..., 3], dtype=np.float32),

@@ -6,6 +6,7 @@ never starts on data it would have to abandon half way.
 """
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 from typing import Optional, Sequence, Union
 
@@ -17,18 +18,32 @@ LIGHTING_MODES = ("BLINN_PHONG", "UNLIT")
 SHADING_MODES = ("FLAT", "GOURAUD", "PHONG")
 AA_MODES = ("NONE", "MSAA")
 MSAA_COUNTS = (1, 2, 4, 8, 16)
-PASSES = ("depth", "normal", "uv")
+PASSES = ("depth", "normal", "uv", "coverage")
+# Everything reaches the kernels as float32: a larger finite value would arrive as inf.
+_F32_MAX = float(np.finfo(np.float32).max)
 
 
 def _first_bad(mask: np.ndarray) -> tuple:
     return tuple(int(i) for i in np.argwhere(mask)[0])
 
 
+def _numbers(what: str, value) -> np.ndarray:
+    """``np.asarray`` that accepts real numbers only.
+
+    NumPy would parse numeric strings, cast bools and drop imaginary parts, and
+    reports ragged lists in a message that names nothing."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}: expected numbers, got a ragged or non-numeric {type(value).__name__}") from None
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"{what}: expected numbers, got dtype {arr.dtype}")
+    return arr
+
+
 def _as_array(what: str, value, dtype, shape_tail: tuple, allow_cast: bool = True) -> np.ndarray:
     """Convert to a C-contiguous array of ``dtype`` whose trailing shape is ``shape_tail``."""
-    arr = np.asarray(value)
-    if arr.dtype.kind not in "fiub":
-        raise ValueError(f"{what}: expected numbers, got dtype {arr.dtype}")
+    arr = _numbers(what, value)
     if np.dtype(dtype).kind == "i" and arr.dtype.kind == "f":
         if arr.size and not np.all(np.isfinite(arr) & (arr == np.round(arr))):
             bad = _first_bad(~(np.isfinite(arr) & (arr == np.round(arr))))
@@ -36,6 +51,20 @@ def _as_array(what: str, value, dtype, shape_tail: tuple, allow_cast: bool = Tru
     if arr.ndim != 1 + len(shape_tail) or tuple(arr.shape[1:]) != shape_tail:
         want = "(N, " + ", ".join(str(s) for s in shape_tail) + ")" if shape_tail else "(N,)"
         raise ValueError(f"{what}: expected shape {want}, got {arr.shape}")
+    # The cast below would wrap integers and overflow floats silently.
+    if np.dtype(dtype).kind == "i":
+        lo, hi = np.iinfo(dtype).min, np.iinfo(dtype).max
+        if arr.dtype.kind == "f":  # as NumPy scalars they compare in float64, not in float16
+            lo, hi = np.float64(lo), np.float64(hi)
+        out = (arr < lo) | (arr > hi)
+        if out.any():
+            bad = _first_bad(out)
+            raise ValueError(f"{what}: element {bad} = {arr[bad]} is out of range for {np.dtype(dtype).name}")
+    elif np.dtype(dtype) == np.float32 and arr.dtype.kind == "f" and arr.dtype.itemsize > 4:
+        out = np.isfinite(arr) & (np.abs(arr) > _F32_MAX)
+        if out.any():
+            bad = _first_bad(out)
+            raise ValueError(f"{what}: element {bad} is {arr[bad]}, too large for float32")
     return np.ascontiguousarray(arr, dtype=dtype)
 
 
@@ -47,33 +76,80 @@ def _check_finite(what: str, arr: np.ndarray) -> None:
 
 
 def _matrix(what: str, value) -> np.ndarray:
-    m = np.asarray(value, dtype=np.float64)
+    m = _numbers(what, value).astype(np.float64)
     if m.shape != (4, 4):
         raise ValueError(f"{what}: expected a 4x4 matrix, got shape {m.shape}")
     _check_finite(what, m)
     return m
 
 
-def _rgb(what: str, value, allow_negative: bool = False) -> np.ndarray:
-    c = np.asarray(value, dtype=np.float64)
-    if c.ndim == 0:
-        c = np.repeat(c, 3)
-    if c.shape != (3,):
-        raise ValueError(f"{what}: expected a scalar or an RGB triple, got shape {c.shape}")
-    _check_finite(what, c)
-    if not allow_negative and (c < 0).any():
-        raise ValueError(f"{what}: component {int(np.argmax(c < 0))} is {c[c < 0][0]} (must be >= 0)")
+def _vector(what: str, value, size: int, allow_negative: bool = True, expected: str = "",
+            bound: float = _F32_MAX) -> np.ndarray:
+    c = _numbers(what, value).astype(np.float64)
+    if c.shape != (size,):
+        raise ValueError(f"{what}: expected {expected or f'{size} numbers'}, got shape {c.shape}")
+    for i, x in enumerate(c):
+        if not np.isfinite(x):
+            raise ValueError(f"{what}: component {i} is {x} (NaN/Inf not allowed)")
+        if abs(x) > bound:
+            raise ValueError(f"{what}: component {i} is {x}, too large for float32")
+        if x < 0 and not allow_negative:
+            raise ValueError(f"{what}: component {i} is {x} (must be >= 0)")
     return c
 
 
+def _rgb(what: str, value, allow_negative: bool = False) -> np.ndarray:
+    c = _numbers(what, value)
+    if c.ndim == 0:
+        c = np.repeat(c, 3)
+    return _vector(what, c, 3, allow_negative, "a scalar or an RGB triple")
+
+
+def _direction(what: str, value) -> np.ndarray:
+    d = _vector(what, value, 3, bound=np.inf)  # only its direction reaches the kernels
+    # Scale before normalizing: the squared length of (1e200, 0, 0) overflows to
+    # inf and that of (1e-200, 0, 0) underflows to 0.
+    scale = np.abs(d).max()
+    if scale == 0:
+        raise ValueError(f"{what} is the zero vector")
+    d = d / scale
+    return d / np.linalg.norm(d)
+
+
 def _scalar(what: str, value, minimum: float = 0.0) -> float:
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "fiu":
+        value = value.item()
+    # float() would also take "1.5" and True: both are mistakes upstream, not numbers.
+    if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{what}: expected a number, got {value!r}")
     try:
         x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what}: expected a number, got {value!r}") from None
+    except OverflowError:  # an int beyond float range
+        x = float("inf") if value > 0 else float("-inf")
     if not np.isfinite(x) or x < minimum:
         raise ValueError(f"{what}: {x} is not a finite number >= {minimum}")
+    if abs(x) > _F32_MAX:
+        raise ValueError(f"{what}: {x} is too large for float32")
     return x
+
+
+def _is_int(value) -> bool:
+    # bool is an int subclass, but width=True is not a width.
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _choice(what: str, value, allowed: tuple) -> str:
+    # Only strings: `in` would compare an array element-wise, or match 1 == True.
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{what} {value!r} is not one of {allowed}")
+    return value
+
+
+def _items(what: str, value, kind: str) -> list:
+    try:
+        return list(value)
+    except TypeError:
+        raise ValueError(f"{what}: expected a list of {kind}, got {type(value).__name__}") from None
 
 
 @dataclass
@@ -106,10 +182,9 @@ class Material:
         self.shininess = _scalar(f"{where}: shininess", self.shininess)
         self.ka = None if self.ka is None else _rgb(f"{where}: ka", self.ka)
         self.emission = _rgb(f"{where}: emission", self.emission)
-        if self.wrap not in WRAP_MODES:
-            raise ValueError(f"{where}: wrap {self.wrap!r} is not one of {WRAP_MODES}")
-        if self.filter is not None and self.filter not in FILTERS:
-            raise ValueError(f"{where}: filter {self.filter!r} is not one of {FILTERS}")
+        _choice(f"{where}: wrap", self.wrap, WRAP_MODES)
+        if self.filter is not None:
+            _choice(f"{where}: filter", self.filter, FILTERS)
 
 
 @dataclass
@@ -146,15 +221,16 @@ class Mesh:
             value = getattr(self, attr)
             if value is None:
                 continue
-            arr = np.asarray(value)
+            arr = _numbers(f"{where}: {attr}", value)
             if arr.ndim != 3 or arr.shape[:2] != (n_tri, 3) or arr.shape[2] != k:
                 raise ValueError(
                     f"{where}: {attr} must be per corner with shape ({n_tri}, 3, {k}), got {arr.shape}")
-            arr = np.ascontiguousarray(arr, dtype=np.float32)
+            arr = _as_array(f"{where}: {attr}", arr, np.float32, (3, k))
             _check_finite(f"{where}: {attr}", arr)
             setattr(self, attr, arr)
         if self.colors is not None and (self.colors < 0).any():
-            raise ValueError(f"{where}: colors element {_first_bad(self.colors < 0)} is negative")
+            bad = _first_bad(self.colors < 0)
+            raise ValueError(f"{where}: colors: element {bad} is {self.colors[bad]} (must be >= 0)")
         if self.material_indices is None:
             self.material_indices = np.zeros(n_tri, np.int32)
         else:
@@ -180,7 +256,7 @@ class PointLight:
 
     def __post_init__(self):
         where = f"light '{self.name}'"
-        self.position = _rgb(f"{where}: position", self.position, allow_negative=True)
+        self.position = _vector(f"{where}: position", self.position, 3)
         self.intensity = _scalar(f"{where}: intensity", self.intensity)
         self.color = _rgb(f"{where}: color", self.color)
 
@@ -196,11 +272,7 @@ class SunLight:
 
     def __post_init__(self):
         where = f"light '{self.name}'"
-        d = _rgb(f"{where}: direction", self.direction, allow_negative=True)
-        length = np.linalg.norm(d)
-        if length == 0:
-            raise ValueError(f"{where}: direction is the zero vector")
-        self.direction = d / length
+        self.direction = _direction(f"{where}: direction", self.direction)
         self.irradiance = _scalar(f"{where}: irradiance", self.irradiance)
         self.color = _rgb(f"{where}: color", self.color)
 
@@ -220,12 +292,8 @@ class SpotLight:
 
     def __post_init__(self):
         where = f"light '{self.name}'"
-        self.position = _rgb(f"{where}: position", self.position, allow_negative=True)
-        d = _rgb(f"{where}: direction", self.direction, allow_negative=True)
-        length = np.linalg.norm(d)
-        if length == 0:
-            raise ValueError(f"{where}: direction is the zero vector")
-        self.direction = d / length
+        self.position = _vector(f"{where}: position", self.position, 3)
+        self.direction = _direction(f"{where}: direction", self.direction)
         self.intensity = _scalar(f"{where}: intensity", self.intensity)
         self.cone_angle = _scalar(f"{where}: cone_angle", self.cone_angle)
         if not 0 < self.cone_angle <= np.pi:
@@ -260,6 +328,9 @@ class Camera:
             raise ValueError(
                 f"{where}: projection's last row {p[3].tolist()} is neither perspective "
                 "(0, 0, -1, 0) nor orthographic (0, 0, 0, 1)")
+        # A singular projection flattens the scene onto a plane: no depth, or no image.
+        if abs(np.linalg.det(p)) < 1e-300:
+            raise ValueError(f"{where}: projection matrix is singular")
 
     @property
     def position(self) -> np.ndarray:
@@ -294,24 +365,33 @@ class RenderSettings:
     def __post_init__(self):
         for name in ("width", "height"):
             v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or not 1 <= v <= 65536:
+            if not _is_int(v) or not 1 <= v <= 65536:
                 raise ValueError(f"render settings: {name} {v!r} must be an integer in [1, 65536]")
         for name, allowed in (("lighting", LIGHTING_MODES), ("shading", SHADING_MODES),
                               ("aa", AA_MODES), ("texture_filter", FILTERS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"render settings: {name} {getattr(self, name)!r} is not one of {allowed}")
+            _choice(f"render settings: {name}", getattr(self, name), allowed)
+        if not _is_int(self.aa_samples) or self.aa_samples < 1:
+            raise ValueError(f"render settings: aa_samples {self.aa_samples!r} must be an integer >= 1")
         if self.aa == "MSAA" and self.aa_samples not in MSAA_COUNTS:
             raise ValueError(f"render settings: aa_samples {self.aa_samples!r} must be one of {MSAA_COUNTS} for MSAA")
-        bg = np.asarray(self.background, dtype=np.float64)
-        if bg.shape != (4,) or not np.isfinite(bg).all() or (bg < 0).any():
-            raise ValueError(f"render settings: background {self.background!r} must be 4 finite values >= 0")
-        self.background = bg
-        unknown = set(self.passes) - set(PASSES)
-        if unknown:
-            raise ValueError(f"render settings: unknown passes {sorted(unknown)}; known: {PASSES}")
-        if not isinstance(self.threads, (int, np.integer)) or self.threads < 0:
+        for name in ("backface_culling", "two_sided", "skip_unused"):
+            v = getattr(self, name)
+            if not (isinstance(v, (bool, np.bool_)) or _is_int(v) and v in (0, 1)):
+                raise ValueError(f"render settings: {name} {v!r} must be True or False")
+            setattr(self, name, bool(v))
+        self.background = _vector("render settings: background", self.background, 4,
+                                  allow_negative=False, expected="4 numbers (RGBA)")
+        # A bare string would be taken apart into one-letter pass names.
+        if isinstance(self.passes, (str, bytes)) or not hasattr(self.passes, "__iter__"):
+            raise ValueError(f"render settings: passes {self.passes!r} must be a sequence of names such as "
+                             "('depth',)")
+        self.passes = tuple(self.passes)
+        for i, name in enumerate(self.passes):
+            if not isinstance(name, str) or name not in PASSES:
+                raise ValueError(f"render settings: passes[{i}] {name!r} is not one of {PASSES}")
+        if not _is_int(self.threads) or self.threads < 0:
             raise ValueError(f"render settings: threads {self.threads!r} must be an integer >= 0 (0 = all cores)")
-        _scalar("render settings: memory_budget", self.memory_budget)
+        self.memory_budget = _scalar("render settings: memory_budget", self.memory_budget)
 
     @property
     def samples(self) -> int:
@@ -328,13 +408,24 @@ class Scene:
     name: str = "scene"
 
     def __post_init__(self):
-        self.meshes = list(self.meshes)
-        self.materials = list(self.materials) or [Material(name="default")]
-        self.lights = list(self.lights)
-        self.ambient = _rgb(f"scene '{self.name}': ambient", self.ambient)
-        for m in self.meshes:
+        where = f"scene '{self.name}'"
+        self.meshes = _items(f"{where}: meshes", self.meshes, "Mesh objects")
+        self.materials = _items(f"{where}: materials", self.materials, "Material objects") or [Material(name="default")]
+        self.lights = _items(f"{where}: lights", self.lights, "lights")
+        for i, m in enumerate(self.meshes):
             if not isinstance(m, Mesh):
-                raise ValueError(f"scene '{self.name}': meshes must be Mesh objects, got {type(m).__name__}")
+                raise ValueError(f"{where}: meshes[{i}] must be a Mesh, got {type(m).__name__}")
+        for i, m in enumerate(self.materials):
+            if not isinstance(m, Material):
+                raise ValueError(f"{where}: materials[{i}] must be a Material, got {type(m).__name__}")
+        for i, light in enumerate(self.lights):
+            if not isinstance(light, (PointLight, SunLight, SpotLight)):
+                raise ValueError(f"{where}: lights[{i}] has unknown light type {type(light).__name__} "
+                                 "(expected PointLight, SunLight or SpotLight)")
+        if not isinstance(self.camera, Camera):
+            raise ValueError(f"{where}: camera must be a Camera, got {type(self.camera).__name__}")
+        self.ambient = _rgb(f"{where}: ambient", self.ambient)
+        for m in self.meshes:
             if len(m.material_indices):
                 hi, lo = int(m.material_indices.max()), int(m.material_indices.min())
                 if lo < 0 or hi >= len(self.materials):
@@ -342,8 +433,3 @@ class Scene:
                     raise ValueError(
                         f"mesh '{m.name}': material_indices[{bad}] = {m.material_indices[bad]} is out of range "
                         f"(the scene has {len(self.materials)} materials)")
-        for light in self.lights:
-            if not isinstance(light, (PointLight, SunLight, SpotLight)):
-                raise ValueError(f"scene '{self.name}': unknown light type {type(light).__name__}")
-        if not isinstance(self.camera, Camera):
-            raise ValueError(f"scene '{self.name}': camera must be a Camera, got {type(self.camera).__name__}")

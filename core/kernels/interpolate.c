@@ -19,21 +19,20 @@ typedef struct {
 static void perspective_barycentrics(const Frame *f, int32_t t, double sx, double sy,
                                      int want_derivatives, Barycentrics *out)
 {
-    const int32_t *xy = f->tri.xy + 6 * (int64_t)t;
+    const double *xy = f->tri.screen + 6 * (int64_t)t;
     const float *inv_w = f->tri.inv_w + 3 * (int64_t)t;
     const float *bary = f->tri.bary + 9 * (int64_t)t;
-    double px = sx * SUBPIXEL_ONE, py = sy * SUBPIXEL_ONE;
     double lam[3], s[3], dsx[3], dsy[3], den = 0, den_x = 0, den_y = 0;
-    double area2 = (double)((int64_t)(xy[2] - xy[0]) * (xy[5] - xy[1]) - (int64_t)(xy[3] - xy[1]) * (xy[4] - xy[0]));
+    double area2 = (xy[2] - xy[0]) * (xy[5] - xy[1]) - (xy[3] - xy[1]) * (xy[4] - xy[0]);
     for (int k = 0; k < 3; k++) {
         int i = (k + 1) % 3, j = (k + 2) % 3;
         double xa = xy[2 * i], ya = xy[2 * i + 1], xb = xy[2 * j], yb = xy[2 * j + 1];
         double a = -(yb - ya), b = xb - xa;
-        lam[k] = (a * (px - xa) + b * (py - ya)) / area2;
+        lam[k] = (a * (sx - xa) + b * (sy - ya)) / area2;
         s[k] = lam[k] * inv_w[k];
         den += s[k];
-        dsx[k] = a * SUBPIXEL_ONE / area2 * inv_w[k];
-        dsy[k] = b * SUBPIXEL_ONE / area2 * inv_w[k];
+        dsx[k] = a / area2 * inv_w[k];
+        dsy[k] = b / area2 * inv_w[k];
         den_x += dsx[k];
         den_y += dsy[k];
     }

@@ -71,6 +71,7 @@ enum {
     P_LIGHTING, P_SHADING, P_N_LIGHTS, P_N_MATERIALS, P_THREADS,
     P_HAS_TEXTURES, P_NEED_UV_DERIVATIVES, P_HAS_COLORS, P_TWO_SIDED, P_ORTHOGRAPHIC,
     P_PASS_DEPTH, P_PASS_NORMAL, P_PASS_UV, P_SKIP_UNUSED,
+    P_PASS_COVERAGE,
     P_REGION_X0, P_REGION_Y0, P_REGION_X1, P_REGION_Y1,
     INT_PARAMS
 };
@@ -94,6 +95,7 @@ enum {
 /* A clipped, snapped, counter-clockwise screen triangle. */
 typedef struct {
     const int32_t *xy;      /* 6: fixed-point x0 y0 x1 y1 x2 y2 */
+    const double *screen;   /* 6: the same, unsnapped, in pixels: interpolation uses these */
     const int32_t *bbox;    /* 4: pixel x0 y0 x1 y1, half-open */
     const float *depth;     /* 3: reversed-Z key per vertex */
     const float *inv_w;     /* 3 */
@@ -135,6 +137,7 @@ typedef struct {
     float *out_depth;           /* H x W */
     float *out_normal;          /* H x W x 3 */
     float *out_uv;              /* H x W x 2 */
+    int32_t *out_coverage;      /* H x W x samples: triangles covering each sample, before the depth test */
 } Frame;
 
 #endif

@@ -78,8 +78,11 @@ static void *tile_worker(void *arg)
     const size_t n = (size_t)TILE_SIZE * TILE_SIZE * samples;
     float *depth = malloc(n * sizeof(float));
     int32_t *ids = malloc(n * sizeof(int32_t));
+    int32_t *coverage = f->ip[P_PASS_COVERAGE] ? malloc(n * sizeof(int32_t)) : NULL;
     int64_t *stats = job->stats[w->index];
-    if (!depth || !ids) { job->failed = 1; free(depth); free(ids); return NULL; }
+    if (!depth || !ids || (f->ip[P_PASS_COVERAGE] && !coverage)) {
+        job->failed = 1; free(depth); free(ids); free(coverage); return NULL;
+    }
     for (;;) {
         int tile = atomic_fetch_add(&job->next_tile, 1);
         if (tile >= job->tile_end) break;
@@ -94,8 +97,14 @@ static void *tile_worker(void *arg)
         if (tx0 >= tx1 || ty0 >= ty1) continue;
         int64_t t0 = now_ns();
         for (size_t i = 0; i < n; i++) { depth[i] = -INFINITY; ids[i] = -1; }
+        if (coverage) memset(coverage, 0, n * sizeof(int32_t));
         for (int32_t i = f->tile_offsets[tile]; i < f->tile_offsets[tile + 1]; i++)
-            rasterize_triangle(f, f->tile_triangles[i], tx0, ty0, tx1, ty1, depth, ids, stats);
+            rasterize_triangle(f, f->tile_triangles[i], tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
+        if (coverage)
+            for (int py = ty0; py < ty1; py++)
+                memcpy(f->out_coverage + ((int64_t)(H - 1 - py) * W + tx0) * samples,
+                       coverage + (size_t)(py - ty0) * TILE_SIZE * samples,
+                       (size_t)(tx1 - tx0) * samples * sizeof(int32_t));
         int64_t t1 = now_ns();
         shade_tile(f, tx0, ty0, tx1, ty1, ids, stats);
         int64_t t2 = now_ns();
@@ -106,23 +115,24 @@ static void *tile_worker(void *arg)
     }
     free(depth);
     free(ids);
+    free(coverage);
     return NULL;
 }
 
 /* ---- Python entry points ------------------------------------------------ */
 
 enum {
-    A_IP, A_FP, A_SAMPLE_XY, A_TRI_XY, A_TRI_BBOX, A_TRI_DEPTH, A_TRI_INV_W, A_TRI_BARY, A_TRI_ORIG,
+    A_IP, A_FP, A_SAMPLE_XY, A_TRI_XY, A_TRI_SCREEN, A_TRI_BBOX, A_TRI_DEPTH, A_TRI_INV_W, A_TRI_BARY, A_TRI_ORIG,
     A_TILE_OFFSETS, A_TILE_TRIANGLES, A_C_POSITION, A_C_NORMAL, A_C_UV, A_C_COLOR, A_C_LIGHT,
     A_F_LIGHT, A_F_NORMAL, A_MATERIAL, A_FACING, A_MATERIALS, A_LIGHTS, A_TEXELS, A_LEVEL_TABLE,
-    A_TEXTURE_TABLE, A_OUT_COLOR, A_OUT_DEPTH, A_OUT_NORMAL, A_OUT_UV, A_STATS, RENDER_ARGS
+    A_TEXTURE_TABLE, A_OUT_COLOR, A_OUT_DEPTH, A_OUT_NORMAL, A_OUT_UV, A_OUT_COVERAGE, A_STATS, RENDER_ARGS
 };
 
 static const char *render_arg_names[RENDER_ARGS] = {
-    "ip", "fp", "sample_xy", "tri_xy", "tri_bbox", "tri_depth", "tri_inv_w", "tri_bary", "tri_orig",
+    "ip", "fp", "sample_xy", "tri_xy", "tri_screen", "tri_bbox", "tri_depth", "tri_inv_w", "tri_bary", "tri_orig",
     "tile_offsets", "tile_triangles", "corner_position", "corner_normal", "corner_uv", "corner_color",
     "corner_light", "face_light", "face_normal", "material", "facing", "materials", "lights", "texels",
-    "level_table", "texture_table", "out_color", "out_depth", "out_normal", "out_uv", "stats"
+    "level_table", "texture_table", "out_color", "out_depth", "out_normal", "out_uv", "out_coverage", "stats"
 };
 
 static PyObject *py_render_tiles(PyObject *self, PyObject *args)
@@ -154,6 +164,7 @@ static PyObject *py_render_tiles(PyObject *self, PyObject *args)
     f.fp = BUF(A_FP, const float);
     f.sample_xy = BUF(A_SAMPLE_XY, const int32_t);
     f.tri.xy = BUF(A_TRI_XY, const int32_t);
+    f.tri.screen = BUF(A_TRI_SCREEN, const double);
     f.tri.bbox = BUF(A_TRI_BBOX, const int32_t);
     f.tri.depth = BUF(A_TRI_DEPTH, const float);
     f.tri.inv_w = BUF(A_TRI_INV_W, const float);
@@ -179,6 +190,7 @@ static PyObject *py_render_tiles(PyObject *self, PyObject *args)
     f.out_depth = BUF(A_OUT_DEPTH, float);
     f.out_normal = BUF(A_OUT_NORMAL, float);
     f.out_uv = BUF(A_OUT_UV, float);
+    f.out_coverage = BUF(A_OUT_COVERAGE, int32_t);
 #undef BUF
     int64_t *stats_out = (int64_t *)b[A_STATS].view.buf;
 

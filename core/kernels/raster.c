@@ -37,9 +37,11 @@ static void edge_setup(const int32_t *xy, EdgeSetup *e)
 
 /* Rasterize screen triangle t into one tile's sample buffers (depth keys and
  * triangle ids, SAMPLES interleaved per pixel). Reversed Z: larger is nearer;
- * strict '>' lets the earlier triangle keep a tie. */
+ * strict '>' lets the earlier triangle keep a tie. `coverage`, when asked for,
+ * counts every triangle that covers a sample (the overdraw pass, and the
+ * watertightness tests' additive buffer). */
 static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int tx1, int ty1,
-                               float *depth, int32_t *ids, int64_t *stats)
+                               float *depth, int32_t *ids, int32_t *coverage, int64_t *stats)
 {
     const int32_t *xy = f->tri.xy + 6 * (int64_t)t;
     const int32_t *bb = f->tri.bbox + 4 * (int64_t)t;
@@ -73,6 +75,7 @@ static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int 
                 int64_t e2 = row[2] + sample_e[s][2];
                 tested++;
                 if ((e0 | e1 | e2) < 0) continue;
+                if (coverage) coverage[base + s]++;
                 /* undo the bias so the weights are the true barycentrics */
                 double w0 = (double)(e0 - e.bias[0]), w1 = (double)(e1 - e.bias[1]), w2 = (double)(e2 - e.bias[2]);
                 float key = (float)((w0 * d0 + w1 * d1 + w2 * d2) * e.inv_area2);

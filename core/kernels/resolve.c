@@ -84,6 +84,8 @@ static void shade_point(const Frame *f, int32_t t, double sx, double sy, ShadedP
                 Vec3 Pv = v3(P[0], P[1], P[2]);
                 light_terms(f, Pv, n, viewer_direction(f, Pv), mat[MAT_SHININESS], want_specular, diffuse, specular);
             }
+        } else if (f->ip[P_N_LIGHTS] == 0) {
+            /* no light loop ran in setup either: nothing to interpolate */
         } else if (shading == SHADING_GOURAUD) {
             double terms[6];
             interpolate(c->light + 18 * orig, 6, b.w, 6, terms);

@@ -1,0 +1,106 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import tessera
+from tessera import post
+from tessera.cli import load_scene_file, main
+
+
+def test_render_demo_png(tmp_path, capsys):
+    out = tmp_path / "x.png"
+    assert main(["render", "-o", str(out), "--width", "64", "--height", "48"]) == 0
+    pixels = post.read_image(out)
+    assert pixels.shape == (48, 64, 4)
+    assert len(np.unique(pixels.reshape(-1, 4), axis=0)) > 10
+    printed = capsys.readouterr().out
+    assert "Tessera render report" in printed
+    assert str(out) in printed and "64x48" in printed
+
+
+def test_module_runs_as_a_program(tmp_path):
+    out = tmp_path / "y.png"
+    done = subprocess.run([sys.executable, "-m", "tessera", "render", "-o", str(out),
+                           "--width", "32", "--height", "24"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert post.read_image(out).shape == (24, 32, 4)
+
+
+def test_bad_setting_is_a_one_line_error(tmp_path, capsys):
+    assert main(["render", "-o", str(tmp_path / "x.png"), "--width", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("tessera: error: ") and "width" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_bad_setting_in_a_subprocess_has_no_traceback(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "tessera", "render", "-o", str(tmp_path / "x.png"),
+                           "--width", "0"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert "tessera: error:" in done.stderr and "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("argv", [["render", "--shading", "SMOOTH"], ["render", "--width", "wide"],
+                                  ["render", "--passes", "depth,nrm"], ["render", "--aa-samples", "3"], []])
+def test_usage_errors_exit_2(argv, capsys):
+    assert main(argv) == 2
+    assert "error:" in capsys.readouterr().err
+
+
+def test_blend_scene_needs_the_addon(tmp_path, capsys):
+    scene = tmp_path / "shot.blend"
+    scene.write_bytes(b"BLENDER")
+    assert main(["render", "-o", str(tmp_path / "x.png"), str(scene)]) == 2
+    err = capsys.readouterr().err
+    assert "needs the Blender add-on (bpy)" in err and "Traceback" not in err
+    with pytest.raises(ValueError, match="Blender add-on"):
+        load_scene_file(str(scene))
+
+
+def test_unwritable_output_fails_before_rendering(tmp_path, capsys):
+    assert main(["render", "-o", str(tmp_path / "missing" / "x.png"), "--width", "8", "--height", "8"]) == 2
+    captured = capsys.readouterr()
+    assert "does not exist" in captured.err
+    assert "Tessera render report" not in captured.out
+    assert main(["render", "-o", str(tmp_path / "x.gif")]) == 2
+    assert "unsupported extension" in capsys.readouterr().err
+
+
+def test_exr_output(tmp_path, capsys):
+    out = tmp_path / "x.exr"
+    assert main(["render", "-o", str(out), "--width", "40", "--height", "30", "--aa", "MSAA"]) == 0
+    assert post.channel_names(out) == ("R", "G", "B", "A")
+    assert post.read_image(out).shape == (30, 40, 4)
+
+
+def test_depth_pass_in_exr(tmp_path, capsys):
+    out = tmp_path / "x.exr"
+    assert main(["render", "-o", str(out), "--width", "40", "--height", "30", "--passes", "depth"]) == 0
+    names = post.channel_names(out)
+    assert names == ("R", "G", "B", "A", "Z")
+    z = post.read_image(out)[..., names.index("Z")]
+    assert np.isinf(z).any() and (z[np.isfinite(z)] > 0).all()
+
+
+def test_passes_need_exr(tmp_path, capsys):
+    assert main(["render", "-o", str(tmp_path / "x.png"), "--passes", "depth"]) == 2
+    assert ".exr" in capsys.readouterr().err
+
+
+def test_options_reach_the_renderer(tmp_path, capsys):
+    argv = ["render", "-o", str(tmp_path / "x.png"), "--width", "32", "--height", "24", "--lighting", "UNLIT",
+            "--shading", "FLAT", "--aa-samples", "4", "--texture-filter", "NEAREST", "--threads", "1",
+            "--backface-culling", "--no-skip-unused"]
+    assert main(argv) == 0
+    report = capsys.readouterr().out
+    assert "UNLIT" in report and "4 sample(s)/pixel" in report and "1 threads" in report
+
+
+def test_version_and_help(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"tessera {tessera.__version__}"
+    assert main(["--help"]) == 0
+    assert "render" in capsys.readouterr().out

@@ -46,10 +46,19 @@ def available_threads() -> int:
         return os.cpu_count() or 1
 
 
+def _bytes(n: float) -> str:
+    for unit, size in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= size:
+            return f"{n / size:.2f} {unit}"
+    return f"{int(n)} bytes"
+
+
 def estimate_memory(scene: Scene, settings: RenderSettings) -> int:
     """Bytes the render will hold at its peak, estimated before anything is allocated."""
     pixels = settings.width * settings.height
-    per_pixel = 16 + 4 * ("depth" in settings.passes) + 12 * ("normal" in settings.passes) + 8 * ("uv" in settings.passes)
+    passes = settings.passes
+    per_pixel = (16 + 4 * ("depth" in passes) + 12 * ("normal" in passes) + 8 * ("uv" in passes)
+                 + 4 * settings.samples * ("coverage" in passes))
     triangles = sum(len(m.triangles) for m in scene.meshes)
     # corners (~260 B), clip coordinates and setup temporaries (~400 B), records (~90 B)
     per_triangle = 750
@@ -134,8 +143,8 @@ def prepare(scene: Scene, settings: RenderSettings) -> Prepared:
     need = estimate_memory(scene, settings)
     if need > settings.memory_budget:
         raise ValueError(
-            f"render: needs about {need / 2**30:.2f} GiB, over the memory budget of "
-            f"{settings.memory_budget / 2**30:.2f} GiB (RenderSettings.memory_budget); "
+            f"render: needs about {_bytes(need)}, over the memory budget of "
+            f"{_bytes(settings.memory_budget)} (RenderSettings.memory_budget); "
             "reduce the resolution, samples or passes, or raise the budget")
     threads = min(settings.threads or available_threads(), L.MAX_THREADS)
     W, H = settings.width, settings.height

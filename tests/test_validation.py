@@ -650,8 +650,11 @@ def test_scene_bad_ambient(ambient, where):
 # --- rendering -------------------------------------------------------------------
 
 def test_render_over_memory_budget():
-    with pytest.raises(ValueError, match=r"memory budget.*\d+\.\d+ GiB|\d+\.\d+ GiB.*memory budget"):
+    # both figures in readable units: small ones are not rounded to "0.00 GiB"
+    with pytest.raises(ValueError, match=r"needs about \d+\.\d\d KiB, over the memory budget of 1000 bytes"):
         tessera.render(scene(), RenderSettings(width=16, height=16, memory_budget=1000))
+    with pytest.raises(ValueError, match=r"needs about \d+\.\d\d GiB, over the memory budget of 1.00 GiB"):
+        tessera.render(scene(), RenderSettings(width=16384, height=16384, memory_budget=2**30))
 
 
 def test_render_rejects_non_scene():

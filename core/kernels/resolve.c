@@ -135,7 +135,7 @@ static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
                 sum_y[u] += f->sample_xy[2 * s + 1];
             }
             double rgba[4] = {0, 0, 0, 0};
-            ShadedPoint main_point;
+            ShadedPoint main_point = {{0, 0, 0}, {0, 0, 0}, {0, 0}, 0};
             int main_count = 0;
             for (int u = 0; u < n_uniq; u++) {
                 ShadedPoint sp;

@@ -85,7 +85,7 @@ def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, t
     ip[L.P_PASS_UV] = "uv" in settings.passes
     ip[L.P_PASS_COVERAGE] = "coverage" in settings.passes
     ip[L.P_SKIP_UNUSED] = settings.skip_unused
-    ip[L.P_REGION_X0:L.P_REGION_Y1 + 1] = (0, 0, settings.width, settings.height)
+    ip[L.P_REGION_X0:L.P_REGION_Y1 + 1] = settings.region or (0, 0, settings.width, settings.height)
     fp[L.F_AMBIENT:L.F_AMBIENT + 3] = scene.ambient
     fp[L.F_EYE:L.F_EYE + 3] = scene.camera.position - origin
     fp[L.F_FORWARD:L.F_FORWARD + 3] = scene.camera.forward
@@ -132,9 +132,13 @@ class Prepared:
     texture_table: np.ndarray
 
 
-def prepare(scene: Scene, settings: RenderSettings) -> Prepared:
+def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[], bool]] = None) -> Prepared:
     """Validate the budget, then transform, clip, set up and bin (NumPy), and pack
-    materials, lights and textures for the kernel."""
+    materials, lights and textures for the kernel. ``cancel`` is polled between stages."""
+    def check_cancel():
+        if cancel is not None and cancel():
+            raise RenderCancelled("render cancelled")
+
     if not isinstance(scene, Scene):
         raise ValueError(f"render: expected a Scene, got {type(scene).__name__}")
     if not isinstance(settings, RenderSettings):
@@ -162,13 +166,16 @@ def prepare(scene: Scene, settings: RenderSettings) -> Prepared:
             st.detail += f", vertex normals averaged from faces for {corners.computed_normals}"
         if corners.repaired_normals:
             report.warnings.append(f"{corners.repaired_normals} zero-length normals replaced by face normals")
+    check_cancel()
     with report.stage("clip") as st:
         clip, bary, orig, crossing = clip_triangles(corners.clip, W, H)
         st.detail = f"{crossing} triangles crossed a plane -> {len(orig)} triangles"
+    check_cancel()
     with report.stage("setup") as st:
-        tris = setup_triangles(clip, bary, orig, W, H, settings.backface_culling)
+        tris = setup_triangles(clip, bary, orig, W, H, settings.backface_culling, settings.region)
         st.detail = (f"{len(tris)} on screen, {tris.degenerate} zero-area after snapping, "
                      f"{tris.culled} back faces culled, {tris.offscreen} off screen")
+    check_cancel()
     with report.stage("bin") as st:
         tile_offsets, tile_triangles = bin_triangles(tris, W, H)
         st.detail = f"{int(tile_offsets[-1])} triangle-tile pairs over {len(tile_offsets) - 1} tiles"
@@ -234,7 +241,7 @@ def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
            cancel: Optional[Callable[[], bool]] = None) -> Frame:
     """Render ``scene``; ``cancel()`` is polled between tile batches (RenderCancelled)."""
     settings = settings or RenderSettings()
-    p = prepare(scene, settings)
+    p = prepare(scene, settings, cancel)
     report, corners, tris, threads = p.report, p.corners, p.tris, p.threads
     W, H = settings.width, settings.height
     tile_offsets, tile_triangles = p.tile_offsets, p.tile_triangles

@@ -361,6 +361,9 @@ class RenderSettings:
     # Skip the stages a scene does not need; False runs everything (for benchmarks).
     skip_unused: bool = True
     memory_budget: float = 8 * 2**30
+    # Render border: pixel bounds (x0, y0, x1, y1), half-open, y up (row 0 at the
+    # bottom, as in Blender); only these pixels are computed and written.
+    region: Optional[Sequence[int]] = None
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -392,6 +395,13 @@ class RenderSettings:
         if not _is_int(self.threads) or self.threads < 0:
             raise ValueError(f"render settings: threads {self.threads!r} must be an integer >= 0 (0 = all cores)")
         self.memory_budget = _scalar("render settings: memory_budget", self.memory_budget)
+        if self.region is not None:
+            r = tuple(self.region) if hasattr(self.region, "__iter__") else ()
+            if (len(r) != 4 or not all(_is_int(v) for v in r)
+                    or not (0 <= r[0] < r[2] <= self.width and 0 <= r[1] < r[3] <= self.height)):
+                raise ValueError(f"render settings: region {self.region!r} must be integers (x0, y0, x1, y1) "
+                                 f"with 0 <= x0 < x1 <= {self.width} and 0 <= y0 < y1 <= {self.height}")
+            self.region = tuple(int(v) for v in r)
 
     @property
     def samples(self) -> int:

@@ -1,35 +1,52 @@
 #!/usr/bin/env bash
-# Sets Tessera up on a fresh machine: a Python 3.11 virtual environment in
-# .venv with the pinned dependencies, and the C kernels built once as a
-# stable-ABI (abi3) wheel in dist/. When Python 3.13 is present (Blender 5.3's
-# Python), the same wheel is also installed into .venv313 so the tests can show
-# that one binary serves both.
+# Sets Tessera up on a fresh machine:
+#   .venv     Python 3.13 + Blender 5.3 as a module (bpy) + the pinned tools: the main environment
+#   .venv311  Python 3.11 + Blender 4.2 LTS: the LTS smoke tests, and the proof that one binary serves both
+# The C kernels are built once, as a stable-ABI (cp311-abi3) wheel in dist/,
+# and that same wheel is installed into both environments.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-PY311="${TESSERA_PYTHON:-$(command -v python3.11 || command -v python3)}"
-PY313="${TESSERA_PYTHON313:-/root/.pyenv/versions/3.13.0/bin/python3}"
+PIP=(-m pip install -q --disable-pip-version-check)
 
+# The first interpreter of the wanted version among the usual places
+# (pyenv shims of inactive versions exist but do not run, so each is tried).
+find_python() {
+    local version="$1"; shift
+    for candidate in "$@" "$HOME"/.pyenv/versions/"$version".*/bin/python3 "python$version" python3; do
+        if [ -n "$candidate" ] && "$candidate" -c "import sys; sys.exit(sys.version_info[:2] != tuple(map(int, '$version'.split('.'))))" 2>/dev/null; then
+            command -v "$candidate"
+            return 0
+        fi
+    done
+    echo "setup: no Python $version found (set TESSERA_PYTHON${version/./})" >&2
+    return 1
+}
+PY313="$(find_python 3.13 "${TESSERA_PYTHON313:-}")"
+PY311="$(find_python 3.11 "${TESSERA_PYTHON311:-}")"
 if ! command -v cc >/dev/null 2>&1; then
     echo "setup: a C compiler is needed (apt-get install build-essential)" >&2
     exit 1
 fi
-
-if [ ! -x .venv/bin/python ]; then
-    "$PY311" -m venv .venv
-fi
-.venv/bin/python -m pip install -q --disable-pip-version-check -r requirements/build.txt -r requirements/test.txt
-
-rm -rf dist build
-.venv/bin/python -m pip wheel -q --disable-pip-version-check --no-deps --no-build-isolation -w dist .
-WHEEL="$(ls dist/tessera-*-abi3-*.whl)"
-.venv/bin/python -m pip install -q --disable-pip-version-check --force-reinstall --no-deps "$WHEEL"
-
-if [ -x "$PY313" ]; then
-    if [ ! -x .venv313/bin/python ]; then
-        "$PY313" -m venv .venv313
+# Workbench and Eevee render headless through Mesa's EGL.
+MESA=(libegl-mesa0 libgl1-mesa-dri libegl1 libgl1 libxi6 libxxf86vm1 libxfixes3 libxrender1 libxkbcommon0 libsm6)
+if ! dpkg -s "${MESA[@]}" >/dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${MESA[@]}" >/dev/null
+    else
+        echo "setup: please install ${MESA[*]} (Debian packages) for headless Blender" >&2
     fi
-    .venv313/bin/python -m pip install -q --disable-pip-version-check -r requirements/core.txt
-    .venv313/bin/python -m pip install -q --disable-pip-version-check --force-reinstall --no-deps "$WHEEL"
 fi
-echo "setup: installed $(basename "$WHEEL") into .venv${PY313:+ (and .venv313 when Python 3.13 is present)}"
+
+[ -x .venv/bin/python ] || "$PY313" -m venv .venv
+[ -x .venv311/bin/python ] || "$PY311" -m venv .venv311
+.venv/bin/python "${PIP[@]}" -r requirements/build.txt -r requirements/blender.txt
+.venv311/bin/python "${PIP[@]}" -r requirements/build.txt -r requirements/lts.txt
+
+rm -rf dist/tessera-*.whl build
+.venv/bin/python -m pip wheel -q --disable-pip-version-check --no-deps --no-build-isolation -w dist .
+WHEEL="$(ls dist/tessera-*-cp311-abi3-*.whl)"
+for venv in .venv .venv311; do
+    "$venv/bin/python" "${PIP[@]}" --force-reinstall --no-deps "$WHEEL"
+done
+echo "setup: installed $(basename "$WHEEL") into .venv (Python 3.13, bpy 5.3) and .venv311 (Python 3.11, bpy 4.2 LTS)"

@@ -108,3 +108,20 @@ def test_memory_is_estimated_before_rendering():
     assert 1920 * 1080 * 16 < need < 1920 * 1080 * 64
     with pytest.raises(ValueError, match="memory budget"):
         tessera.render(scene, tessera.RenderSettings(1920, 1080, memory_budget=1e6))
+
+
+def test_render_region_computes_only_its_pixels():
+    scene = demo_scene(64, 48)
+    full = tessera.render(scene, demo_settings(64, 48, passes=("depth",)))
+    region = (10, 5, 40, 30)   # x0, y0, x1, y1 with y up
+    part = tessera.render(scene, demo_settings(64, 48, passes=("depth",), region=region))
+    rows = slice(48 - 30, 48 - 5)            # frame rows are top first
+    cols = slice(10, 40)
+    assert np.array_equal(part.color[rows, cols], full.color[rows, cols])
+    outside = np.ones((48, 64), bool)
+    outside[rows, cols] = False
+    assert np.allclose(part.color[outside], demo_settings(8, 8).background)
+    assert np.isinf(part.depth[outside]).all()
+    assert part.report.counters["samples_tested"] < full.report.counters["samples_tested"]
+    with pytest.raises(ValueError, match="region"):
+        demo_settings(64, 48, region=(10, 5, 70, 30))

@@ -6,7 +6,7 @@ import tessera
 from tessera.camera import viewport_matrix
 from tessera.shapes import uv_sphere
 
-from conftest import flat_mesh, render_flat
+from helpers import flat_mesh, render_flat
 
 
 def test_viewport_matrix_is_the_notes_matrix():

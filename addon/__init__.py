@@ -1,0 +1,41 @@
+"""Tessera's Blender glue: registration of the render engine, its settings and panels.
+
+Import hierarchy (one direction only):
+    __init__ -> engine, properties, panels, export
+    engine   -> export (Blender data -> tessera.Scene), result (tessera.Frame -> RenderResult)
+    export   -> tessera (the core; never imports bpy)
+Nothing in tessera imports from here.
+"""
+import bpy
+
+from . import panels, properties
+from .engine import TesseraRenderEngine
+
+_classes = (
+    properties.TesseraSceneSettings,
+    TesseraRenderEngine,
+    *panels.classes,
+)
+
+
+def _operator_classes():
+    # The xatlas operator lives with the exporter; registered only if it imports.
+    try:
+        from .export.uv_unwrap import TESSERA_OT_unwrap_xatlas
+    except ImportError:
+        return ()
+    return (TESSERA_OT_unwrap_xatlas,)
+
+
+def register():
+    for cls in _classes + _operator_classes():
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.tessera = bpy.props.PointerProperty(type=properties.TesseraSceneSettings)
+    panels.add_compat_engine()
+
+
+def unregister():
+    panels.remove_compat_engine()
+    del bpy.types.Scene.tessera
+    for cls in reversed(_classes + _operator_classes()):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,276 @@
+"""Scene export: a Blender depsgraph -> ``tessera.Scene`` (issue 3, items 3 and 4).
+
+``export_scene(depsgraph)`` walks ``depsgraph.object_instances`` once:
+
+* every geometry instance (objects, collection instances, geometry-node and
+  particle instances) with a copy of ``instance.matrix_world``; the evaluated
+  mesh (modifiers applied) is exported once per evaluated data block and
+  shared by all its instances (one ``tessera.Mesh`` per instance, same arrays,
+  its own matrix and material mapping). Curves, surfaces, text and metaballs
+  go through ``to_mesh()``. Mirroring matrices are left to core, which flips
+  the winding when det < 0. Objects with camera visibility off are skipped.
+* lights (light.py: the watt conversion and its derivation),
+* the camera, render size, render border (camera.py),
+* the world -> ambient and background (world.py),
+* materials (material.py: Principled mapping, textures),
+* missing UVs -> xatlas (uv_unwrap.py).
+
+Geometry is read with ``foreach_get`` into NumPy with no loop per vertex or
+triangle (mesh.py). Anything that makes a render impossible (no camera, a
+mesh core rejects) raises ``ValueError`` naming the object; anything
+recoverable becomes a warning in ``Export.warnings``.
+"""
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+import tessera
+
+from . import camera as _camera
+from . import light as _light
+from . import material as _material
+from . import mesh as _mesh
+from . import uv_unwrap as _uv
+from . import world as _world
+from .uv_unwrap import TESSERA_OT_unwrap_xatlas, unwrap_mesh_with_xatlas
+
+__all__ = ["Export", "export_scene", "unwrap_mesh_with_xatlas", "TESSERA_OT_unwrap_xatlas", "clear_caches"]
+
+GEOMETRY_TYPES = frozenset(("MESH", "CURVE", "SURFACE", "FONT", "META"))
+
+
+class Log:
+    """Warnings and notes, each message once, in order."""
+
+    def __init__(self):
+        self.warnings: list = []
+        self.notes: list = []
+        self._seen: set = set()
+
+    def warn(self, msg: str):
+        if ("w", msg) not in self._seen:
+            self._seen.add(("w", msg))
+            self.warnings.append(msg)
+
+    def note(self, msg: str):
+        if ("n", msg) not in self._seen:
+            self._seen.add(("n", msg))
+            self.notes.append(msg)
+
+
+@dataclass
+class Export:
+    scene: tessera.Scene          # meshes, materials, lights, camera, ambient
+    width: int                    # final pixels: resolution_x * resolution_percentage / 100
+    height: int
+    background: tuple             # premultiplied linear RGBA: world colour with alpha 1, or (0,0,0,0) if transparent
+    region: Optional[tuple]       # render border as (x0, y0, x1, y1) pixels, half-open, y up; None without border
+    warnings: list = field(default_factory=list)   # user-facing problems
+    notes: list = field(default_factory=list)      # informational
+    seconds: float = 0.0                           # time taken
+    timings: dict = field(default_factory=dict)    # seconds per step (see bench/export.py)
+
+
+class _Geometry:
+    __slots__ = ("mesh", "name", "need_uv", "uv_maps", "uses", "arrays")
+
+    def __init__(self, mesh, name):
+        self.mesh, self.name = mesh, name
+        self.need_uv = False
+        self.uv_maps: set = set()
+        self.uses: list = []
+        self.arrays = None
+
+
+def clear_caches():
+    """Forget cached textures and xatlas unwraps."""
+    _material.TEXTURES.clear()
+    _uv.CACHE.clear()
+
+
+def _uv_pass_requested(depsgraph) -> bool:
+    layer = getattr(depsgraph, "view_layer_eval", None) or getattr(depsgraph, "view_layer", None)
+    return bool(getattr(layer, "use_pass_uv", False))
+
+
+def _instance_name(inst, obj) -> str:
+    if inst.is_instance and inst.parent is not None:
+        return f"{inst.parent.name}/{obj.name}"
+    return obj.name
+
+
+def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
+    """Translate an evaluated depsgraph into a tessera scene.
+
+    ``uvs``: export UV layers for every mesh (True), only for meshes whose
+    materials sample an image (False), or also when the view layer's UV pass
+    is enabled (None, the default)."""
+    t0 = time.perf_counter()
+    tm = _mesh.Timings()
+    log = Log()
+    scene = getattr(depsgraph, "scene_eval", None) or depsgraph.scene
+    render = scene.render
+    width, height = _camera.render_size(render)
+    if width < 1 or height < 1:
+        raise ValueError(f"scene '{scene.name}': render size {width}x{height} has no pixels")
+    region = _camera.render_region(render, width, height)
+    camera = _camera.export_camera(depsgraph, scene, width, height, log)
+    radiance = _world.world_radiance(scene.world, log)
+    background = (0.0, 0.0, 0.0, 0.0) if render.film_transparent else (*(float(c) for c in radiance), 1.0)
+    all_uvs = _uv_pass_requested(depsgraph) if uvs is None else bool(uvs)
+    t = tm.lap("camera, world", t0)
+
+    converter = _material.MaterialConverter(log)
+    materials: list = []
+    infos: list = []
+    index: dict = {}
+
+    def material_index(bl_material) -> int:
+        key = None if bl_material is None else bl_material.name_full
+        i = index.get(key)
+        if i is None:
+            info = converter.default() if bl_material is None else converter.convert(bl_material)
+            i = index[key] = len(materials)
+            materials.append(info.material)
+            infos.append(info)
+        return i
+
+    geometries: dict = {}
+    lights: list = []
+    temporary = 0
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        kind = obj.type
+        if kind == "LIGHT":
+            light = _light.convert_light(obj, np.array(inst.matrix_world, np.float64), log)
+            if light is not None:
+                lights.append(light)
+            continue
+        if kind not in GEOMETRY_TYPES or not inst.show_self:
+            continue
+        if not getattr(obj, "visible_camera", True):
+            log.note(f"object '{obj.name}' is invisible to the camera (Visibility > Ray Visibility): skipped")
+            continue
+        matrix = np.array(inst.matrix_world, np.float64)
+        name = _instance_name(inst, obj)
+        if kind == "MESH":
+            me = obj.data
+            if me is None:
+                continue
+            key = me.as_pointer()
+        else:
+            me = obj.to_mesh()
+            if me is None:
+                continue
+            temporary += 1
+            key = ("converted", temporary)
+        try:
+            lut = tuple(material_index(m) for m in _mesh.slot_materials(obj, me))
+            g = geometries.get(key)
+            if g is None:
+                g = geometries[key] = _Geometry(me, name)
+            for i in set(lut):
+                if infos[i].textured:
+                    g.need_uv = True
+                    g.uv_maps.add(infos[i].uv_map)
+            g.uses.append((matrix, lut, name))
+            if kind != "MESH":  # the converted mesh lives only until to_mesh_clear()
+                g.arrays = _extract(g, all_uvs, log, tm)
+                g.mesh = None
+        finally:
+            if kind != "MESH":
+                obj.to_mesh_clear()
+
+    t = tm.lap("instances, lights, materials", t)
+
+    meshes: list = []
+    n_triangles = 0
+    for g in geometries.values():
+        arrays = g.arrays if g.mesh is None else _extract(g, all_uvs, log, tm)
+        t = time.perf_counter()
+        if arrays is None:
+            continue
+        n_triangles += len(arrays.triangles) * len(g.uses)
+        meshes.extend(_instances(g, arrays, log))
+        t = tm.lap("tessera.Mesh", t)
+
+    t = time.perf_counter()
+    try:
+        tscene = tessera.Scene(meshes, materials, lights, camera, ambient=radiance, name=scene.name)
+    except ValueError as e:
+        raise ValueError(f"scene '{scene.name}': {e}") from None
+    t = tm.lap("tessera.Scene", t)
+    log.note(f"{len(meshes)} mesh instances of {sum(1 for g in geometries.values() if g.uses)} meshes, "
+             f"{n_triangles} triangles, {len(lights)} lights, {len(materials)} materials; "
+             f"textures: {converter.textures_read} read, {converter.textures_cached} from cache")
+    return Export(scene=tscene, width=width, height=height, background=background, region=region,
+                  warnings=log.warnings, notes=log.notes, seconds=time.perf_counter() - t0, timings=dict(tm))
+
+
+def _extract(g: _Geometry, all_uvs: bool, log, tm=None):
+    names = {n for n in g.uv_maps if n}
+    uv_name = None
+    if len(names) == 1:
+        uv_name = next(iter(names))
+        if uv_name not in g.mesh.uv_layers:
+            log.warn(f"mesh '{g.name}': UV map '{uv_name}' named by its material does not exist; "
+                     "the active render UV map is used")
+            uv_name = None
+    elif len(names) > 1:
+        log.warn(f"mesh '{g.name}': its materials name different UV maps {sorted(names)}; "
+                 "the active render UV map is used for all")
+    try:
+        arrays = _mesh.extract(g.mesh, g.name, g.need_uv or all_uvs, uv_name, tm)
+    except (RuntimeError, KeyError, TypeError) as e:
+        raise ValueError(f"object '{g.name}': its mesh data cannot be read ({e})") from None
+    if arrays is not None and g.need_uv and arrays.uvs is None:
+        t = time.perf_counter()
+        try:
+            arrays.uvs, cached = _uv.corner_uvs(g.mesh.name, arrays.positions, arrays.triangles)
+            how = "cached" if cached else f"{time.perf_counter() - t:.2f} s"
+            log.note(f"mesh '{g.name}' had no UVs: unwrapped with xatlas ({how})")
+        except ImportError:
+            log.warn(f"mesh '{g.name}' has an image texture but no UVs, and xatlas is not installed: "
+                     "the texture is sampled at UV (0, 0)")
+        except RuntimeError as e:
+            log.warn(f"mesh '{g.name}' has an image texture but no UVs, and xatlas failed ({e}): "
+                     "the texture is sampled at UV (0, 0)")
+        if tm is not None:
+            tm.lap("xatlas", t)
+    return arrays
+
+
+def _instances(g: _Geometry, arrays, log) -> list:
+    """One tessera.Mesh per use; the first one is validated by core, the others share its arrays."""
+    out = []
+    base = None
+    by_lut: dict = {}
+    n_tri = len(arrays.triangles)
+    for matrix, lut, name in g.uses:
+        if not np.isfinite(matrix).all() or abs(np.linalg.det(matrix[:3, :3])) < 1e-300:
+            log.note(f"object '{name}' has a degenerate transform (zero scale): skipped")
+            continue
+        mi = by_lut.get(lut)
+        if mi is None:
+            if arrays.slots is None:
+                mi = np.full(n_tri, lut[0], np.int32)
+            else:
+                mi = np.asarray(lut, np.int32)[arrays.slots]  # slots are clamped to the slot count
+            by_lut[lut] = mi
+        if base is None:
+            try:
+                base = tessera.Mesh(arrays.positions, arrays.triangles, name=name, normals=arrays.normals,
+                                    uvs=arrays.uvs, material_indices=mi, matrix=matrix)
+            except ValueError as e:
+                raise ValueError(f"object '{name}': {e}") from None
+            out.append(base)
+            continue
+        m = copy.copy(base)   # no second validation of the shared arrays
+        m.name, m.matrix, m.material_indices = name, matrix, mi
+        out.append(m)
+    return out

@@ -1,0 +1,66 @@
+r"""World: the background colour, and the ambient light it gives.
+
+A world Background node of colour C and strength s (unlinked) is a uniform
+environment of radiance ``L = s C`` in every direction. A Lambertian surface
+of albedo rho under it reflects
+
+    L_out = integral over the hemisphere of (rho / pi) L cos(t) dw = rho L,
+
+which is Tessera's ambient term ``k_a I_a`` with ``k_a = k_d = rho`` (core's
+default ``ka = None``) and ``I_a = L``: so ``Scene.ambient = s C``. (No
+occlusion: Blender's renderers shadow the world; Tessera does not.)
+The same L is the background seen behind everything, with alpha 1; with
+Film > Transparent the background is (0, 0, 0, 0) but the world still lights.
+
+Without nodes, ``world.color``. A linked Color or Strength (sky, HDRI,
+light-path tricks) falls back to the socket's value with a warning; no world
+is black.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._compat import uses_nodes
+
+
+def _follow(socket):
+    if not socket.is_linked or not socket.links:
+        return None
+    link = socket.links[0]
+    while link is not None and not link.is_muted:
+        node = link.from_node
+        if node.bl_idname == "NodeReroute":
+            inp = node.inputs[0]
+            link = inp.links[0] if inp.is_linked and inp.links else None
+            continue
+        return None if node.mute else node
+    return None
+
+
+def world_radiance(world, log) -> np.ndarray:
+    """Uniform radiance (RGB, linear) of the world."""
+    if world is None:
+        return np.zeros(3)
+    tree = world.node_tree
+    if tree is None or not uses_nodes(world):
+        return np.clip(np.array(world.color[:3], np.float64), 0, None)
+    outs = [n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputWorld" and not n.mute]
+    good = [n for n in outs if n.target in ("ALL", "EEVEE")]
+    out = next((n for n in good if n.is_active_output), (good or outs or [None])[0])
+    if out is None:
+        return np.zeros(3)
+    node = _follow(out.inputs["Surface"])
+    if node is None:
+        return np.zeros(3)
+    if node.bl_idname != "ShaderNodeBackground":
+        log.warn(f"world '{world.name}': '{node.name}' into the World Output is not supported; "
+                 "the world's viewport colour is used")
+        return np.clip(np.array(world.color[:3], np.float64), 0, None)
+    color_in, strength_in = node.inputs["Color"], node.inputs["Strength"]
+    for s in (color_in, strength_in):
+        src = _follow(s)
+        if src is not None:
+            log.warn(f"world '{world.name}': '{src.name}' linked into the Background's {s.name} is not "
+                     "supported (uniform colour only); using the input's value")
+    c = np.array(color_in.default_value[:3], np.float64) * float(strength_in.default_value)
+    return np.clip(c, 0, None)

@@ -1,0 +1,39 @@
+"""``scene.tessera``: the render settings. The names are a scripting contract:
+lighting, shading, aa, aa_samples, texture_filter keep their names and values."""
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
+
+
+class TesseraSceneSettings(bpy.types.PropertyGroup):
+    lighting: EnumProperty(
+        name="Lighting",
+        items=(("BLINN_PHONG", "Blinn-Phong", "Ambient + diffuse + specular with I/r² falloff"),
+               ("UNLIT", "Unlit", "Base colour only (compare with Workbench's Flat lighting)")),
+        default="BLINN_PHONG")
+    shading: EnumProperty(
+        name="Shading",
+        items=(("FLAT", "Flat", "Light once per face, at its centroid with the face normal"),
+               ("GOURAUD", "Gouraud", "Light the vertices, interpolate across the face"),
+               ("PHONG", "Phong", "Interpolate normals and light every pixel")),
+        default="PHONG")
+    aa: EnumProperty(
+        name="Anti-Aliasing",
+        items=(("NONE", "None", "One sample per pixel, at its centre"),
+               ("MSAA", "MSAA", "Multisampling: coverage and depth per sample, one shade per pixel per triangle")),
+        default="MSAA")
+    aa_samples: IntProperty(
+        name="Samples", description="Samples per pixel (MSAA: 2, 4, 8 or 16)", default=4, min=1, max=16)
+    texture_filter: EnumProperty(
+        name="Texture Filter",
+        items=(("NEAREST", "Nearest", "The texel under the pixel centre"),
+               ("BILINEAR", "Bilinear", "Interpolate the four nearest texels"),
+               ("TRILINEAR", "Trilinear", "Mipmaps: bilinear on the two levels around D = log2 L, blended")),
+        default="TRILINEAR")
+    ambient: FloatProperty(
+        name="Ambient", description="Scale of the world colour used as ambient light I_a",
+        default=1.0, min=0.0, soft_max=4.0)
+    threads: IntProperty(name="Threads", description="Worker threads (0 = all cores)", default=0, min=0, max=64)
+    backface_culling: BoolProperty(name="Backface Culling", default=False)
+    two_sided: BoolProperty(
+        name="Two-Sided Lighting", description="Light back faces with the flipped normal, as Eevee does",
+        default=True)

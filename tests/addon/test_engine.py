@@ -1,0 +1,167 @@
+"""The render engine in headless Blender: registration, settings, rendering,
+passes, errors, animation."""
+import pathlib
+
+import bpy
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+
+
+def read(path):
+    """All channels of an image; Blender 5 writes multilayer EXRs as one part per pass."""
+    inp = oiio.ImageInput.open(str(path))
+    assert inp, oiio.geterror()
+    planes, names, part = [], [], 0
+    try:
+        while inp.seek_subimage(part, 0):
+            planes.append(inp.read_image(part, 0, 0, inp.spec().nchannels, format="float"))
+            names += list(inp.spec().channelnames)
+            part += 1
+    finally:
+        inp.close()
+    return np.concatenate(planes, axis=-1), names
+
+
+def add_cube(scene, location=(0, 0, 1), name="Cube", color=(0.8, 0.2, 0.1, 1)):
+    bpy.ops.mesh.primitive_cube_add(size=2, location=location)
+    obj = bpy.context.active_object
+    obj.name = name
+    mat = bpy.data.materials.new(name + "Material")
+    if bpy.app.version < (5, 0, 0):   # always on from Blender 5
+        mat.use_nodes = True
+    mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = color
+    obj.data.materials.append(mat)
+    return obj
+
+
+def add_light(scene, kind="POINT", location=(3, -4, 5), energy=1000):
+    light = bpy.data.objects.new(kind, bpy.data.lights.new(kind, kind))
+    light.data.energy = energy
+    light.location = location
+    scene.collection.objects.link(light)
+    return light
+
+
+def render_to(scene, path, fmt="PNG"):
+    scene.render.filepath = str(path)
+    settings = scene.render.image_settings
+    if fmt == "OPEN_EXR_MULTILAYER" and hasattr(settings, "media_type"):   # Blender 5: a media type
+        settings.media_type = "MULTI_LAYER_IMAGE"
+    settings.file_format = fmt
+    result = bpy.ops.render.render(write_still=True)
+    return result
+
+
+def test_engine_is_registered_with_its_settings(tessera_addon):
+    bpy.context.scene.render.engine = "TESSERA"   # an unknown engine id would raise TypeError
+    assert bpy.context.scene.render.engine == "TESSERA"
+    props = bpy.context.scene.tessera
+    for name, values in (("lighting", {"BLINN_PHONG", "UNLIT"}), ("shading", {"FLAT", "GOURAUD", "PHONG"}),
+                         ("texture_filter", {"NEAREST", "BILINEAR", "TRILINEAR"})):
+        items = {i.identifier for i in props.bl_rna.properties[name].enum_items}
+        assert items == values, name
+    assert {"NONE", "MSAA"} <= {i.identifier for i in props.bl_rna.properties["aa"].enum_items}
+    assert props.bl_rna.properties["aa_samples"].type == "INT"
+    assert "TESSERA" in bpy.types.RENDER_PT_format.COMPAT_ENGINES
+    assert "TESSERA" in bpy.types.DATA_PT_lens.COMPAT_ENGINES
+    assert "TESSERA" in bpy.types.RENDER_PT_color_management.COMPAT_ENGINES
+
+
+def test_disable_and_enable_twice(tessera_addon):
+    MODULE = tessera_addon
+    for _ in range(2):
+        bpy.ops.preferences.addon_disable(module=MODULE)
+        assert MODULE not in bpy.context.preferences.addons
+        assert "TESSERA" not in bpy.types.RENDER_PT_format.COMPAT_ENGINES
+        assert not hasattr(bpy.types.Scene, "tessera")
+        bpy.ops.preferences.addon_enable(module=MODULE)
+        assert MODULE in bpy.context.preferences.addons
+        assert "TESSERA" in bpy.types.RENDER_PT_format.COMPAT_ENGINES
+        assert hasattr(bpy.context.scene, "tessera")
+
+
+def test_headless_render_writes_an_image(clean_scene, tmp_path):
+    add_cube(clean_scene)
+    add_light(clean_scene)
+    clean_scene.tessera.aa = "MSAA"
+    assert render_to(clean_scene, tmp_path / "cube.png") == {"FINISHED"}
+    img, channels = read(tmp_path / "cube.png")
+    assert img.shape[:2] == (72, 96)
+    assert img[..., 0].max() > 0.3 and img.std() > 0.05     # a lit red cube, not a flat frame
+
+
+@pytest.mark.parametrize("lighting,shading", [("UNLIT", "PHONG"), ("BLINN_PHONG", "FLAT"),
+                                              ("BLINN_PHONG", "GOURAUD"), ("BLINN_PHONG", "PHONG")])
+def test_every_mode_renders(clean_scene, tmp_path, lighting, shading):
+    add_cube(clean_scene)
+    add_light(clean_scene)
+    clean_scene.tessera.lighting = lighting
+    clean_scene.tessera.shading = shading
+    clean_scene.render.film_transparent = True
+    assert render_to(clean_scene, tmp_path / "m.exr", "OPEN_EXR") == {"FINISHED"}
+    img, _ = read(tmp_path / "m.exr")
+    covered = img[..., 3] > 0.99
+    assert covered.sum() > 200
+    if lighting == "UNLIT":   # base colour exactly
+        assert np.allclose(img[covered][:, :3], [0.8, 0.2, 0.1], atol=1e-3)
+
+
+def test_passes_are_written_to_a_multilayer_exr(clean_scene, tmp_path):
+    add_cube(clean_scene)
+    add_light(clean_scene)
+    layer = clean_scene.view_layers[0]
+    layer.use_pass_z = layer.use_pass_normal = layer.use_pass_uv = True
+    clean_scene.tessera.aa = "NONE"
+    assert render_to(clean_scene, tmp_path / "passes.exr", "OPEN_EXR_MULTILAYER") == {"FINISHED"}
+    img, channels = read(tmp_path / "passes.exr")
+    for wanted in ("Depth.Z", "Normal.X", "UV.U"):
+        assert any(c.endswith(wanted) for c in channels), (wanted, channels)
+    z = img[..., [i for i, c in enumerate(channels) if c.endswith("Depth.Z")][0]]
+    # the cube's nearest face (y = -1) is 5 units from the camera along its axis: depth in (4.5, 7)
+    centre = z[36, 48]
+    assert 4.5 < centre < 7.5
+    assert z.max() >= 1e9   # background
+    normal = img[..., [i for i, c in enumerate(channels) if c.split(".")[-2:] in (["Normal", "X"], ["Normal", "Y"], ["Normal", "Z"])]]
+    assert np.allclose(np.linalg.norm(normal[36, 48]), 1, atol=1e-4)
+
+
+def test_render_region_is_honoured(clean_scene, tmp_path):
+    add_cube(clean_scene)
+    add_light(clean_scene)
+    r = clean_scene.render
+    r.use_border, r.use_crop_to_border = True, False
+    r.border_min_x, r.border_max_x, r.border_min_y, r.border_max_y = 0.25, 0.75, 0.25, 0.75
+    assert render_to(clean_scene, tmp_path / "border.exr", "OPEN_EXR") == {"FINISHED"}
+    img, _ = read(tmp_path / "border.exr")
+    assert img.shape[:2] == (72, 96)
+    assert img[:10, :10, 3].max() == 0 and img[-10:, -10:, 3].max() == 0
+    assert img[30:42, 40:56, 3].min() > 0.99
+
+
+def test_a_missing_camera_is_an_error_not_a_traceback(clean_scene, tmp_path, capsys):
+    add_cube(clean_scene)
+    clean_scene.camera = None
+    with pytest.raises(RuntimeError, match="camera"):
+        render_to(clean_scene, tmp_path / "x.png")
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_animation_reexports_each_frame(clean_scene, tmp_path):
+    cube = add_cube(clean_scene)
+    add_light(clean_scene)
+    clean_scene.frame_start, clean_scene.frame_end = 1, 3
+    for frame, x in ((1, -2.0), (3, 2.0)):
+        cube.location.x = x
+        cube.keyframe_insert("location", frame=frame)
+    clean_scene.render.filepath = str(tmp_path / "anim_")
+    clean_scene.render.image_settings.file_format = "PNG"
+    assert bpy.ops.render.render(animation=True) == {"FINISHED"}
+    frames = [read(tmp_path / f"anim_{i:04d}.png")[0] for i in (1, 2, 3)]
+    centroids = []
+    for img in frames:
+        mask = img[..., 0] > 0.2
+        assert mask.sum() > 50
+        centroids.append(np.nonzero(mask)[1].mean())
+    assert centroids[0] < centroids[1] < centroids[2]     # the cube moves right in every frame

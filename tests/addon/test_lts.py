@@ -1,0 +1,19 @@
+"""Smoke test on Blender 4.2 LTS: the same extension zip's engine tests run
+under .venv311 (Python 3.11, bpy 4.2), in a separate process since one
+process can hold only one Blender."""
+import pathlib
+import subprocess
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+LTS_PYTHON = REPO / ".venv311" / "bin" / "python"
+
+
+def test_engine_tests_pass_on_blender_4_2_lts():
+    assert LTS_PYTHON.exists(), f"{LTS_PYTHON} missing: run scripts/setup.sh"
+    version = subprocess.run([str(LTS_PYTHON), "-c", "import bpy; print('BPY', bpy.app.version_string)"],
+                             capture_output=True, text=True, timeout=120)
+    assert "BPY 4.2" in version.stdout, version.stdout + version.stderr
+    out = subprocess.run([str(LTS_PYTHON), "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                          "tests/addon/test_engine.py"], cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
+    assert " passed" in out.stdout and " failed" not in out.stdout

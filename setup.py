@@ -15,6 +15,7 @@ kernels = Extension(
         "core/kernels/texture.c",
         "core/kernels/shade.c",
         "core/kernels/resolve.c",
+        "core/kernels/post.c",
     ],
     define_macros=[("Py_LIMITED_API", "0x030B0000")],
     py_limited_api=True,

@@ -58,7 +58,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         settings = tessera.RenderSettings(
             width=exported.width, height=exported.height,
             lighting=props.lighting, shading=props.shading,
-            aa=props.aa, aa_samples=props.aa_samples if props.aa == "MSAA" else 1,
+            aa=props.aa, aa_samples=props.aa_samples,
             texture_filter=props.texture_filter, backface_culling=props.backface_culling,
             two_sided=props.two_sided, background=exported.background, passes=passes,
             threads=props.threads, region=exported.region)

@@ -87,7 +87,7 @@ class TESSERA_PT_sampling(TesseraPanel, bpy.types.Panel):
         props = context.scene.tessera
         layout.prop(props, "aa")
         row = layout.row()
-        row.active = props.aa != "NONE"
+        row.active = props.aa in ("SSAA", "MSAA", "TAA")
         row.prop(props, "aa_samples")
 
 

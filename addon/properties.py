@@ -19,10 +19,15 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
     aa: EnumProperty(
         name="Anti-Aliasing",
         items=(("NONE", "None", "One sample per pixel, at its centre"),
-               ("MSAA", "MSAA", "Multisampling: coverage and depth per sample, one shade per pixel per triangle")),
+               ("SSAA", "SSAA", "Supersampling: k x k shaded samples per pixel (4, 9 or 16), box resolve"),
+               ("MSAA", "MSAA", "Multisampling: coverage and depth per sample, one shade per pixel per triangle"),
+               ("FXAA", "FXAA", "FXAA 3.11 post-process on the finished image"),
+               ("TAA", "TAA", "Temporal: jittered sub-frames accumulated into the frame")),
         default="MSAA")
     aa_samples: IntProperty(
-        name="Samples", description="Samples per pixel (MSAA: 2, 4, 8 or 16)", default=4, min=1, max=16)
+        name="Samples",
+        description="MSAA: samples per pixel (2, 4, 8, 16); SSAA: k x k (4, 9, 16); TAA: sub-frames",
+        default=4, min=1, max=256)
     texture_filter: EnumProperty(
         name="Texture Filter",
         items=(("NEAREST", "Nearest", "The texel under the pixel centre"),

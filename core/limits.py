@@ -23,7 +23,8 @@ LIGHT_STRIDE = 12
 LIGHT_POINT, LIGHT_SUN, LIGHT_SPOT = 0, 1, 2
 
 WRAP_CODES = {"REPEAT": 0, "EXTEND": 1, "CLIP": 2, "MIRROR": 3}
-FILTER_CODES = {"NEAREST": 0, "BILINEAR": 1, "TRILINEAR": 2}
+FILTER_CODES = {"NEAREST": 0, "BILINEAR": 1, "TRILINEAR": 2, "ANISOTROPIC": 3}
+MAX_ANISOTROPY = 16
 LIGHTING_CODES = {"BLINN_PHONG": 0, "UNLIT": 1}
 SHADING_CODES = {"FLAT": 0, "GOURAUD": 1, "PHONG": 2}
 
@@ -48,7 +49,7 @@ STATS_COUNT = 8
 def check_against(kernels) -> None:
     """Raise ImportError if the compiled kernels disagree with these values."""
     for name in ("SUBPIXEL_BITS", "GUARD_BAND", "TILE_SIZE", "MAX_SAMPLES", "MAX_THREADS",
-                 "MATERIAL_STRIDE", "LIGHT_STRIDE", "INT_PARAMS", "FLOAT_PARAMS", "STATS_COUNT"):
+                 "MATERIAL_STRIDE", "LIGHT_STRIDE", "INT_PARAMS", "FLOAT_PARAMS", "STATS_COUNT", "MAX_ANISOTROPY"):
         if getattr(kernels, name) != globals()[name]:
             raise ImportError(f"tessera: compiled kernels disagree on {name} "
                               f"({getattr(kernels, name)} != {globals()[name]}); rebuild the package")

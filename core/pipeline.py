@@ -19,7 +19,7 @@ from .clip import clip_triangles
 from .interpolate import assemble_corners
 from .raster import bin_triangles, setup_triangles, tile_grid
 from .report import RenderReport
-from .scene import RenderSettings, Scene
+from .scene import Camera, RenderSettings, Scene
 from .shade import light_points, pack_lights, pack_materials
 from .texture import pack_textures
 
@@ -132,9 +132,20 @@ class Prepared:
     texture_table: np.ndarray
 
 
-def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[], bool]] = None) -> Prepared:
+def jittered(camera: Camera, dx: float, dy: float, width: int, height: int) -> Camera:
+    """The camera with its image shifted by (dx, dy) pixels (y up): a translation
+    in NDC applied after the projection, so every sample moves by the same
+    sub-pixel offset (SSAA ground truth and TAA sub-frames)."""
+    shift = np.eye(4)
+    shift[0, 3], shift[1, 3] = 2.0 * dx / width, 2.0 * dy / height
+    return Camera(camera.view, shift @ camera.projection, name=camera.name)
+
+
+def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[], bool]] = None,
+            jitter: tuple = (0.0, 0.0)) -> Prepared:
     """Validate the budget, then transform, clip, set up and bin (NumPy), and pack
-    materials, lights and textures for the kernel. ``cancel`` is polled between stages."""
+    materials, lights and textures for the kernel. ``cancel`` is polled between stages;
+    ``jitter`` shifts the image by a sub-pixel offset."""
     def check_cancel():
         if cancel is not None and cancel():
             raise RenderCancelled("render cancelled")
@@ -152,7 +163,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
             "reduce the resolution, samples or passes, or raise the budget")
     threads = min(settings.threads or available_threads(), L.MAX_THREADS)
     W, H = settings.width, settings.height
-    camera = scene.camera
+    camera = scene.camera if jitter == (0.0, 0.0) else jittered(scene.camera, *jitter, W, H)
     # Everything the kernel sees is relative to the camera: float32 then keeps
     # its precision where the image is, even for worlds far from the origin.
     origin = camera.position
@@ -191,7 +202,8 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
         report.skip("texture", "no visible material has a texture: no sampling, no UV derivatives")
         texels, level_table, texture_table = pack_textures([])
     filters = {m.filter or settings.texture_filter for m in textured}
-    if textures and "TRILINEAR" not in filters and settings.skip_unused:
+    mip_filters = {"TRILINEAR", "ANISOTROPIC"}
+    if textures and not (filters & mip_filters) and settings.skip_unused:
         report.skip("uv derivatives", f"texture filter {sorted(filters)} needs no mip level")
     elif textures:
         report.mark("uv derivatives", "analytic screen derivatives for trilinear mip selection (in raster+shade)")
@@ -201,7 +213,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
     n_lights = len(scene.lights) if lit else 0
     lights = pack_lights(scene.lights, origin)
     ip, fp = _frame_params(scene, settings, origin, n_lights, bool(textures), corners.has_colors, threads)
-    ip[L.P_NEED_UV_DERIVATIVES] = bool(textures) and ("TRILINEAR" in filters or not settings.skip_unused)
+    ip[L.P_NEED_UV_DERIVATIVES] = bool(textures) and (bool(filters & mip_filters) or not settings.skip_unused)
 
     if not lit:
         report.skip("lighting", "UNLIT: base colour only")
@@ -239,9 +251,25 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
 def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
            progress: Optional[Callable[[float], None]] = None,
            cancel: Optional[Callable[[], bool]] = None) -> Frame:
-    """Render ``scene``; ``cancel()`` is polled between tile batches (RenderCancelled)."""
+    """Render ``scene`` with the anti-aliasing its settings ask for.
+
+    ``progress(fraction)`` is called as tiles finish; ``cancel()`` is polled
+    between stages and tile batches and raises RenderCancelled (no frame)."""
     settings = settings or RenderSettings()
-    p = prepare(scene, settings, cancel)
+    if not isinstance(settings, RenderSettings):
+        raise ValueError(f"render: expected RenderSettings, got {type(settings).__name__}")
+    if settings.aa in ("NONE", "MSAA"):
+        return render_pass(scene, settings, progress=progress, cancel=cancel)
+    from . import aa  # noqa: PLC0415 - aa builds on render_pass
+    return aa.render_anti_aliased(scene, settings, progress=progress, cancel=cancel)
+
+
+def render_pass(scene: Scene, settings: RenderSettings, *,
+                progress: Optional[Callable[[float], None]] = None,
+                cancel: Optional[Callable[[], bool]] = None,
+                jitter: tuple = (0.0, 0.0)) -> Frame:
+    """One rasterization pass: NONE or MSAA, optionally with a sub-pixel jitter."""
+    p = prepare(scene, settings, cancel, jitter)
     report, corners, tris, threads = p.report, p.corners, p.tris, p.threads
     W, H = settings.width, settings.height
     tile_offsets, tile_triangles = p.tile_offsets, p.tile_triangles

@@ -257,3 +257,28 @@ def _remove_quietly(path: str) -> None:
         os.remove(path)
     except FileNotFoundError:
         pass
+
+
+def fxaa(color: np.ndarray) -> np.ndarray:
+    """FXAA 3.11 (quality preset 12: edge threshold 0.166, minimum 0.0833, sub-pixel
+    0.75, luma 0.299 R + 0.587 G + 0.114 B) on a linear RGBA frame.
+
+    FXAA's thresholds are perceptual, so it runs on the sRGB-encoded image
+    (clamped to [0, 1]) and the pixels it changes are decoded back to linear;
+    pixels it leaves alone keep their exact linear values (HDR included)."""
+    from . import _kernels  # noqa: PLC0415
+    from .texture import srgb_to_linear  # noqa: PLC0415
+
+    color = np.ascontiguousarray(color, np.float32)
+    H, W = color.shape[:2]
+    display = np.empty_like(color)
+    display[..., :3] = linear_to_srgb(color[..., :3])
+    display[..., 3] = np.clip(color[..., 3], 0, 1)
+    out = np.empty_like(display)
+    changed = np.zeros((H, W), np.uint8)
+    _kernels.fxaa(display, out, changed, W, H)
+    result = color.copy()
+    touched = changed.astype(bool)
+    result[touched, :3] = srgb_to_linear(out[touched, :3])
+    result[touched, 3] = out[touched, 3]
+    return result

@@ -16,7 +16,7 @@ from .interpolate import perspective_weights
 from .pipeline import Frame, prepare
 from .scene import RenderSettings, Scene
 from .shade import blinn_phong_terms
-from .texture import mip_level, sample
+from .texture import mip_level, sample, sample_anisotropic
 
 
 def edge_functions(xy: np.ndarray, px: np.ndarray, py: np.ndarray):
@@ -109,12 +109,16 @@ def shade_points(p, t, sx, sy):
         sel = mats == m
         filt = mat.filter or settings.texture_filter
         lod = None
-        if filt == "TRILINEAR":
+        if filt in ("TRILINEAR", "ANISOTROPIC"):
             duv_x = _interp(corners.uv[orig[sel]], wx[sel], 2)
             duv_y = _interp(corners.uv[orig[sel]], wy[sel], 2)
             lod = mip_level(duv_x[:, 0], duv_x[:, 1], duv_y[:, 0], duv_y[:, 1],
                             mat.texture.width, mat.texture.height)
-        tex = sample(mat.texture, uv[sel, 0], uv[sel, 1], filt, mat.wrap, lod)
+        if filt == "ANISOTROPIC":
+            tex = sample_anisotropic(mat.texture, uv[sel, 0], uv[sel, 1], duv_x[:, 0], duv_x[:, 1],
+                                     duv_y[:, 0], duv_y[:, 1], mat.wrap)
+        else:
+            tex = sample(mat.texture, uv[sel, 0], uv[sel, 1], filt, mat.wrap, lod)
         kd[sel] *= tex[:, :3]
     P = _interp(corners.position[orig], w, 3)
     facing = p.facing[orig].astype(np.float64)[:, None] if settings.two_sided else 1.0

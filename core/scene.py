@@ -16,8 +16,10 @@ from .texture import FILTERS, WRAP_MODES, Texture
 
 LIGHTING_MODES = ("BLINN_PHONG", "UNLIT")
 SHADING_MODES = ("FLAT", "GOURAUD", "PHONG")
-AA_MODES = ("NONE", "MSAA")
+AA_MODES = ("NONE", "SSAA", "MSAA", "FXAA", "TAA")
 MSAA_COUNTS = (1, 2, 4, 8, 16)
+# SSAA k x k: aa_samples counts the samples per pixel, k^2
+SSAA_COUNTS = (4, 9, 16)
 PASSES = ("depth", "normal", "uv", "coverage")
 # Everything reaches the kernels as float32: a larger finite value would arrive as inf.
 _F32_MAX = float(np.finfo(np.float32).max)
@@ -377,6 +379,11 @@ class RenderSettings:
             raise ValueError(f"render settings: aa_samples {self.aa_samples!r} must be an integer >= 1")
         if self.aa == "MSAA" and self.aa_samples not in MSAA_COUNTS:
             raise ValueError(f"render settings: aa_samples {self.aa_samples!r} must be one of {MSAA_COUNTS} for MSAA")
+        if self.aa == "SSAA" and self.aa_samples not in SSAA_COUNTS:
+            raise ValueError(f"render settings: aa_samples {self.aa_samples!r} must be one of {SSAA_COUNTS} "
+                             "for SSAA (k x k samples, k = 2, 3, 4)")
+        if self.aa == "TAA" and not 1 <= self.aa_samples <= 1024:
+            raise ValueError(f"render settings: aa_samples {self.aa_samples!r} (TAA sub-frames) must be in [1, 1024]")
         for name in ("backface_culling", "two_sided", "skip_unused"):
             v = getattr(self, name)
             if not (isinstance(v, (bool, np.bool_)) or _is_int(v) and v in (0, 1)):
@@ -405,6 +412,7 @@ class RenderSettings:
 
     @property
     def samples(self) -> int:
+        """Samples per pixel held by one rasterization pass (MSAA's coverage samples)."""
         return self.aa_samples if self.aa == "MSAA" else 1
 
 

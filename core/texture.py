@@ -13,7 +13,8 @@ import os
 import numpy as np
 
 WRAP_MODES = ("REPEAT", "EXTEND", "CLIP", "MIRROR")
-FILTERS = ("NEAREST", "BILINEAR", "TRILINEAR")
+FILTERS = ("NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC")
+MAX_ANISOTROPY = 16  # kernels/limits.h (checked at import, core/limits.py)
 COLORSPACES = ("sRGB", "linear")
 
 # Work on slabs of about this many texels so that a 16384x16384 image never
@@ -374,8 +375,42 @@ def sample_trilinear(texture, u, v, lod, wrap="REPEAT"):
     return result
 
 
+def sample_anisotropic(texture, u, v, dudx, dvdx, dudy, dvdy, wrap="REPEAT"):
+    """N trilinear probes along the footprint's major axis, at the minor axis's level.
+
+    With the axes' lengths in level-0 texels, N = min(ceil(major / minor),
+    MAX_ANISOTROPY) probes sit at offsets ((i + 0.5) / N - 0.5) times the major
+    axis, each at D = log2(major / N) (= log2(minor) until N is capped), and
+    are averaged."""
+    u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+    d = [np.broadcast_to(np.asarray(x, np.float64), u.shape) for x in (dudx, dvdx, dudy, dvdy)]
+    w, h = texture.width, texture.height
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        lx = np.sqrt((d[0] * w) ** 2 + (d[1] * h) ** 2)
+        ly = np.sqrt((d[2] * w) ** 2 + (d[3] * h) ** 2)
+        x_major = lx > ly
+        major, minor = np.where(x_major, lx, ly), np.where(x_major, ly, lx)
+        au, av = np.where(x_major, d[0], d[2]), np.where(x_major, d[1], d[3])
+        ratio = np.where(minor > 0, np.ceil(major / np.where(minor > 0, minor, 1)), MAX_ANISOTROPY)
+        n = np.where(major > 0, np.minimum(ratio, MAX_ANISOTROPY), 1).astype(np.int64)
+        lod = np.where(major > 0, np.log2(major / n), -np.inf)
+    bad = ~(np.isfinite(major) & np.isfinite(minor))
+    lod = np.where(bad, np.inf, lod)
+    n = np.where(bad, 1, n)
+    result = np.zeros(u.shape + (4,))
+    for count in np.unique(n):
+        sel = n == count
+        acc = np.zeros((int(sel.sum()), 4))
+        for i in range(count):
+            t = (i + 0.5) / count - 0.5 if count > 1 else 0.0
+            acc += sample_trilinear(texture, u[sel] + t * au[sel], v[sel] + t * av[sel], lod[sel], wrap)
+        result[sel] = acc / count
+    return result
+
+
 def sample(texture, u, v, filter="BILINEAR", wrap="REPEAT", lod=None):
-    """Sample a Texture; NEAREST and BILINEAR read level 0, TRILINEAR needs lod."""
+    """Sample a Texture; NEAREST and BILINEAR read level 0, TRILINEAR needs lod
+    (ANISOTROPIC needs the derivatives: use sample_anisotropic)."""
     _check_mode(filter, FILTERS, "filter")
     if filter == "NEAREST":
         return sample_nearest(texture.levels[0], u, v, wrap)

@@ -53,7 +53,7 @@ def _textured_scene(wrap, orthographic=False):
 
 
 @pytest.mark.parametrize("wrap", ["REPEAT", "EXTEND", "CLIP", "MIRROR"])
-@pytest.mark.parametrize("texture_filter", ["NEAREST", "BILINEAR", "TRILINEAR"])
+@pytest.mark.parametrize("texture_filter", ["NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC"])
 def test_textured_scene_matches(wrap, texture_filter):
     scene = _textured_scene(wrap)
     settings = tessera.RenderSettings(72, 48, texture_filter=texture_filter, passes=("depth", "uv"))

@@ -541,7 +541,7 @@ def test_render_size_bad(field, value):
 
 
 @pytest.mark.parametrize("field, value", [
-    ("lighting", "PBR"), ("lighting", "blinn_phong"), ("shading", "SMOOTH"), ("aa", "SSAA"),
+    ("lighting", "PBR"), ("lighting", "blinn_phong"), ("shading", "SMOOTH"), ("aa", "SMAA"),
     ("aa", None), ("texture_filter", "CUBIC"), ("shading", ["PHONG"]), ("lighting", np.array(["UNLIT"])),
 ])
 def test_render_unknown_mode(field, value):
@@ -660,3 +660,10 @@ def test_render_over_memory_budget():
 def test_render_rejects_non_scene():
     with pytest.raises(ValueError, match=msg("render", "Scene", "dict")):
         tessera.render({}, RenderSettings(width=16, height=16))
+
+
+@pytest.mark.parametrize("aa, samples, where", [("SSAA", 8, "SSAA"), ("SSAA", 2, "SSAA"), ("TAA", 0, "integer >= 1"),
+                                                ("TAA", 5000, "TAA")])
+def test_render_bad_sample_counts_per_mode(aa, samples, where):
+    with pytest.raises(ValueError, match=msg("render settings", "aa_samples", where)):
+        RenderSettings(aa=aa, aa_samples=samples)

@@ -61,7 +61,11 @@ enum {
 enum { LIGHT_POINT = 0, LIGHT_SUN = 1, LIGHT_SPOT = 2 };
 
 enum { WRAP_REPEAT = 0, WRAP_EXTEND = 1, WRAP_CLIP = 2, WRAP_MIRROR = 3 };
-enum { FILTER_NEAREST = 0, FILTER_BILINEAR = 1, FILTER_TRILINEAR = 2 };
+enum { FILTER_NEAREST = 0, FILTER_BILINEAR = 1, FILTER_TRILINEAR = 2, FILTER_ANISOTROPIC = 3 };
+
+/* Anisotropic filtering takes at most this many trilinear probes along the
+ * footprint's major axis; beyond it the level rises instead (blur, no alias). */
+#define MAX_ANISOTROPY 16
 enum { LIGHTING_BLINN_PHONG = 0, LIGHTING_UNLIT = 1 };
 enum { SHADING_FLAT = 0, SHADING_GOURAUD = 1, SHADING_PHONG = 2 };
 

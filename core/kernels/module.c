@@ -21,6 +21,7 @@
 #include "texture.c"
 #include "shade.c"
 #include "resolve.c"
+#include "post.c"
 
 static int64_t now_ns(void)
 {
@@ -311,7 +312,30 @@ static PyObject *py_light_points(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+static PyObject *py_fxaa(PyObject *self, PyObject *args)
+{
+    PyObject *o_in, *o_out, *o_changed;
+    int w, h;
+    if (!PyArg_ParseTuple(args, "OOOii", &o_in, &o_out, &o_changed, &w, &h)) return NULL;
+    Buf b[3];
+    memset(b, 0, sizeof b);
+    Py_ssize_t pixels = (Py_ssize_t)w * h;
+    if (w < 1 || h < 1 || get_buffer(o_in, &b[0], 0, pixels * 16, "image") < 0
+        || get_buffer(o_out, &b[1], 1, pixels * 16, "out") < 0
+        || get_buffer(o_changed, &b[2], 1, pixels, "changed") < 0) {
+        release_all(b, 3);
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "fxaa: bad image size");
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    fxaa_rows(b[0].view.buf, b[1].view.buf, b[2].view.buf, w, h, 0, h);
+    Py_END_ALLOW_THREADS
+    release_all(b, 3);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
+    {"fxaa", py_fxaa, METH_VARARGS, "FXAA 3.11 (quality 12) on an sRGB-encoded RGBA float image."},
     {"render_tiles", py_render_tiles, METH_VARARGS, "Rasterize, shade and resolve a range of tiles."},
     {"bin_triangles", py_bin_triangles, METH_VARARGS, "Count (fill=False) or fill (fill=True) tile bins."},
     {"light_points", py_light_points, METH_VARARGS, "Blinn-Phong diffuse and specular light sums at points."},
@@ -329,6 +353,7 @@ PyMODINIT_FUNC PyInit__kernels(void)
 #define CONST(name) PyModule_AddIntConstant(m, #name, name)
     CONST(SUBPIXEL_BITS); CONST(GUARD_BAND); CONST(TILE_SIZE); CONST(MAX_SAMPLES); CONST(MAX_THREADS);
     CONST(MATERIAL_STRIDE); CONST(LIGHT_STRIDE); CONST(INT_PARAMS); CONST(FLOAT_PARAMS); CONST(STATS_COUNT);
+    CONST(MAX_ANISOTROPY);
 #undef CONST
     PyModule_AddObject(m, "LIGHT_MIN_DISTANCE", PyFloat_FromDouble(LIGHT_MIN_DISTANCE));
     return m;

@@ -23,7 +23,7 @@ static void shade_point(const Frame *f, int32_t t, double sx, double sy, ShadedP
     const float *mat = f->materials + (int64_t)MATERIAL_STRIDE * c->material[orig];
     const int texture = f->ip[P_HAS_TEXTURES] ? (int)mat[MAT_TEXTURE] : -1;
     const int filter = (int)mat[MAT_FILTER];
-    const int want_derivatives = texture >= 0 && (filter == FILTER_TRILINEAR || !f->ip[P_SKIP_UNUSED]);
+    const int want_derivatives = texture >= 0 && (filter >= FILTER_TRILINEAR || !f->ip[P_SKIP_UNUSED]);
     const int lit = f->ip[P_LIGHTING] == LIGHTING_BLINN_PHONG;
     const int shading = f->ip[P_SHADING];
     const double facing = f->ip[P_TWO_SIDED] ? c->facing[orig] : 1.0;
@@ -40,20 +40,17 @@ static void shade_point(const Frame *f, int32_t t, double sx, double sy, ShadedP
     double uv[2] = {0, 0};
     if (texture >= 0 || f->ip[P_PASS_UV]) interpolate(c->uv + 6 * orig, 2, b.w, 2, uv);
     if (texture >= 0) {
-        double lod = 0;
+        double duv[4] = {0, 0, 0, 0};   /* du/dx, dv/dx, du/dy, dv/dy */
         if (want_derivatives) {
             const float *cuv = c->uv + 6 * orig;
-            double dudx = 0, dvdx = 0, dudy = 0, dvdy = 0;
             for (int j = 0; j < 3; j++) {
-                dudx += b.dwdx[j] * cuv[2 * j];
-                dvdx += b.dwdx[j] * cuv[2 * j + 1];
-                dudy += b.dwdy[j] * cuv[2 * j];
-                dvdy += b.dwdy[j] * cuv[2 * j + 1];
+                duv[0] += b.dwdx[j] * cuv[2 * j];
+                duv[1] += b.dwdx[j] * cuv[2 * j + 1];
+                duv[2] += b.dwdy[j] * cuv[2 * j];
+                duv[3] += b.dwdy[j] * cuv[2 * j + 1];
             }
-            const int32_t *lv = f->textures.level_table + 4 * f->textures.texture_table[2 * texture];
-            lod = mip_level(dudx, dvdx, dudy, dvdy, lv[1], lv[2]);
         }
-        Texel tx = sample_texture(&f->textures, texture, filter, (int)mat[MAT_WRAP], uv[0], uv[1], lod);
+        Texel tx = sample_texture(&f->textures, texture, filter, (int)mat[MAT_WRAP], uv[0], uv[1], duv);
         kd[0] *= tx.r; kd[1] *= tx.g; kd[2] *= tx.b;
     }
 

@@ -97,12 +97,48 @@ static Texel sample_trilinear(const Textures *tx, int texture, double u, double 
     return r;
 }
 
+/* Anisotropic: the pixel's footprint is an ellipse-like parallelogram whose
+ * axes are the screen derivatives. N trilinear probes spread along the major
+ * axis cover its length, each at the level of the minor axis, so the long
+ * direction is neither blurred (trilinear's max rule) nor aliased. */
+static Texel sample_anisotropic(const Textures *tx, int texture, double u, double v,
+                                double dudx, double dvdx, double dudy, double dvdy, int wrap)
+{
+    const int32_t *lv0 = tx->level_table + 4 * tx->texture_table[2 * texture];
+    double w = lv0[1], h = lv0[2];
+    double lx = sqrt(dudx * dudx * w * w + dvdx * dvdx * h * h);
+    double ly = sqrt(dudy * dudy * w * w + dvdy * dvdy * h * h);
+    double major = lx > ly ? lx : ly, minor = lx > ly ? ly : lx;
+    double au = lx > ly ? dudx : dudy, av = lx > ly ? dvdx : dvdy;   /* major axis, in uv */
+    if (!(major < 1e300) || !(minor < 1e300)) return sample_trilinear(tx, texture, u, v, INFINITY, wrap);
+    int n = 1;
+    if (minor > 0) {
+        double ratio = ceil(major / minor);
+        n = ratio < MAX_ANISOTROPY ? (int)ratio : MAX_ANISOTROPY;
+    } else if (major > 0) {
+        n = MAX_ANISOTROPY;
+    }
+    double lod = major > 0 ? log2(major / n) : -INFINITY;
+    if (n == 1) return sample_trilinear(tx, texture, u, v, lod, wrap);
+    double r = 0, g = 0, b = 0, a = 0;
+    for (int i = 0; i < n; i++) {
+        double t = (i + 0.5) / n - 0.5;
+        Texel p = sample_trilinear(tx, texture, u + t * au, v + t * av, lod, wrap);
+        r += p.r; g += p.g; b += p.b; a += p.a;
+    }
+    Texel out = {(float)(r / n), (float)(g / n), (float)(b / n), (float)(a / n)};
+    return out;
+}
+
 static Texel sample_texture(const Textures *tx, int texture, int filter, int wrap,
-                            double u, double v, double lod)
+                            double u, double v, const double duv[4])
 {
     int first = tx->texture_table[2 * texture];
     if (!isfinite(u) || !isfinite(v)) { Texel zero = {0, 0, 0, 0}; return zero; }
     if (filter == FILTER_NEAREST) return sample_nearest(tx, first, u, v, wrap);
     if (filter == FILTER_BILINEAR) return sample_bilinear(tx, first, u, v, wrap);
-    return sample_trilinear(tx, texture, u, v, lod, wrap);
+    if (filter == FILTER_ANISOTROPIC)
+        return sample_anisotropic(tx, texture, u, v, duv[0], duv[1], duv[2], duv[3], wrap);
+    const int32_t *lv = tx->level_table + 4 * first;
+    return sample_trilinear(tx, texture, u, v, mip_level(duv[0], duv[1], duv[2], duv[3], lv[1], lv[2]), wrap);
 }

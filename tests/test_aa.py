@@ -1,0 +1,148 @@
+"""Anti-aliasing: sample positions, SSAA, FXAA, TAA, ground truth, anisotropic filtering."""
+import numpy as np
+import pytest
+
+import tessera
+from tessera import pipeline
+from tessera.aa import (clip_to_box, halton, halton_jitter, render_ground_truth, sample_offsets,
+                        stratified_jitter)
+from tessera.post import fxaa
+from tessera.shapes import checker, grid_plane
+
+from helpers import flat_mesh, pixel_camera
+
+
+def psnr(a, b):
+    a, b = np.clip(a[..., :3], 0, 1), np.clip(b[..., :3], 0, 1)
+    return 10 * np.log10(1 / np.mean((a - b) ** 2))
+
+
+def wires_scene(W, H):
+    """Thin slanted dark wires over a bright wall: geometry aliasing only."""
+    tris = []
+    for i in range(9):
+        x = 6 + i * 7.3
+        dx = 0.25 + 0.12 * i     # from a quarter pixel to about 1.2 pixels wide
+        tris += [[(x, 1), (x + dx, 1), (x + 9 + dx, H - 1)], [(x, 1), (x + 9 + dx, H - 1), (x + 9, H - 1)]]
+    wires = flat_mesh(tris, "wires", z=0.5)
+    wires.material_indices[:] = 1
+    wall = flat_mesh([[(0, 0), (W, 0), (W, H)], [(0, 0), (W, H), (0, H)]], "wall")
+    mats = [tessera.Material("wall", kd=(0.9, 0.9, 0.85)), tessera.Material("wire", kd=(0.05, 0.05, 0.08))]
+    return tessera.Scene([wall, wires], mats, [], pixel_camera(W, H))
+
+
+def test_msaa_4x_uses_the_standard_positions():
+    # D3D/Vulkan 4x in 1/16 pixel from the centre, y down: (-2,-6), (6,-2), (-6,2), (2,6)
+    offsets = sample_offsets(4) / 256.0
+    d3d = np.stack([offsets[:, 0] - 0.5, 0.5 - offsets[:, 1]], axis=1) * 16
+    assert np.array_equal(d3d, [[-2, -6], [6, -2], [-6, 2], [2, 6]])
+    for n in (2, 8, 16):
+        pts = sample_offsets(n)
+        assert len(np.unique(pts, axis=0)) == n and (pts >= 0).all() and (pts <= 256).all()
+
+
+def test_halton_and_stratified_sequences():
+    assert [halton(i, 2) for i in (1, 2, 3, 4)] == [0.5, 0.25, 0.75, 0.125]
+    assert np.allclose([halton(i, 3) for i in (1, 2, 3)], [1 / 3, 2 / 3, 1 / 9])
+    j = halton_jitter(16)
+    assert j.shape == (16, 2) and (np.abs(j) <= 0.5).all()
+    # base 2: the first 16 x-offsets are the 16 strata of the pixel, once each
+    assert sorted(np.floor((j[:, 0] + 0.5) * 16).astype(int)) == list(range(16))
+    s = stratified_jitter(16)
+    cells = np.floor((s + 0.5) * 16).astype(int)
+    assert len({tuple(c) for c in cells}) == 256
+
+
+def test_ssaa_is_the_box_mean_of_a_regular_grid_of_jittered_frames():
+    W, H = 40, 30
+    scene = wires_scene(W, H)
+    settings = tessera.RenderSettings(W, H, lighting="UNLIT")
+    for k in (2, 3, 4):
+        ss = tessera.render(scene, tessera.RenderSettings(W, H, lighting="UNLIT", aa="SSAA", aa_samples=k * k))
+        acc = np.zeros((H, W, 4))
+        for i in range(k):
+            for j in range(k):
+                jit = ((i + 0.5) / k - 0.5, (j + 0.5) / k - 0.5)
+                acc += pipeline.render_pass(scene, settings, jitter=jit).color
+        assert np.abs(ss.color - acc / k ** 2).max() < 1e-5
+        assert ss.report.ran("resolve")
+
+
+def test_msaa_and_ssaa_reduce_error_against_ground_truth():
+    W, H = 80, 48
+    scene = wires_scene(W, H)
+    base = dict(width=W, height=H, lighting="UNLIT")
+    gt = render_ground_truth(scene, tessera.RenderSettings(**base)).color
+    err = {name: psnr(tessera.render(scene, tessera.RenderSettings(**base, aa=aa, aa_samples=n)).color, gt)
+           for name, aa, n in (("none", "NONE", 4), ("msaa4", "MSAA", 4), ("msaa16", "MSAA", 16),
+                               ("ssaa16", "SSAA", 16), ("taa16", "TAA", 16))}
+    assert err["msaa4"] > err["none"] + 5
+    assert err["msaa16"] > err["msaa4"] + 2
+    assert err["ssaa16"] > err["msaa4"]
+    # 16 Halton sub-frames accumulate like 16 samples; how close they come to a
+    # 4x4 grid depends on the pattern's fit to the edges (issue 4's report measures it)
+    assert err["taa16"] > err["msaa4"] + 5 and err["taa16"] > err["ssaa16"] - 3, err
+
+
+def test_fxaa_smooths_edges_and_leaves_flat_regions_alone():
+    W, H = 48, 40
+    scene = wires_scene(W, H)
+    aliased = tessera.render(scene, tessera.RenderSettings(W, H, lighting="UNLIT"))
+    smoothed = fxaa(aliased.color)
+    changed = np.any(smoothed != aliased.color, axis=-1)
+    assert changed.sum() > 50
+    # pixels FXAA touches sit next to an edge: in a constant 3x3 neighbourhood it changes nothing
+    c = aliased.color[..., 1]
+    flat = np.zeros_like(changed)
+    flat[1:-1, 1:-1] = np.all([np.roll(np.roll(c, dy, 0), dx, 1)[1:-1, 1:-1] == c[1:-1, 1:-1]
+                               for dy in (-1, 0, 1) for dx in (-1, 0, 1)], axis=0)
+    assert not (changed & flat).any()
+    # the blend produces intermediate values along the edges, within the range of the originals
+    assert ((smoothed[changed, 1] > 0.06) & (smoothed[changed, 1] < 0.89)).mean() > 0.5
+    assert smoothed.min() >= 0 and np.isfinite(smoothed).all()
+    # a contrast below the minimum threshold (0.0833 in sRGB luma) is left alone
+    low = np.full((16, 16, 4), 0.2, np.float32)
+    low[:, 8:, :3] = 0.215
+    assert np.array_equal(fxaa(low), low)
+    via_settings = tessera.render(scene, tessera.RenderSettings(W, H, lighting="UNLIT", aa="FXAA"))
+    assert np.array_equal(via_settings.color, smoothed) and via_settings.report.ran("fxaa")
+
+
+def test_taa_clip_applies_with_motion_only():
+    from tessera.aa import taa_blend
+    history = np.zeros((5, 5, 4), np.float32)
+    history[2, 2] = (1, 1, 1, 1)          # a bright history pixel the current frame no longer has
+    current = np.full((5, 5, 4), 0.2, np.float32)
+    still = taa_blend(history, current, 0.5, motion_pixels=0.0)
+    moving = taa_blend(history, current, 0.5, motion_pixels=1.0)
+    assert np.allclose(still[2, 2], 0.5 * 1 + 0.5 * 0.2)          # kept, then blended
+    assert np.allclose(moving[2, 2], 0.2, atol=1e-6)             # clipped to the neighbourhood first
+
+
+def test_neighbourhood_clip_moves_outliers_onto_the_box():
+    lo = np.zeros((1, 1, 4))
+    hi = np.ones((1, 1, 4))
+    inside = np.full((1, 1, 4), 0.3)
+    assert np.array_equal(clip_to_box(inside, lo, hi), inside)
+    outside = np.array([[[3.0, 0.5, 0.5, 0.5]]])
+    clipped = clip_to_box(outside, lo, hi)
+    assert np.allclose(clipped, [[[1.0, 0.5, 0.5, 0.5]]], atol=1e-6)
+
+
+def _horizon_scene(W, H, texture_filter):
+    p, t, uv = grid_plane(400.0, 8, uv_repeat=200.0)
+    tex = tessera.Texture.from_array(checker(256, 8), colorspace="linear")
+    cam = tessera.Camera(tessera.look_at((0, -10, 1.5), (0, 40, 0)), tessera.perspective(0.8, W / H, 0.1, 1000))
+    mat = tessera.Material("checker", kd=tex, filter=None)
+    return tessera.Scene([tessera.Mesh(p, t, uvs=uv)], [mat], [], cam), tessera.RenderSettings(
+        W, H, lighting="UNLIT", texture_filter=texture_filter)
+
+
+def test_on_a_horizon_plane_trilinear_beats_bilinear_and_anisotropic_beats_trilinear():
+    W, H = 96, 64
+    scene, settings = _horizon_scene(W, H, "BILINEAR")
+    gt = render_ground_truth(scene, settings).color
+    err = {f: psnr(tessera.render(scene, _horizon_scene(W, H, f)[1]).color, gt)
+           for f in ("NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC")}
+    assert err["TRILINEAR"] > err["BILINEAR"] and err["TRILINEAR"] > err["NEAREST"], err
+    assert err["ANISOTROPIC"] > err["TRILINEAR"] + 0.5, err

@@ -18,7 +18,7 @@ from .report import RenderReport  # noqa: E402
 from .scene import (Camera, Material, Mesh, PointLight, RenderSettings, Scene,  # noqa: E402
                     SpotLight, SunLight)
 from .texture import Texture  # noqa: E402
-from . import post  # noqa: E402,F401  (tessera.post.write_image)
+from . import aa, post  # noqa: E402,F401  (tessera.aa.TemporalHistory, tessera.post.write_image)
 
 __version__ = "0.1.0"
 

@@ -60,11 +60,11 @@ def halton_jitter(count: int) -> np.ndarray:
     return np.array([(halton(i, 2) - 0.5, halton(i, 3) - 0.5) for i in range(1, count + 1)])
 
 
-def render_anti_aliased(scene, settings, *, progress=None, cancel=None):
+def render_anti_aliased(scene, settings, *, progress=None, cancel=None, history=None):
     if settings.aa == "SSAA":
         return render_supersampled(scene, settings, progress=progress, cancel=cancel)
     if settings.aa == "TAA":
-        return render_temporal(scene, settings, progress=progress, cancel=cancel)
+        return render_temporal(scene, settings, progress=progress, cancel=cancel, history=history)
     if settings.aa == "FXAA":
         from .post import fxaa  # noqa: PLC0415
         frame = pipeline.render_pass(scene, _replace(settings, aa="NONE"), progress=progress, cancel=cancel)
@@ -141,6 +141,9 @@ def taa_blend(history_rgba: np.ndarray, current_rgba: np.ndarray, weight: float,
     if np.any(strength > 0):
         lo, hi = _neighbourhood_box(cur_y)
         hist_y = strength * clip_to_box(hist_y, lo, hi) + (1 - strength) * hist_y
+    weight = np.asarray(weight, np.float64)
+    if np.ndim(weight):
+        weight = weight[..., None]
     blended = (1 - weight) * hist_y + weight * cur_y
     rgb = blended[..., :3] @ _FROM_YCOCG.T
     return np.concatenate([np.maximum(rgb, 0), np.clip(blended[..., 3:], 0, None)], axis=-1).astype(np.float32)
@@ -149,31 +152,113 @@ def taa_blend(history_rgba: np.ndarray, current_rgba: np.ndarray, weight: float,
 CURRENT_WEIGHT = 0.1
 
 
-def render_temporal(scene, settings, *, progress=None, cancel=None):
-    """TAA for a still frame: aa_samples sub-frames with Halton(2, 3) jitter of the
-    projection, each blended into the history after a 3x3 neighbourhood clip in
-    YCoCg. The current frame's weight is 1/n, so the N sub-frames of a still
-    frame count equally: an exponential blend (weight CURRENT_WEIGHT) would let
-    the last few dominate, which is right when history goes stale under motion
-    (TemporalAA) but throws samples away here."""
+class TemporalHistory:
+    """What TAA carries from one frame of an animation to the next: the
+    resolved colour and the (unjittered) camera it was seen from. Pass the same
+    object to consecutive renders; call reset() on a cut."""
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self):
+        self.color = None
+        self.view_projection = None
+        self.size = None
+
+    def valid_for(self, settings) -> bool:
+        return self.color is not None and self.size == (settings.width, settings.height)
+
+
+# An exponential blend with weight 0.1 averages over about ten frames: the
+# reprojected history counts as that many samples when a frame starts.
+HISTORY_SAMPLES = round(1 / CURRENT_WEIGHT) - 1
+
+
+def reproject(history: TemporalHistory, camera, depth: np.ndarray):
+    """Where each pixel of the current frame was in the history's frame.
+
+    Each pixel centre is lifted to world space with its depth (axial camera
+    depth) through the inverse of the current view-projection, projected with
+    the previous one, and the history is sampled there bilinearly. Returns the
+    reprojected colour, the motion in pixels, and which pixels have history
+    (on screen before, and not background)."""
+    H, W = depth.shape
+    P = camera.projection
+    z_eye = -depth.astype(np.float64)
+    z_clip, w_clip = P[2, 2] * z_eye + P[2, 3], P[3, 2] * z_eye + P[3, 3]
+    rows, cols = np.mgrid[0:H, 0:W]
+    x_ndc = (cols + 0.5) / W * 2 - 1
+    y_ndc = (H - 1 - rows + 0.5) / H * 2 - 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ndc = np.stack([x_ndc, y_ndc, z_clip / w_clip, np.ones_like(x_ndc)], axis=-1)
+        world = ndc @ np.linalg.inv(P @ camera.view).T
+        world = world[..., :3] / world[..., 3:]
+        prev = np.concatenate([world, np.ones((H, W, 1))], axis=-1) @ history.view_projection.T
+        px = (prev[..., 0] / prev[..., 3] + 1) * W / 2            # screen x, y up
+        py = (prev[..., 1] / prev[..., 3] + 1) * H / 2
+    valid = np.isfinite(depth) & (prev[..., 3] > 0) & (px >= 0) & (px <= W) & (py >= 0) & (py <= H)
+    motion = np.hypot(px - (cols + 0.5), py - (H - 1 - rows + 0.5))
+    # bilinear fetch from the history (stored top row first)
+    fx = np.where(valid, px - 0.5, 0)
+    fy = np.where(valid, (H - py) - 0.5, 0)
+    x0, y0 = np.floor(fx), np.floor(fy)
+    ax, ay = (fx - x0)[..., None], (fy - y0)[..., None]
+    x0 = np.clip(x0.astype(int), 0, W - 1)
+    y0 = np.clip(y0.astype(int), 0, H - 1)
+    x1, y1 = np.clip(x0 + 1, 0, W - 1), np.clip(y0 + 1, 0, H - 1)
+    c = history.color.astype(np.float64)
+    sampled = ((1 - ax) * (1 - ay) * c[y0, x0] + ax * (1 - ay) * c[y0, x1]
+               + (1 - ax) * ay * c[y1, x0] + ax * ay * c[y1, x1])
+    return sampled, np.where(valid, motion, 0.0), valid
+
+
+def render_temporal(scene, settings, *, progress=None, cancel=None, history: TemporalHistory = None):
+    """TAA: aa_samples sub-frames with Halton(2, 3) jitter of the projection.
+
+    For a still frame the sub-frames count equally (weight 1/n): nothing
+    moves, so the history is never stale and the neighbourhood clip has
+    nothing to reject. Across an animation (a TemporalHistory passed from
+    frame to frame) the previous frame is reprojected for camera motion first,
+    counts as HISTORY_SAMPLES samples, is clipped to each sub-frame's 3x3
+    neighbourhood in YCoCg as far as it moved, and the blend weight never falls
+    below CURRENT_WEIGHT (the usual exponential blend)."""
     count = settings.aa_samples
-    single = _replace(settings, aa="NONE")
-    jitters = halton_jitter(count)
-    frame, history = None, None
+    passes = tuple(settings.passes)
+    single = _replace(settings, aa="NONE", passes=passes if "depth" in passes else passes + ("depth",))
+    frame, accumulated, seen, motion = None, None, 0, 0.0
     with pipeline.RenderReport().stage("taa") as taa_stage:
-        for n, (jx, jy) in enumerate(jitters, start=1):
+        for n, (jx, jy) in enumerate(halton_jitter(count), start=1):
             sub_progress = None if progress is None else (lambda f, n=n: progress((n - 1 + f) / count))
             frame_n = pipeline.render_pass(scene, single, progress=sub_progress, cancel=cancel, jitter=(jx, jy))
             if frame is None:
-                frame, history = frame_n, frame_n.color   # the first sub-frame's report stands for all
-            else:
-                # a still frame: nothing moves, so the history is never stale
-                history = taa_blend(history, frame_n.color, 1.0 / n, motion_pixels=0.0)
-    taa_stage.detail = (f"{count} Halton(2,3)-jittered sub-frames accumulated with weight 1/n "
-                        "(still frame: no motion, so the neighbourhood clip has nothing to reject); "
-                        "time is all sub-frames")
+                frame = frame_n   # the first sub-frame's report and passes stand for all
+                if history is not None and history.valid_for(settings):
+                    accumulated, motion, valid = reproject(history, scene.camera, frame_n.depth)
+                    seen = np.where(valid, HISTORY_SAMPLES, 0)[..., None]
+                    motion = np.where(valid, motion, 0.0)
+                    weight = 1.0 / (seen + 1)
+                    accumulated = taa_blend(accumulated, frame_n.color, weight[..., 0], motion)
+                    seen = seen + 1
+                    continue
+                accumulated, seen = frame_n.color, 1
+                continue
+            weight = np.maximum(1.0 / (np.asarray(seen) + 1), CURRENT_WEIGHT if history is not None else 0.0)
+            if np.ndim(weight):
+                weight = weight[..., 0]
+            accumulated = taa_blend(accumulated, frame_n.color, weight, motion)
+            seen = seen + 1
+    taa_stage.detail = (f"{count} Halton(2,3)-jittered sub-frames"
+                        + (", reprojected history, 3x3 YCoCg neighbourhood clip where pixels moved"
+                           if history is not None and history.valid_for(settings) else ", weight 1/n (still frame)")
+                        + "; time is all sub-frames")
     frame.report.stages.append(taa_stage)
-    frame.color = history
+    frame.color = np.asarray(accumulated, np.float32)
+    if "depth" not in passes:
+        frame.depth = None
+    if history is not None:
+        history.color = frame.color.copy()
+        history.view_projection = scene.camera.projection @ scene.camera.view
+        history.size = (settings.width, settings.height)
     return frame
 
 

@@ -250,18 +250,21 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
 
 def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
            progress: Optional[Callable[[float], None]] = None,
-           cancel: Optional[Callable[[], bool]] = None) -> Frame:
+           cancel: Optional[Callable[[], bool]] = None,
+           history=None) -> Frame:
     """Render ``scene`` with the anti-aliasing its settings ask for.
 
     ``progress(fraction)`` is called as tiles finish; ``cancel()`` is polled
-    between stages and tile batches and raises RenderCancelled (no frame)."""
+    between stages and tile batches and raises RenderCancelled (no frame).
+    ``history`` (a tessera.aa.TemporalHistory) carries TAA's history from one
+    frame of an animation to the next."""
     settings = settings or RenderSettings()
     if not isinstance(settings, RenderSettings):
         raise ValueError(f"render: expected RenderSettings, got {type(settings).__name__}")
     if settings.aa in ("NONE", "MSAA"):
         return render_pass(scene, settings, progress=progress, cancel=cancel)
     from . import aa  # noqa: PLC0415 - aa builds on render_pass
-    return aa.render_anti_aliased(scene, settings, progress=progress, cancel=cancel)
+    return aa.render_anti_aliased(scene, settings, progress=progress, cancel=cancel, history=history)
 
 
 def render_pass(scene: Scene, settings: RenderSettings, *,

@@ -146,3 +146,41 @@ def test_on_a_horizon_plane_trilinear_beats_bilinear_and_anisotropic_beats_trili
            for f in ("NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC")}
     assert err["TRILINEAR"] > err["BILINEAR"] and err["TRILINEAR"] > err["NEAREST"], err
     assert err["ANISOTROPIC"] > err["TRILINEAR"] + 0.5, err
+
+
+def test_taa_history_is_reprojected_for_camera_motion():
+    from tessera.aa import TemporalHistory, reproject
+    from tessera.demo import demo_scene, demo_settings
+    W, H = 96, 64
+    scene = demo_scene(W, H)
+    settings = demo_settings(W, H, passes=("depth",))
+    first = tessera.render(scene, settings)
+    history = TemporalHistory()
+    history.color, history.size = first.color, (W, H)
+    history.view_projection = scene.camera.projection @ scene.camera.view
+    # move the camera sideways: the reprojected previous frame must match the new frame
+    moved = tessera.look_at((0.25, -6.0, 2.6), (0.45, 0.0, 0.7))
+    scene.camera = tessera.Camera(moved, scene.camera.projection)
+    second = tessera.render(scene, settings)
+    sampled, motion, valid = reproject(history, scene.camera, second.depth)
+    assert valid.mean() > 0.5 and motion[valid].max() > 1.0
+    # away from edges (where a pixel's neighbours differ) the reprojection is exact up to filtering
+    smooth = valid & (motion > 0)
+    err = np.abs(sampled[..., :3] - second.color[..., :3]).max(axis=-1)
+    assert np.median(err[smooth]) < 0.02
+
+
+def test_taa_across_frames_uses_history_and_stays_finite():
+    from tessera.aa import TemporalHistory
+    from tessera.demo import demo_scene, demo_settings
+    W, H = 64, 48
+    scene = demo_scene(W, H)
+    history = TemporalHistory()
+    frames = []
+    for t in range(3):
+        scene.camera = tessera.Camera(tessera.look_at((0.05 * t, -6.0, 2.6), (0.2 + 0.05 * t, 0.0, 0.7)),
+                                      scene.camera.projection)
+        frames.append(tessera.render(scene, demo_settings(W, H, aa="TAA", aa_samples=2), history=history))
+    assert history.valid_for(demo_settings(W, H)) and all(np.isfinite(f.color).all() for f in frames)
+    assert "reprojected history" in str(frames[-1].report) and "weight 1/n" in str(frames[0].report)
+    assert frames[-1].depth is None   # depth was only used internally

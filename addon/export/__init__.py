@@ -7,8 +7,10 @@
   mesh (modifiers applied) is exported once per evaluated data block and
   shared by all its instances (one ``tessera.Mesh`` per instance, same arrays,
   its own matrix and material mapping). Curves, surfaces, text and metaballs
-  go through ``to_mesh()``. Mirroring matrices are left to core, which flips
-  the winding when det < 0. Objects with camera visibility off are skipped.
+  arrive as the MESH instances of their evaluated geometry. Mirroring
+  matrices are left to core, which flips the winding when det < 0. Objects
+  with camera visibility off, and degenerate (zero-scale) instances, are
+  skipped.
 * lights (light.py: the watt conversion and its derivation),
 * the camera, render size, render border (camera.py),
 * the world -> ambient and background (world.py),
@@ -40,8 +42,6 @@ from . import world as _world
 from .uv_unwrap import TESSERA_OT_unwrap_xatlas, unwrap_mesh_with_xatlas
 
 __all__ = ["Export", "export_scene", "unwrap_mesh_with_xatlas", "TESSERA_OT_unwrap_xatlas", "clear_caches"]
-
-GEOMETRY_TYPES = frozenset(("MESH", "CURVE", "SURFACE", "FONT", "META"))
 
 
 class Log:
@@ -77,14 +77,13 @@ class Export:
 
 
 class _Geometry:
-    __slots__ = ("mesh", "name", "need_uv", "uv_maps", "uses", "arrays")
+    __slots__ = ("mesh", "name", "need_uv", "uv_maps", "uses")
 
     def __init__(self, mesh, name):
         self.mesh, self.name = mesh, name
         self.need_uv = False
         self.uv_maps: set = set()
         self.uses: list = []
-        self.arrays = None
 
 
 def clear_caches():
@@ -99,7 +98,7 @@ def _uv_pass_requested(depsgraph) -> bool:
 
 
 def _instance_name(inst, obj) -> str:
-    if inst.is_instance and inst.parent is not None:
+    if inst.is_instance and inst.parent is not None and inst.parent.name != obj.name:
         return f"{inst.parent.name}/{obj.name}"
     return obj.name
 
@@ -142,7 +141,6 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
 
     geometries: dict = {}
     lights: list = []
-    temporary = 0
     for inst in depsgraph.object_instances:
         obj = inst.object
         kind = obj.type
@@ -151,52 +149,41 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
             if light is not None:
                 lights.append(light)
             continue
-        if kind not in GEOMETRY_TYPES or not inst.show_self:
+        # Curves, surfaces, text and metaballs evaluate to a geometry set whose mesh
+        # arrives as its own MESH instance: exporting their objects too would double them.
+        if kind != "MESH" or not inst.show_self:
             continue
         if not getattr(obj, "visible_camera", True):
             log.note(f"object '{obj.name}' is invisible to the camera (Visibility > Ray Visibility): skipped")
             continue
+        me = obj.data
+        if me is None:
+            continue
         matrix = np.array(inst.matrix_world, np.float64)
         name = _instance_name(inst, obj)
-        if kind == "MESH":
-            me = obj.data
-            if me is None:
-                continue
-            key = me.as_pointer()
-        else:
-            me = obj.to_mesh()
-            if me is None:
-                continue
-            temporary += 1
-            key = ("converted", temporary)
-        try:
-            lut = tuple(material_index(m) for m in _mesh.slot_materials(obj, me))
-            g = geometries.get(key)
-            if g is None:
-                g = geometries[key] = _Geometry(me, name)
-            for i in set(lut):
-                if infos[i].textured:
-                    g.need_uv = True
-                    g.uv_maps.add(infos[i].uv_map)
-            g.uses.append((matrix, lut, name))
-            if kind != "MESH":  # the converted mesh lives only until to_mesh_clear()
-                g.arrays = _extract(g, all_uvs, log, tm)
-                g.mesh = None
-        finally:
-            if kind != "MESH":
-                obj.to_mesh_clear()
+        lut = tuple(material_index(m) for m in _mesh.slot_materials(obj, me))
+        key = me.as_pointer()
+        g = geometries.get(key)
+        if g is None:
+            g = geometries[key] = _Geometry(me, name)
+        for i in set(lut):
+            if infos[i].textured:
+                g.need_uv = True
+                g.uv_maps.add(infos[i].uv_map)
+        g.uses.append((matrix, lut, name))
 
     t = tm.lap("instances, lights, materials", t)
 
     meshes: list = []
     n_triangles = 0
     for g in geometries.values():
-        arrays = g.arrays if g.mesh is None else _extract(g, all_uvs, log, tm)
+        arrays = _extract(g, all_uvs, log, tm)
         t = time.perf_counter()
         if arrays is None:
             continue
-        n_triangles += len(arrays.triangles) * len(g.uses)
-        meshes.extend(_instances(g, arrays, log))
+        made = _instances(g, arrays, log)
+        n_triangles += len(arrays.triangles) * len(made)
+        meshes.extend(made)
         t = tm.lap("tessera.Mesh", t)
 
     t = time.perf_counter()

@@ -53,7 +53,7 @@ def export_camera(depsgraph, scene, width: int, height: int, log) -> tessera.Cam
     if not cam.is_evaluated:
         cam = cam.evaluated_get(depsgraph)
     if cam.type != "CAMERA":
-        log.note(f"the active camera '{cam.name}' is a {cam.type.lower()} object: default lens used")
+        log.note(f"the active camera '{cam.name}' is not a camera ({cam.type.lower()}): default lens used")
     elif cam.data.type == "PANO":
         log.warn(f"camera '{cam.name}': panoramic cameras are not supported; rendered as perspective")
     render = scene.render

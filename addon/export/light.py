@@ -37,11 +37,16 @@ All: power x 2^exposure, colour x (blackbody colour when use_temperature),
 x the light's diffuse factor. The light's radius (``shadow_soft_size``),
 soft falloff and shadows are not modelled (Tessera has no shadows).
 
-Checked against Eevee (5.3, 32x24, shadows off, radius 0, black world,
-white Lambert plane): point 1000 W at 2 m -> 6.3125 (formula 6.3326);
-sun 3 W/m^2 -> 0.9551 (0.9549); spot 1000 W -> 6.3125; area 1000 W,
-0.01 m at 2 m on axis -> 25.22 (P/(pi^2 r^2) = 25.33). EXR values are half
-floats (step 0.004 near 6).
+Checked against Eevee (5.3, shadows off, radius 0, black world, white
+Lambert plane, linear EXR; EXR values are half floats, step 0.004 near 6):
+point 1000 W at 2 m, on axis -> 6.3125 (formula 6.3326); sun 3 W/m^2 ->
+0.9551 (0.9549); spot 1000 W -> 6.3125, and over a 64x48 frame with
+spot_size 1.2 rad, blend 0.3 the cone and its fade agree to 0.2 % (median)
+and 0.06 % in total; area 1000 W, 1 cm, 2 m on axis -> 25.22 (formula 25.33),
+but off axis the smoothstep lobe is up to ~10 % above/below cos (a 64x48
+frame 1 m under the light: median 11 %, total +5.5 %).
+``tests/addon/test_export.py`` renders the point and the sun with Eevee and
+core and requires 5 % (they agree to 0.15 %).
 
 Directions: Blender lights shine down their local -Z axis.
 """

@@ -58,6 +58,13 @@ clamped to >= ``MIN_ROUGHNESS`` = 0.1: narrower lobes are smaller than a pixel
 for a point light (Blender's lights have a radius that widens them; Tessera's
 do not) and would only alias into fireflies.
 
+Against Eevee (5.3; white plane, Specular IOR Level 0.5, a 1000 W point
+light 2 m above, camera at the light so the highlight is at the centre):
+roughness 1 -> Eevee 6.29, Tessera 6.39 (+1.5 %); 0.5 -> 7.05 vs 7.33
+(+3.9 %); 0.3 -> 12.92 vs 13.87 (+7.4 %). Part of the excess is diffuse:
+Blender's Principled darkens the diffuse layer by the specular layer's albedo
+(2-4 % here), which Tessera does not (it could not for a texture).
+
 Emission
 --------
 Emission Color x Emission Strength is radiance, added to the ambient term
@@ -82,7 +89,6 @@ magenta texture, with a warning naming the material and the path.
 """
 from __future__ import annotations
 
-import math
 import os
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -148,6 +154,7 @@ class TextureCache:
 
     def clear(self):
         self._items.clear()
+        self.hits = self.misses = 0
 
     def __len__(self):
         return len(self._items)

@@ -51,7 +51,6 @@ class MeshArrays:
     n_slots: int                       # len(mesh.materials)
     uv_layer: Optional[str]            # the UV layer read, if any
     has_uv_layers: bool
-    tri_loops: np.ndarray              # (T, 3) intp corner indices (kept for the xatlas path)
 
 
 def _float_attribute(mesh, name, width, count):
@@ -82,8 +81,9 @@ def read_corner_verts(mesh) -> np.ndarray:
     return out
 
 
-def _quad_flips(positions, corner_verts, starts) -> np.ndarray:
-    """Blender's is_quad_flip_v3_first_third_fast for the quads starting at corners ``starts``.
+def _quad_flips(positions, corner_verts, starts=None) -> np.ndarray:
+    """Blender's is_quad_flip_v3_first_third_fast for the quads starting at corners ``starts``
+    (all faces, when ``starts`` is None: a mesh of quads only).
 
     With v0..v3 the quad's corners, d1 = v1 - v0, d2 = v2 - v0, d3 = v3 - v0:
     flip when (d1 x d2) . (d3 x d2) > 0, i.e. when the two halves of the 0-2
@@ -91,15 +91,20 @@ def _quad_flips(positions, corner_verts, starts) -> np.ndarray:
     as Blender, so the decision is bit-identical; coordinates are gathered one
     axis at a time (contiguous 1-D takes are the fastest gathers)."""
     p = np.ascontiguousarray(positions.T)
-    i0 = np.take(corner_verts, starts)
-    x0, y0, z0 = np.take(p[0], i0), np.take(p[1], i0), np.take(p[2], i0)
-    del i0
-    i = np.take(corner_verts, starts + 1)
+    if starts is None:
+        quads = corner_verts.reshape(-1, 4)
+        corner = lambda k: quads[:, k]  # noqa: E731
+    else:
+        corner = lambda k: np.take(corner_verts, starts + k)  # noqa: E731
+    i = corner(0)
+    x0, y0, z0 = np.take(p[0], i), np.take(p[1], i), np.take(p[2], i)
+    i = corner(1)
     ax, ay, az = np.take(p[0], i) - x0, np.take(p[1], i) - y0, np.take(p[2], i) - z0
-    i = np.take(corner_verts, starts + 2)
+    i = corner(2)
     bx, by, bz = np.take(p[0], i) - x0, np.take(p[1], i) - y0, np.take(p[2], i) - z0
-    i = np.take(corner_verts, starts + 3)
+    i = corner(3)
     cx, cy, cz = np.take(p[0], i) - x0, np.take(p[1], i) - y0, np.take(p[2], i) - z0
+    del x0, y0, z0, i
     dot = (ay * bz - az * by) * (cy * bz - cz * by)
     dot += (az * bx - ax * bz) * (cz * bx - cx * bz)
     dot += (ax * by - ay * bx) * (cx * by - cy * bx)
@@ -132,7 +137,7 @@ def triangle_corners(mesh, tri_face, corner_verts, positions) -> np.ndarray:
     first_tri = face_start - 2 * np.arange(n_face)  # first triangle of each face
     if lo == hi == 2:                               # quads only (e.g. subdivision surfaces)
         loops = (face_start[:, None, None] + _QUAD).reshape(n_tri, 3)
-        quads = np.arange(n_face)
+        flip = np.flatnonzero(_quad_flips(positions, corner_verts))
     else:
         base = np.take(face_start, tri_face)        # first corner of each triangle's face
         k = np.arange(n_tri) - np.take(first_tri, tri_face)  # triangle number within its face
@@ -142,14 +147,12 @@ def triangle_corners(mesh, tri_face, corner_verts, positions) -> np.ndarray:
         np.add(loops[:, 1], 1, out=loops[:, 2])
         del base, k
         quads = np.flatnonzero(counts == 2)
-    if len(quads):
-        flip = quads[_quad_flips(positions, corner_verts, face_start[quads])]
-        if len(flip):
-            s, a = face_start[flip], first_tri[flip]
-            loops[a, 2] = s + 3                     # (0, 1, 3)
-            loops[a + 1, 0] = s + 1                 # (1, 2, 3)
-    ngons = np.flatnonzero(counts > 2)
-    if len(ngons):
+        flip = quads[_quad_flips(positions, corner_verts, face_start[quads])] if len(quads) else quads
+    if len(flip):
+        s, a = face_start[flip], first_tri[flip]
+        loops[a, 2] = s + 3                         # (0, 1, 3)
+        loops[a + 1, 0] = s + 1                     # (1, 2, 3)
+    if hi > 2:                                      # n-gons: Blender's polyfill
         in_ngon = np.flatnonzero(counts[tri_face] > 2)
         if 20 * len(in_ngon) > n_tri:
             return _loops_from_blender(mesh, n_tri)
@@ -230,7 +233,7 @@ def extract(mesh, name: str, need_uv: bool, uv_name: Optional[str] = None,
     tm.lap("material slots", t)
     return MeshArrays(name=name, positions=positions, triangles=triangles, normals=normals, uvs=uvs,
                       slots=slots, n_slots=n_slots, uv_layer=layer_name,
-                      has_uv_layers=bool(len(mesh.uv_layers)), tri_loops=loops)
+                      has_uv_layers=bool(len(mesh.uv_layers)))
 
 
 def slot_materials(obj, mesh) -> tuple:

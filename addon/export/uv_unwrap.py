@@ -53,6 +53,7 @@ class UnwrapCache:
 
     def clear(self):
         self._items.clear()
+        self.hits = self.misses = 0
 
     def __len__(self):
         return len(self._items)

@@ -165,3 +165,19 @@ def test_animation_reexports_each_frame(clean_scene, tmp_path):
         assert mask.sum() > 50
         centroids.append(np.nonzero(mask)[1].mean())
     assert centroids[0] < centroids[1] < centroids[2]     # the cube moves right in every frame
+
+
+def test_taa_animation_carries_history_between_frames(clean_scene, tmp_path):
+    cube = add_cube(clean_scene)
+    add_light(clean_scene)
+    clean_scene.tessera.aa = "TAA"
+    clean_scene.tessera.aa_samples = 2
+    clean_scene.frame_start, clean_scene.frame_end = 1, 3
+    cam = clean_scene.camera
+    for frame, x in ((1, 0.0), (3, 0.3)):
+        cam.location.x = x
+        cam.keyframe_insert("location", frame=frame)
+    clean_scene.render.filepath = str(tmp_path / "taa_")
+    assert bpy.ops.render.render(animation=True) == {"FINISHED"}
+    frames = [read(tmp_path / f"taa_{i:04d}.png")[0] for i in (1, 2, 3)]
+    assert all(np.isfinite(f).all() and f[..., 0].max() > 0.2 for f in frames)

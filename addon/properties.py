@@ -32,7 +32,8 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
         name="Texture Filter",
         items=(("NEAREST", "Nearest", "The texel under the pixel centre"),
                ("BILINEAR", "Bilinear", "Interpolate the four nearest texels"),
-               ("TRILINEAR", "Trilinear", "Mipmaps: bilinear on the two levels around D = log2 L, blended")),
+               ("TRILINEAR", "Trilinear", "Mipmaps: bilinear on the two levels around D = log2 L, blended"),
+               ("ANISOTROPIC", "Anisotropic", "Up to 16 trilinear probes along the pixel footprint's long axis")),
         default="TRILINEAR")
     ambient: FloatProperty(
         name="Ambient", description="Scale of the world colour used as ambient light I_a",

@@ -59,10 +59,10 @@ def test_engine_is_registered_with_its_settings(tessera_addon):
     assert bpy.context.scene.render.engine == "TESSERA"
     props = bpy.context.scene.tessera
     for name, values in (("lighting", {"BLINN_PHONG", "UNLIT"}), ("shading", {"FLAT", "GOURAUD", "PHONG"}),
-                         ("texture_filter", {"NEAREST", "BILINEAR", "TRILINEAR"})):
+                         ("texture_filter", {"NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC"}),
+                         ("aa", {"NONE", "SSAA", "MSAA", "FXAA", "TAA"})):
         items = {i.identifier for i in props.bl_rna.properties[name].enum_items}
         assert items == values, name
-    assert {"NONE", "MSAA"} <= {i.identifier for i in props.bl_rna.properties["aa"].enum_items}
     assert props.bl_rna.properties["aa_samples"].type == "INT"
     assert "TESSERA" in bpy.types.RENDER_PT_format.COMPAT_ENGINES
     assert "TESSERA" in bpy.types.DATA_PT_lens.COMPAT_ENGINES
@@ -181,3 +181,17 @@ def test_taa_animation_carries_history_between_frames(clean_scene, tmp_path):
     assert bpy.ops.render.render(animation=True) == {"FINISHED"}
     frames = [read(tmp_path / f"taa_{i:04d}.png")[0] for i in (1, 2, 3)]
     assert all(np.isfinite(f).all() and f[..., 0].max() > 0.2 for f in frames)
+
+
+@pytest.mark.parametrize("aa,samples", [("SSAA", 4), ("MSAA", 8), ("FXAA", 1), ("TAA", 4)])
+def test_every_anti_aliasing_mode_renders_from_the_add_on(clean_scene, tmp_path, aa, samples):
+    add_cube(clean_scene)
+    add_light(clean_scene)
+    clean_scene.render.film_transparent = True
+    clean_scene.tessera.aa, clean_scene.tessera.aa_samples = aa, samples
+    assert render_to(clean_scene, tmp_path / "aa.exr", "OPEN_EXR") == {"FINISHED"}
+    img, _ = read(tmp_path / "aa.exr")
+    alpha = img[..., 3]
+    assert np.isfinite(img).all() and (alpha > 0.99).sum() > 200
+    if aa in ("SSAA", "MSAA", "TAA"):
+        assert ((alpha > 0.01) & (alpha < 0.99)).any()   # fractional coverage on the edges

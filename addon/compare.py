@@ -1,77 +1,81 @@
 r"""Tessera side by side with Workbench (and Eevee) on one .blend file.
 
     python -m tessera_blender.compare FILE.blend [-o compare.png] [--eevee] [--mode unlit|lit]
-                                      [--width W --height H] [--frame N] [--aa-samples N]
+        [--width W --height H] [--frame N] [--aa MODE] [--aa-samples N] [--texture-filter F]
+        [--eevee-samples N] [-v]
 
-(``tessera compare FILE.blend`` runs this in a Python that has ``bpy``.)
+(``tessera compare FILE.blend`` runs this in a child process of a Python that
+has ``bpy``.) The measurements behind each choice below are in docs/compare.md.
 
-The file is opened, changed in memory only for the comparison (never saved),
-and rendered at one size by each renderer into a temporary linear EXR, always
-through Blender's own render pipeline and image writer. The images are then
-compared in *display* space: each is composited over black (premultiplied
-colour as stored), encoded with the Standard view (sRGB curve, clamped to
-[0, 1]) and measured with PSNR, SSIM and FLIP (LDR FLIP on sRGB input, NVIDIA's
-``flip-evaluator``, 67 pixels per degree) with the Blender renderer as the
-reference and Tessera as the test image.
+The file is opened and changed in memory only (never saved), and each
+renderer renders it at one size through Blender's own pipeline and writer into
+a temporary linear EXR. The images are compared in *display* space: colour as
+stored (premultiplied, i.e. over black), Standard view (sRGB curve, clamped to
+[0, 1]); PSNR and SSIM (scikit-image, data range 1) and LDR FLIP on the sRGB
+images (``flip-evaluator``, 67 pixels per degree), with the Blender renderer
+as the reference and Tessera as the test image.
 
 Matching settings
 -----------------
-For every render (the "common" settings):
+Every render: resolution the file's or ``--width``/``--height``, 100 %, render
+border off; view transform Standard, look None, exposure 0, gamma 1, no
+curves, display sRGB; compositor, sequencer and motion blur off; Film >
+Transparent as in the file; ``--frame N`` first. Meshes that sample an image
+but have no UVs get the add-on's xatlas unwrap as a UV layer (what Tessera
+does at render time), so that Workbench and Eevee draw the same texture.
 
-* resolution: the file's, or ``--width``/``--height``; resolution % = 100;
-  the render region (border) off; the file's pixel aspect kept;
-* colour management: view transform Standard, look None, exposure 0, gamma 1,
-  no curves, display sRGB. (The EXRs are linear either way; this only fixes
-  what "display" means.)
-* compositor and sequencer off, motion blur off; Film > Transparent as in the
-  file (transparent pixels compare as black);
-* ``--frame N`` sets the frame first.
+Row "unlit" (the default, ``--mode unlit``): **Tessera UNLIT vs Workbench Flat**
 
-Row "unlit" (``--mode unlit``, the default): **Tessera UNLIT vs Workbench Flat**
-
-* Tessera: ``scene.tessera`` as in the file, with ``lighting = 'UNLIT'``.
+* Tessera: ``scene.tessera`` with ``lighting = 'UNLIT'``.
 * Workbench: ``shading.light = 'FLAT'``, ``color_type = 'TEXTURE'``; cavity,
   shadows, outline, specular highlight, X-ray and depth of field off; backface
   culling as Tessera's.
-* Colours. Workbench's Texture colour draws a material's *active* Image
-  Texture node, and falls back to ``material.diffuse_color`` (its Material
-  colour, the Viewport Display colour) when the active node is not an image -
-  measured: a Principled BSDF with an unlinked Base Color of (0.8, 0.2, 0.1)
-  and the default viewport colour renders 0.8 grey under both 'TEXTURE' and
-  'MATERIAL'. Tessera reads the shader's Base Color (value or linked image).
-  So on the in-memory copy, for every material whose output shader is a
-  Principled BSDF or Diffuse BSDF: an Image Texture node linked into Base
-  Color becomes the active node; an unlinked Base Color is copied into
-  ``diffuse_color``. 'TEXTURE' then shows what Tessera shades, for textured
-  and plain materials alike (a Base Color driven by other nodes is reported).
-* Background: Workbench draws ``world.color`` behind everything; Tessera the
-  world's Background node colour x strength. The copy's ``world.color`` is set
-  to that value (when the Background's inputs are unlinked).
-* Anti-aliasing follows Tessera's setting: aa NONE (or MSAA with 1 sample)
-  -> ``render_aa = 'OFF'``; MSAA n -> the smallest Workbench count >= n
-  (2, 4 -> '5'; 8 -> '8'; 16 -> '16'). ``--aa-samples N`` sets both (0 = off).
+* Colours: Workbench's Texture colour draws the material's *active* Image
+  Texture node and otherwise ``material.diffuse_color`` (measured: an unlinked
+  Principled Base Color of (0.8, 0.2, 0.1) renders as the 0.8 grey viewport
+  colour under both 'TEXTURE' and 'MATERIAL'). So, per Principled/Diffuse
+  material: an Image Texture linked into Base Color becomes the active node;
+  an unlinked Base Color x (1 - Metallic), Tessera's k_d, goes into
+  ``diffuse_color``. 'TEXTURE' then shows Tessera's k_d for textured and plain
+  materials alike.
+* Background: Workbench draws ``world.color``, Tessera the world's Background
+  colour x strength; the copy's ``world.color`` is set to the latter.
+* Anti-aliasing follows Tessera's (``--aa``/``--aa-samples`` set it): NONE ->
+  Workbench 'OFF'; FXAA -> 'FXAA'; n samples (MSAA, SSAA, TAA) -> the count
+  nearest 2n, at most '16' (MSAA 2, 4, 8, 16 -> '5', '8', '16', '16'; SSAA 9
+  -> '16'). Workbench jitters its samples over a fixed ~2-pixel filter
+  (``filter_size`` has no effect) where Tessera resolves a 1-pixel box: about
+  twice the samples match best; '32' darkens flat colour by 1 %.
+* Textures: Workbench samples bilinearly without mipmaps. With one sample per
+  pixel (AA off, FXAA), Tessera then samples BILINEAR too (a TRILINEAR or
+  ANISOTROPIC setting is lowered unless ``--texture-filter`` is given); with
+  AA on, Workbench's samples average the texture and Tessera's own filter
+  stands in for that average (ANISOTROPIC comes closest).
 
-Row "lit" (``--eevee``, or ``--mode lit`` for this row alone):
+Row "lit" (``--eevee``; ``--mode lit`` for this row alone):
 **Tessera Blinn-Phong vs Eevee with shadows off**
 
-* Tessera: ``scene.tessera`` as in the file, with ``lighting = 'BLINN_PHONG'``.
+* Tessera: ``scene.tessera`` with ``lighting = 'BLINN_PHONG'``.
 * Eevee (``BLENDER_EEVEE``; ``BLENDER_EEVEE_NEXT`` on 4.2, looked up at run
-  time): 16 samples (``--eevee-samples``), shadows off (scene and every light's
-  ``use_shadow``), ray tracing, fast GI / AO, SSR, bloom, volumetric shadows
-  off where the version has them, the camera's depth of field off, soft falloff
-  off on point and spot lights (Tessera's lights are exact 1/r^2). The
-  match is meant for diffuse materials: Eevee's world light is Tessera's
-  ambient ``k_d x world`` only without occlusion, and specular lobes differ.
+  time): 16 samples (``--eevee-samples``); shadows off (the scene's and every
+  light's ``use_shadow``); ray tracing, fast GI/AO, SSR, bloom, volumetric
+  shadows off where the version has them; the camera's depth of field off;
+  soft falloff off on lights (Tessera's are exact 1/r^2); light threshold
+  0.001 (Tessera's lights have no cut-off); pixel filter 1.0 px with
+  Tessera's AA on (the nearest to its 1-pixel box), 0 with it off.
+* Meant for diffuse materials: Eevee's world light equals Tessera's ambient
+  ``k_d x world`` only without occlusion, and the specular lobes differ.
 
-Output: ONE PNG, a row per comparison: ``Tessera | reference | FLIP error``
-(FLIP's magma colour map: black = no visible difference, yellow/white =
-large), each panel W x H, separated by GAP pixels, with a LABEL-pixel strip of
-names above each row. Printed: a legend and a table of renderer, time (the
-``bpy.ops.render.render`` call, export and image writing included),
-PSNR (dB), mean FLIP and SSIM against Tessera.
+Output: ONE PNG, a row per comparison, ``Tessera | reference | FLIP error``
+(FLIP's magma map: black = no visible difference, yellow = large), panels of
+W x H separated by GAP pixels, a LABEL-pixel strip of names above each row
+(drawn with OpenImageIO's font when it has one; the legend is printed too).
+Printed: the table of renderer, time (the ``bpy.ops.render.render`` call:
+export, render and EXR writing; the first render of an engine in a process
+includes its start-up), PSNR (dB), mean FLIP and SSIM against Tessera.
 
 Exit codes: 0 success, 1 a render failed, 2 bad input (missing file, not a
-.blend, no camera, missing Python packages).
+.blend, no camera, missing packages).
 """
 from __future__ import annotations
 
@@ -92,7 +96,11 @@ import bpy
 
 GAP = 2            # pixels between panels and rows
 LABEL = 16         # height of the label strip above each row
-WORKBENCH_AA = (("5", 5), ("8", 8), ("11", 11), ("16", 16), ("32", 32))
+# render_aa sample counts used; '32' is left out: it darkens flat colour by 1 % (see docs/compare.md)
+WORKBENCH_COUNTS = (5, 8, 11, 16)
+AA_MODES = ("NONE", "SSAA", "MSAA", "FXAA", "TAA")
+AA_COUNTS = {"MSAA": (1, 2, 4, 8, 16), "SSAA": (4, 9, 16), "TAA": tuple(range(1, 257))}
+SAMPLED_AA = ("MSAA", "SSAA", "TAA")    # Tessera modes with aa_samples samples per pixel
 EEVEE_SAMPLES = 16
 USAGE_PACKAGES = ("comparing needs flip-evaluator and scikit-image beside bpy "
                   "(pip install -r requirements/blender.txt)")
@@ -196,24 +204,54 @@ def common_settings(scene):
     r.use_file_extension = False
 
 
-def tessera_aa(props):
-    """Tessera's anti-aliasing as a sample count (1 = off)."""
-    if props.aa == "NONE":
-        return 1
-    return max(1, int(props.aa_samples)) if props.aa == "MSAA" else 1
+class AA:
+    """Tessera's anti-aliasing as set in scene.tessera: mode and samples per pixel (1 = none)."""
+
+    def __init__(self, props):
+        self.mode = props.aa
+        self.samples = max(1, int(props.aa_samples)) if self.mode in SAMPLED_AA else 1
+        if self.samples == 1 and self.mode in SAMPLED_AA:
+            self.mode = "NONE"
+
+    @property
+    def on(self):
+        return self.mode != "NONE"
+
+    @property
+    def averages(self):
+        """Whether several samples are averaged per pixel (not NONE or FXAA)."""
+        return self.samples > 1
+
+    def __str__(self):
+        return "AA off" if self.mode == "NONE" else self.mode if self.mode == "FXAA" else f"{self.mode} {self.samples}"
 
 
-def set_tessera_aa(props, samples):
-    if samples <= 1:
-        props.aa = "NONE"
-    else:
-        props.aa, props.aa_samples = "MSAA", samples
+def set_tessera_aa(props, mode=None, samples=None):
+    """--aa / --aa-samples: a mode with its samples; samples alone mean MSAA (0 = off)."""
+    if mode is None:
+        if samples is None:
+            return
+        mode = "MSAA" if samples > 1 else "NONE"
+    if samples is None:
+        samples = props.aa_samples
+    allowed = AA_COUNTS.get(mode)
+    if allowed is not None and samples not in allowed:
+        shown = "1 ... 256" if mode == "TAA" else ", ".join(map(str, allowed))
+        raise CompareError(f"{mode} takes {shown} samples, not {samples}")
+    props.aa = mode
+    if allowed is not None:
+        props.aa_samples = samples
 
 
-def workbench_aa_for(samples):
-    if samples <= 1:
+def workbench_aa_for(aa):
+    """Workbench's render_aa for Tessera's AA: OFF, FXAA, or the count nearest twice Tessera's samples
+    (at most 16)."""
+    if not aa.on:
         return "OFF"
-    return next((name for name, n in WORKBENCH_AA if n >= samples), "32")
+    if not aa.averages:
+        return "FXAA"
+    target = 2 * aa.samples
+    return str(min(WORKBENCH_COUNTS, key=lambda n: (abs(n - target), n)))
 
 
 def _follow(socket):
@@ -235,28 +273,42 @@ def _output_node(tree, kind):
     return next((n for n in good if n.is_active_output), (good or outs or [None])[0])
 
 
+def _uses_nodes(idblock):
+    if idblock.node_tree is None:
+        return False
+    # use_nodes is deprecated from 5.0 on (always on) and warns when read
+    return bpy.app.version >= (5, 0, 0) or bool(getattr(idblock, "use_nodes", True))
+
+
 def sync_workbench_colors(scene):
     """Make Workbench's Texture colour show what Tessera shades (in memory only)."""
     notes = []
     for mat in bpy.data.materials:
         tree = mat.node_tree
-        if tree is None or not getattr(mat, "use_nodes", True):
+        if not _uses_nodes(mat):
             continue
         out = _output_node(tree, "ShaderNodeOutputMaterial")
         shader = _follow(out.inputs["Surface"]) if out is not None else None
         if shader is None or shader.bl_idname not in ("ShaderNodeBsdfPrincipled", "ShaderNodeBsdfDiffuse"):
             continue
-        socket = shader.inputs["Base Color" if shader.bl_idname == "ShaderNodeBsdfPrincipled" else "Color"]
+        principled = shader.bl_idname == "ShaderNodeBsdfPrincipled"
+        socket = shader.inputs["Base Color" if principled else "Color"]
+        metal = shader.inputs["Metallic"] if principled else None
+        # Tessera's k_d is base colour x (1 - metallic)
+        metallic = min(max(float(metal.default_value), 0.0), 1.0) if metal is not None and not metal.is_linked else 0.0
         src = _follow(socket)
         if src is None:
-            mat.diffuse_color = (*socket.default_value[:3], mat.diffuse_color[3])
+            mat.diffuse_color = (*(c * (1.0 - metallic) for c in socket.default_value[:3]), mat.diffuse_color[3])
         elif src.bl_idname == "ShaderNodeTexImage":
             tree.nodes.active = src
+            if metallic > 0:
+                notes.append(f"material '{mat.name}': metallic {metallic:g} darkens Tessera's texture, "
+                             "not Workbench's")
         else:
             notes.append(f"material '{mat.name}': base colour comes from a '{src.bl_idname}' node; "
                          "Workbench shows its viewport colour")
     world = scene.world
-    if world is not None and world.node_tree is not None and getattr(world, "use_nodes", True):
+    if world is not None and _uses_nodes(world):
         out = _output_node(world.node_tree, "ShaderNodeOutputWorld")
         bg = _follow(out.inputs["Surface"]) if out is not None else None
         if bg is not None and bg.bl_idname == "ShaderNodeBackground":
@@ -266,7 +318,32 @@ def sync_workbench_colors(scene):
     return notes
 
 
-def workbench_settings(scene, aa_samples):
+def _samples_image(mat):
+    tree = mat.node_tree if mat is not None else None
+    return tree is not None and any(n.bl_idname == "ShaderNodeTexImage" and n.image is not None and not n.mute
+                                    for n in tree.nodes)
+
+
+def unwrap_missing_uvs(scene):
+    """Meshes without UVs whose material samples an image: the add-on's xatlas unwrap as a UV layer
+    (in memory), so that Workbench draws the texture with the UVs Tessera would make."""
+    meshes = {}
+    for obj in scene.objects:
+        if obj.type == "MESH" and not obj.data.uv_layers and any(
+                _samples_image(slot.material) for slot in obj.material_slots):
+            meshes[obj.data.name] = obj.data
+    if not meshes:
+        return []
+    try:
+        from .export import unwrap_mesh_with_xatlas  # noqa: PLC0415
+        for mesh in meshes.values():
+            unwrap_mesh_with_xatlas(mesh)
+    except (ImportError, ValueError, RuntimeError) as e:
+        return [f"meshes without UVs ({', '.join(meshes)}) not unwrapped for Workbench: {e}"]
+    return [f"mesh '{name}' has no UVs: unwrapped with xatlas (in memory) for both renderers" for name in meshes]
+
+
+def workbench_settings(scene, aa):
     scene.render.engine = "BLENDER_WORKBENCH"
     d = scene.display
     sh = d.shading
@@ -279,7 +356,7 @@ def workbench_settings(scene, aa_samples):
     sh.show_backface_culling = bool(scene.tessera.backface_culling)
     if hasattr(sh, "render_pass"):
         sh.render_pass = "COMBINED"
-    d.render_aa = workbench_aa_for(aa_samples)
+    d.render_aa = workbench_aa_for(aa)
 
 
 def eevee_engine_id(scene):
@@ -296,10 +373,15 @@ def eevee_engine_id(scene):
     raise CompareError("this Blender has no Eevee render engine")
 
 
-def eevee_settings(scene, samples):
+def eevee_settings(scene, samples, aa):
     scene.render.engine = eevee_engine_id(scene)
+    # Tessera's MSAA resolve is a 1-pixel box; Eevee's 1-pixel Blackman-Harris is the closest filter
+    # (the default 1.5 blurs). With Tessera's AA off, a zero-width filter samples the pixel centre.
+    scene.render.filter_size = 1.0 if aa.averages else 0.0
     ee = scene.eevee
     ee.taa_render_samples = samples
+    if hasattr(ee, "light_threshold"):
+        ee.light_threshold = 0.001   # Tessera's lights reach everything; Eevee's default cut-off is 0.01
     for name in ("use_shadows", "use_raytracing", "use_fast_gi", "use_gtao", "use_bloom", "use_ssr",
                  "use_volumetric_shadows", "use_soft_shadows", "use_motion_blur"):
         if hasattr(ee, name):
@@ -458,9 +540,12 @@ def build_parser():
     p.add_argument("--width", type=int, help="pixels (default: the file's resolution)")
     p.add_argument("--height", type=int, help="pixels (default: the file's resolution)")
     p.add_argument("--frame", type=int, help="frame to render (default: the file's current frame)")
-    p.add_argument("--aa-samples", type=int, choices=(0, 1, 2, 4, 8, 16),
-                   help="anti-aliasing for Tessera (MSAA n, 0 = off) and Workbench (the matching count); "
-                        "default: the file's Tessera setting")
+    p.add_argument("--aa", choices=AA_MODES, help="Tessera's anti-aliasing (default: the file's)")
+    p.add_argument("--texture-filter", choices=("NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC"),
+                   help="Tessera's texture filter (default: the file's; lowered to BILINEAR with AA off)")
+    p.add_argument("--aa-samples", type=int,
+                   help="Tessera's samples (MSAA 1, 2, 4, 8, 16; SSAA 4, 9, 16; TAA 1-256); without --aa: "
+                        "MSAA N, 0 = off; Workbench and Eevee follow (default: the file's)")
     p.add_argument("--eevee-samples", type=int, default=EEVEE_SAMPLES, help="Eevee samples (default: %(default)s)")
     p.add_argument("-v", "--verbose", action="store_true", help="print the Tessera render reports")
     return p
@@ -482,6 +567,8 @@ def run(args):
         v = getattr(args, name)
         if v is not None and not 1 <= v <= 65536:
             raise CompareError(f"--{name} {v} must be between 1 and 65536")
+    if args.eevee_samples < 1:
+        raise CompareError(f"--eevee-samples {args.eevee_samples} must be at least 1")
     if not os.path.isfile(args.file):
         raise CompareError(f"{args.file!r}: no such file")
     out_dir = os.path.dirname(os.path.abspath(args.output))
@@ -495,10 +582,11 @@ def run(args):
     width, height = apply_size_and_frame(scene, args.width, args.height, args.frame)
     common_settings(scene)
     props = scene.tessera
-    if args.aa_samples is not None:
-        set_tessera_aa(props, args.aa_samples)
-    samples = tessera_aa(props)
-    notes = sync_workbench_colors(scene)
+    set_tessera_aa(props, args.aa, args.aa_samples)
+    if args.texture_filter is not None:
+        props.texture_filter = args.texture_filter
+    aa = AA(props)
+    notes = sync_workbench_colors(scene) + unwrap_missing_uvs(scene)
     want_unlit = args.mode == "unlit"
     want_lit = args.eevee or args.mode == "lit"
 
@@ -524,22 +612,22 @@ def run(args):
                 props.texture_filter = texture_filter
             return setup
 
-        aa_text = "AA off" if samples <= 1 else f"MSAA {samples}"
         if want_unlit:
             # Workbench samples textures bilinearly, without mipmaps; with its AA off, so does Tessera.
             # With AA on, Workbench's samples average the texture and Tessera's own filter stands in.
-            unlit_filter = "BILINEAR" if samples <= 1 and file_filter == "TRILINEAR" else file_filter
+            lowered = not aa.averages and args.texture_filter is None and file_filter in ("TRILINEAR", "ANISOTROPIC")
+            unlit_filter = "BILINEAR" if lowered else file_filter
             if unlit_filter != file_filter:
-                notes.append("AA off: Tessera samples textures BILINEAR (as Workbench does) for the Workbench row")
-            t = do(f"Tessera UNLIT, {aa_text}", "tessera_unlit.exr", tessera_as("UNLIT", unlit_filter))
-            wb_aa = workbench_aa_for(samples)
+                notes.append(f"{aa}: Tessera samples textures BILINEAR (as Workbench does) for the Workbench row")
+            t = do(f"Tessera UNLIT, {aa}", "tessera_unlit.exr", tessera_as("UNLIT", unlit_filter))
+            wb_aa = workbench_aa_for(aa)
             w = do(f"Workbench Flat/Texture, AA {wb_aa}", "workbench.exr",
-                   lambda: workbench_settings(scene, samples))
+                   lambda: workbench_settings(scene, aa))
             rows.append(Row(t, w))
         if want_lit:
-            t = do(f"Tessera Blinn-Phong, {aa_text}", "tessera_lit.exr", tessera_as("BLINN_PHONG"))
+            t = do(f"Tessera Blinn-Phong, {aa}", "tessera_lit.exr", tessera_as("BLINN_PHONG"))
             e = do(f"Eevee, {args.eevee_samples} samples, no shadows", "eevee.exr",
-                   lambda: eevee_settings(scene, args.eevee_samples))
+                   lambda: eevee_settings(scene, args.eevee_samples, aa))
             rows.append(Row(t, e))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -1,15 +1,25 @@
-"""Command line: ``tessera render`` (more subcommands, e.g. compare and report, slot in beside it)."""
+"""Command line: ``tessera render`` and ``tessera compare``.
+
+``tessera render`` without a scene renders the built-in demo here. A .blend
+file (``tessera render FILE.blend``, ``tessera compare FILE.blend``) needs
+Blender: this module never imports bpy; it checks that the interpreter could
+(``importlib.util.find_spec``) and runs the add-on's module in a separate
+process of the same interpreter, ``python -m tessera_blender.render_blend`` or
+``python -m tessera_blender.compare``, whose output and exit code pass through.
+"""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
+import subprocess
 import sys
 from typing import Optional, Sequence
 
 from . import __version__, post
 from .demo import demo_scene, demo_settings
 from .pipeline import render
-from .scene import AA_MODES, LIGHTING_MODES, MSAA_COUNTS, PASSES, SHADING_MODES, Scene
+from .scene import AA_MODES, LIGHTING_MODES, PASSES, SHADING_MODES
 from .texture import FILTERS
 
 
@@ -34,31 +44,65 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"tessera {__version__}")
     commands = parser.add_subparsers(title="commands", dest="command", required=True, metavar="COMMAND")
     _add_render(commands)
+    _add_compare(commands)
     return parser
 
 
 def _add_render(commands) -> None:
     p = commands.add_parser(
-        "render", help="render a scene (the built-in demo by default) to an image",
+        "render", help="render a scene (the built-in demo by default, or a .blend) to an image",
         description="Render SCENE, or the built-in demo scene when SCENE is left out, and write the image. "
-                    f"Output formats by extension: {', '.join(post.FORMATS)}.")
-    p.add_argument("scene", nargs="?", metavar="SCENE", help="scene file (.blend needs the Blender add-on)")
+                    f"Output formats by extension: {', '.join(post.FORMATS)}. A .blend SCENE is rendered "
+                    "through Blender (bpy) with the Tessera add-on and its own settings (scene.tessera); "
+                    "the options given here override them.")
+    p.add_argument("scene", nargs="?", metavar="SCENE", help="a .blend file (needs bpy); default: the demo")
     p.add_argument("-o", "--output", default="out.png", help="image to write (default: %(default)s)")
-    p.add_argument("--width", type=int, default=640, help="pixels (default: %(default)s)")
-    p.add_argument("--height", type=int, default=360, help="pixels (default: %(default)s)")
-    p.add_argument("--lighting", choices=LIGHTING_MODES, default="BLINN_PHONG")
-    p.add_argument("--shading", choices=SHADING_MODES, default="PHONG")
+    p.add_argument("--width", type=int, default=None, help="pixels (default: 640, or the .blend's)")
+    p.add_argument("--height", type=int, default=None, help="pixels (default: 360, or the .blend's)")
+    p.add_argument("--frame", type=int, default=None, help="frame of a .blend to render (default: its current)")
+    p.add_argument("--lighting", choices=LIGHTING_MODES, default=None, help="(default: BLINN_PHONG)")
+    p.add_argument("--shading", choices=SHADING_MODES, default=None, help="(default: PHONG)")
     p.add_argument("--aa", choices=AA_MODES, default=None,
                    help="anti-aliasing (default: MSAA if --aa-samples is given, else NONE)")
-    p.add_argument("--aa-samples", type=int, choices=MSAA_COUNTS, default=None, help="MSAA samples per pixel")
-    p.add_argument("--texture-filter", choices=FILTERS, default="TRILINEAR")
-    p.add_argument("--threads", type=int, default=0, help="worker threads, 0 = all cores (default)")
+    p.add_argument("--aa-samples", type=int, default=None,
+                   help="samples per pixel: MSAA 1, 2, 4, 8, 16; SSAA 4, 9, 16 (k x k); TAA sub-frames")
+    p.add_argument("--texture-filter", choices=FILTERS, default=None, help="(default: TRILINEAR)")
+    p.add_argument("--threads", type=int, default=None, help="worker threads, 0 = all cores (default)")
     p.add_argument("--passes", type=_pass_list, default=(), metavar=",".join(PASSES),
-                   help="extra passes, comma-separated; stored as channels of an .exr output")
-    p.add_argument("--backface-culling", action="store_true")
+                   help="extra passes, comma-separated; stored as channels of an .exr output (demo only)")
+    p.add_argument("--backface-culling", action="store_true", help="(demo only)")
     p.add_argument("--no-skip-unused", dest="skip_unused", action="store_false",
-                   help="run every stage even when the scene does not need it (for benchmarks)")
+                   help="run every stage even when the scene does not need it (for benchmarks; demo only)")
     p.set_defaults(run=_run_render)
+
+
+def _add_compare(commands) -> None:
+    p = commands.add_parser(
+        "compare", help="render a .blend with Tessera and Workbench (and Eevee) side by side, with errors",
+        description="Render FILE.blend with Tessera and with Workbench (and Eevee with --eevee) at one size "
+                    "with the Standard view transform; write one PNG with the images side by side and FLIP "
+                    "error heat maps, and print the time, PSNR, mean FLIP and SSIM of each against Tessera. "
+                    "Matching settings: Tessera UNLIT vs Workbench Flat lighting with Texture colour; Tessera "
+                    "Blinn-Phong vs Eevee with shadows off (see docs/compare.md). The file is never saved. "
+                    "Needs bpy, flip-evaluator and scikit-image.")
+    p.add_argument("scene", metavar="FILE.blend")
+    p.add_argument("-o", "--output", default="compare.png", help="PNG to write (default: %(default)s)")
+    p.add_argument("--eevee", action="store_true",
+                   help="also compare Tessera Blinn-Phong with Eevee, shadows off (5-20 s more)")
+    p.add_argument("--mode", choices=("unlit", "lit"), default=None,
+                   help="unlit: Tessera UNLIT vs Workbench Flat (default); lit: only Tessera Blinn-Phong vs Eevee")
+    p.add_argument("--width", type=int, default=None, help="pixels (default: the file's resolution)")
+    p.add_argument("--height", type=int, default=None, help="pixels (default: the file's resolution)")
+    p.add_argument("--frame", type=int, default=None, help="frame to render (default: the file's current)")
+    p.add_argument("--aa", choices=AA_MODES, default=None, help="Tessera's anti-aliasing (default: the file's)")
+    p.add_argument("--aa-samples", type=int, default=None,
+                   help="Tessera's samples (MSAA 1, 2, 4, 8, 16; SSAA 4, 9, 16; TAA 1-256); without --aa: MSAA N, "
+                        "0 = off; Workbench and Eevee follow (default: the file's)")
+    p.add_argument("--texture-filter", choices=FILTERS, default=None,
+                   help="Tessera's texture filter (default: the file's; lowered to BILINEAR with AA off)")
+    p.add_argument("--eevee-samples", type=int, default=None, help="Eevee's samples (default: 16)")
+    p.add_argument("-v", "--verbose", action="store_true", help="print the Tessera render reports")
+    p.set_defaults(run=_run_compare)
 
 
 def _pass_list(text: str) -> tuple:
@@ -69,22 +113,87 @@ def _pass_list(text: str) -> tuple:
     return names
 
 
-def load_scene_file(path: str) -> Scene:
-    """The hook for scene files; none can be read without Blender yet."""
-    if path.lower().endswith(".blend"):
-        raise ValueError(f"rendering .blend files needs the Blender add-on (bpy); {path!r} cannot be read "
-                         "by the command line yet. Render it from Blender with the add-on, or leave out "
-                         "SCENE to render the built-in demo")
-    raise ValueError(f"cannot read scene {path!r}: unsupported scene file (known: .blend via the Blender add-on)")
+BLENDER_NEEDED = ("comparing/rendering .blend files needs Blender as a Python module (pip install bpy==5.3.0 "
+                  "in Python 3.13, or bpy 4.2 LTS in Python 3.11); see README")
+
+
+def _find(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None   # finds, never imports
+    except (ImportError, ValueError):
+        return False
+
+
+def blender_available() -> bool:
+    """Whether this interpreter could import bpy (checked without importing it)."""
+    return _find("bpy")
+
+
+def run_blender_module(module: str, argv: Sequence[str]) -> int:
+    """``python -m <module> argv`` in a child process of this interpreter; its exit code.
+
+    The child's output and errors go straight to this process's stdout and stderr."""
+    if not blender_available():
+        raise ValueError(BLENDER_NEEDED)
+    if not _find("tessera_blender"):
+        raise ValueError("the Blender glue (tessera_blender) is not installed beside tessera; reinstall the "
+                         "tessera wheel (scripts/setup.sh builds it)")
+    sys.stdout.flush()
+    sys.stderr.flush()
+    return subprocess.run([sys.executable, "-m", module, *argv]).returncode
+
+
+def _options(args, names) -> list:
+    out = []
+    for name in names:
+        value = getattr(args, name, None)
+        if value is None or value is False:
+            continue
+        flag = "--" + name.replace("_", "-")
+        out += [flag] if value is True else [flag, str(value)]
+    return out
+
+
+def _is_blend(path: str) -> bool:
+    return path.lower().endswith(".blend")
+
+
+def _run_blend(args) -> int:
+    demo_only = [flag for flag, used in (("--passes", bool(args.passes)),
+                                         ("--backface-culling", args.backface_culling),
+                                         ("--no-skip-unused", not args.skip_unused)) if used]
+    if demo_only:
+        raise ValueError(f"{', '.join(demo_only)}: not available for a .blend (set them in the file)")
+    argv = ["-o", args.output, *_options(
+        args, ("frame", "width", "height", "lighting", "shading", "aa", "aa_samples", "texture_filter", "threads")),
+        "--", args.scene]
+    return run_blender_module("tessera_blender.render_blend", argv)
+
+
+def _run_compare(args) -> int:
+    if not _is_blend(args.scene):
+        raise ValueError(f"cannot compare {args.scene!r}: not a .blend file")
+    names = ("eevee", "mode", "width", "height", "frame", "aa", "aa_samples", "texture_filter", "eevee_samples",
+             "verbose")
+    argv = ["-o", args.output, *_options(args, names), "--", args.scene]
+    return run_blender_module("tessera_blender.compare", argv)
 
 
 def _run_render(args) -> int:
+    if args.scene:
+        if not _is_blend(args.scene):
+            raise ValueError(f"cannot read scene {args.scene!r}: unsupported scene file (known: .blend, "
+                             "rendered through Blender)")
+        return _run_blend(args)
+    width = 640 if args.width is None else args.width
+    height = 360 if args.height is None else args.height
     aa = args.aa or ("MSAA" if args.aa_samples is not None else "NONE")
     settings = demo_settings(
-        args.width, args.height, lighting=args.lighting, shading=args.shading, aa=aa,
-        aa_samples=args.aa_samples or 4, texture_filter=args.texture_filter, threads=args.threads,
-        passes=args.passes, backface_culling=args.backface_culling, skip_unused=args.skip_unused)
-    scene = load_scene_file(args.scene) if args.scene else demo_scene(args.width, args.height)
+        width, height, lighting=args.lighting or "BLINN_PHONG", shading=args.shading or "PHONG", aa=aa,
+        aa_samples=args.aa_samples or 4, texture_filter=args.texture_filter or "TRILINEAR",
+        threads=0 if args.threads is None else args.threads, passes=args.passes, backface_culling=args.backface_culling,
+        skip_unused=args.skip_unused)
+    scene = demo_scene(width, height)
     # an unwritable output should fail before the render, not after it
     post.check_target(args.output, passes=bool(args.passes))
     frame = render(scene, settings)

@@ -6,7 +6,8 @@ import pytest
 
 import tessera
 from tessera import post
-from tessera.cli import load_scene_file, main
+from tessera import cli
+from tessera.cli import main
 
 
 def test_render_demo_png(tmp_path, capsys):
@@ -50,14 +51,46 @@ def test_usage_errors_exit_2(argv, capsys):
     assert "error:" in capsys.readouterr().err
 
 
-def test_blend_scene_needs_the_addon(tmp_path, capsys):
-    scene = tmp_path / "shot.blend"
-    scene.write_bytes(b"BLENDER")
-    assert main(["render", "-o", str(tmp_path / "x.png"), str(scene)]) == 2
+@pytest.mark.parametrize("argv", [["render", "-o", "x.png", "shot.blend"], ["compare", "shot.blend"]])
+def test_blend_files_need_bpy(argv, tmp_path, monkeypatch, capsys):
+    """Without bpy in this interpreter: a clear one-line error, and nothing is started."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "shot.blend").write_bytes(b"BLENDER")
+    monkeypatch.setattr(cli, "_find", lambda name: False)
+    monkeypatch.setattr(cli.subprocess, "run", lambda *a, **k: pytest.fail("no child process without bpy"))
+    assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "needs the Blender add-on (bpy)" in err and "Traceback" not in err
-    with pytest.raises(ValueError, match="Blender add-on"):
-        load_scene_file(str(scene))
+    assert "needs Blender as a Python module (pip install bpy==5.3.0" in err and "Traceback" not in err
+
+
+def test_blend_files_run_the_addon_in_a_child_process(tmp_path, monkeypatch):
+    """The core never imports bpy: it runs python -m tessera_blender.<module>, passing options through."""
+    calls = []
+    monkeypatch.setattr(cli, "_find", lambda name: True)
+    monkeypatch.setattr(cli.subprocess, "run",
+                        lambda argv, **k: calls.append(argv) or subprocess.CompletedProcess(argv, 3))
+    assert main(["render", "-o", "o.png", "--frame", "4", "--lighting", "UNLIT", "a.blend"]) == 3
+    assert main(["compare", "b.blend", "--eevee", "--width", "32"]) == 3
+    assert calls == [
+        [sys.executable, "-m", "tessera_blender.render_blend", "-o", "o.png", "--frame", "4",
+         "--lighting", "UNLIT", "--", "a.blend"],
+        [sys.executable, "-m", "tessera_blender.compare", "-o", "compare.png", "--eevee", "--width", "32",
+         "--", "b.blend"]]
+
+
+def test_the_command_line_never_imports_bpy():
+    code = ("import sys, tessera, tessera.cli; tessera.cli.build_parser().parse_args(['compare', 'x.blend']); "
+            "print('bpy' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"
+
+
+def test_other_scene_files_are_refused(tmp_path, capsys):
+    assert main(["render", "-o", str(tmp_path / "x.png"), str(tmp_path / "scene.obj")]) == 2
+    assert "unsupported scene file" in capsys.readouterr().err
+    assert main(["compare", str(tmp_path / "scene.obj")]) == 2
+    assert "not a .blend" in capsys.readouterr().err
 
 
 def test_unwritable_output_fails_before_rendering(tmp_path, capsys):

@@ -87,15 +87,38 @@ def clip_against_plane(clip, bary, orig, plane):
 
 
 def clip_triangles(clip, width, height):
-    """Clip (T, 3, 4) triangles; returns (clip', bary', orig') and how many were clipped."""
-    n = len(clip)
-    bary = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-    orig = np.arange(n, dtype=np.int32)
-    touched = 0
-    for plane in clip_planes(width, height):
-        d = clip @ plane
-        crossing = int(((d < 0).any(axis=1)).sum())
-        if crossing:
-            touched += crossing
-            clip, bary, orig = clip_against_plane(clip, bary, orig, plane)
-    return clip, bary, orig, touched
+    """Clip (T, 3, 4) triangles: returns (clip', bary', orig', cuts), cuts counting
+    each time a triangle (or a piece of one) was cut by a plane.
+
+    Only the triangles that cross a plane are clipped; when none do (the common
+    case for a scene in front of the camera) bary' and orig' are None, meaning
+    identity barycentrics and the original order. Pieces keep the order of
+    their original triangles, so 'first submitted wins' still holds in the
+    depth test."""
+    planes = clip_planes(width, height)
+    # The planes are axis-aligned in clip space: elementwise tests on x, y, z, w
+    # are much cheaper than a general (3T x 4) by (4 x 6) product.
+    x, y, z, w = clip[..., 0], clip[..., 1], clip[..., 2], clip[..., 3]
+    gx, gy = planes[2, 3], planes[4, 3]
+    outside = np.stack([(z + w < 0).any(axis=1), (w - z < 0).any(axis=1),
+                        (gx * w - x < 0).any(axis=1), (x + gx * w < 0).any(axis=1),
+                        (gy * w - y < 0).any(axis=1), (y + gy * w < 0).any(axis=1)], axis=1)
+    crossing = outside.any(axis=1)
+    count = int(crossing.sum())
+    if count == 0:
+        return clip, None, None, 0
+    picked = np.nonzero(crossing)[0]
+    sub = clip[picked]
+    bary = np.broadcast_to(np.eye(3), (count, 3, 3)).copy()
+    orig = picked.astype(np.int32)
+    cuts = 0
+    for k, plane in enumerate(planes):
+        if outside[picked, k].any():
+            cuts += int(((sub @ plane) < 0).any(axis=1).sum())
+            sub, bary, orig = clip_against_plane(sub, bary, orig, plane)
+    kept = np.nonzero(~crossing)[0]
+    all_clip = np.concatenate([clip[kept], sub])
+    all_bary = np.concatenate([np.broadcast_to(np.eye(3), (len(kept), 3, 3)), bary])
+    all_orig = np.concatenate([kept.astype(np.int32), orig])
+    order = np.argsort(all_orig, kind="stable")
+    return all_clip[order], all_bary[order], all_orig[order], cuts

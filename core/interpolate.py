@@ -19,7 +19,7 @@ class Corners:
     position: np.ndarray     # (T, 9) float32 world positions relative to the camera, 3 corners
     normal: np.ndarray       # (T, 9) float32 unit world normals
     uv: np.ndarray           # (T, 6) float32
-    color: np.ndarray        # (T, 9) float32 (ones when no mesh has colours)
+    color: np.ndarray        # (T, 9) float32; (0, 9) when no mesh has colours
     face_normal: np.ndarray  # (T, 3) float32 unit geometric normals
     material: np.ndarray     # (T,) int32 index into the scene's materials
     clip: np.ndarray         # (T, 3, 4) float64 clip coordinates
@@ -62,8 +62,10 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
             corner_n = np.where(bad[..., None], face_n[:, None, :], corner_n / np.where(bad[..., None], 1, length))
         pos.append(corner_pos.reshape(-1, 9))
         nrm.append(corner_n.reshape(-1, 9))
-        uv.append((mesh.uvs[:, order] if mesh.uvs is not None else np.zeros((len(tris), 3, 2))).reshape(-1, 6))
-        col.append((mesh.colors[:, order] if mesh.colors is not None else np.ones((len(tris), 3, 3))).reshape(-1, 9))
+        uv.append((mesh.uvs[:, order] if mesh.uvs is not None else np.zeros((len(tris), 3, 2), np.float32)).reshape(-1, 6))
+        if has_colors:   # without any colours the kernel never reads them
+            col.append((mesh.colors[:, order] if mesh.colors is not None
+                        else np.ones((len(tris), 3, 3), np.float32)).reshape(-1, 9))
         fn.append(face_n)
         mat.append(mesh.material_indices)
         world_h = world @ mvp[:, :3].T + mvp[:, 3]
@@ -72,11 +74,16 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
         empty = lambda k: np.zeros((0, k), np.float32)  # noqa: E731
         return Corners(empty(9), empty(9), empty(6), empty(9), empty(3), np.zeros(0, np.int32),
                        np.zeros((0, 3, 4)), has_uv, has_colors, 0, 0)
-    f32 = lambda parts: np.ascontiguousarray(np.concatenate(parts), dtype=np.float32)  # noqa: E731
+    def f32(parts):
+        if not parts:
+            return np.zeros((0, 9), np.float32)
+        joined = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        return np.ascontiguousarray(joined, dtype=np.float32)
+
     return Corners(
         position=f32(pos), normal=f32(nrm), uv=f32(uv), color=f32(col), face_normal=f32(fn),
         material=np.ascontiguousarray(np.concatenate(mat), dtype=np.int32),
-        clip=np.concatenate(clip), has_uv=has_uv, has_colors=has_colors,
+        clip=clip[0] if len(clip) == 1 else np.concatenate(clip), has_uv=has_uv, has_colors=has_colors,
         computed_normals=computed, repaired_normals=repaired)
 
 

@@ -180,7 +180,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
     check_cancel()
     with report.stage("clip") as st:
         clip, bary, orig, crossing = clip_triangles(corners.clip, W, H)
-        st.detail = f"{crossing} triangles crossed a plane -> {len(orig)} triangles"
+        st.detail = f"{crossing} times a triangle crossed a plane -> {len(clip)} triangles"
     check_cancel()
     with report.stage("setup") as st:
         tris = setup_triangles(clip, bary, orig, W, H, settings.backface_culling, settings.region)

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _kernels
 from .depth import reversed_depth
-from .limits import SUBPIXEL_ONE, TILE_SIZE
+from .limits import SUBPIXEL_BITS, SUBPIXEL_ONE, TILE_SIZE
 
 
 @dataclass
@@ -44,57 +44,70 @@ def snap(screen: np.ndarray) -> np.ndarray:
 
 
 def setup_triangles(clip, bary, orig, width, height, backface_culling=False, region=None) -> ScreenTriangles:
-    """From clipped triangles (T, 3, 4) to the rasterizer's records."""
-    screen = to_screen(clip, width, height)
+    """From clipped triangles (T, 3, 4) to the rasterizer's records.
+
+    ``bary`` and ``orig`` may be None: identity barycentrics, triangles in order."""
+    n = len(clip)
+    screen = to_screen(clip, width, height)                           # (T, 3, 2) float64
     fixed = snap(screen)                                              # (T, 3, 2) int64
-    e1 = fixed[:, 1] - fixed[:, 0]
-    e2 = fixed[:, 2] - fixed[:, 0]
-    area2 = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]                  # exact: < 2^53
+    x, y = fixed[..., 0], fixed[..., 1]
+    area2 = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (y[:, 1] - y[:, 0]) * (x[:, 2] - x[:, 0])  # exact: < 2^53
     degenerate = area2 == 0
     back = area2 < 0
-    drop = degenerate | (back if backface_culling else False)
+    drop = degenerate | back if backface_culling else degenerate
     culled = int((back & ~degenerate).sum()) if backface_culling else 0
 
-    keep = ~drop
-    fixed, screen, clip, bary, orig, back = fixed[keep], screen[keep], clip[keep], bary[keep], orig[keep], back[keep]
-    # Clockwise triangles are reordered (swap vertices 1 and 2) so the kernel
-    # only ever sees one winding; their barycentric rows move with them.
-    order = np.where(back[:, None], [0, 2, 1], [0, 1, 2])
-    fixed = np.take_along_axis(fixed, order[:, :, None], axis=1)
-    screen = np.take_along_axis(screen, order[:, :, None], axis=1)
-    clip = np.take_along_axis(clip, order[:, :, None], axis=1)
-    bary = np.take_along_axis(bary, order[:, :, None], axis=1)
-
-    x0, y0, x1, y1 = 0, 0, width, height
-    if region is not None:
-        x0, y0, x1, y1 = region
-    lo = fixed.min(axis=1)
-    hi = fixed.max(axis=1)
+    x0, y0, x1, y1 = (0, 0, width, height) if region is None else region
+    lo_x = np.minimum(np.minimum(x[:, 0], x[:, 1]), x[:, 2])
+    lo_y = np.minimum(np.minimum(y[:, 0], y[:, 1]), y[:, 2])
+    hi_x = np.maximum(np.maximum(x[:, 0], x[:, 1]), x[:, 2])
+    hi_y = np.maximum(np.maximum(y[:, 0], y[:, 1]), y[:, 2])
     # A sample of pixel i lies in [i * ONE, (i + 1) * ONE] (16x MSAA has one on
     # the pixel's edge), so the pixels that can be hit are
-    # ceil(lo / ONE) - 1 .. floor(hi / ONE).
-    bbox = np.empty((len(fixed), 4), np.int64)
-    bbox[:, 0] = np.clip(-(-lo[:, 0] // SUBPIXEL_ONE) - 1, x0, x1)
-    bbox[:, 1] = np.clip(-(-lo[:, 1] // SUBPIXEL_ONE) - 1, y0, y1)
-    bbox[:, 2] = np.clip(hi[:, 0] // SUBPIXEL_ONE + 1, x0, x1)
-    bbox[:, 3] = np.clip(hi[:, 1] // SUBPIXEL_ONE + 1, y0, y1)
+    # ceil(lo / ONE) - 1 .. floor(hi / ONE). (>> is floor division, also below 0.)
+    bbox = np.empty((n, 4), np.int32)
+    bbox[:, 0] = np.clip(-((-lo_x) >> SUBPIXEL_BITS) - 1, x0, x1)
+    bbox[:, 1] = np.clip(-((-lo_y) >> SUBPIXEL_BITS) - 1, y0, y1)
+    bbox[:, 2] = np.clip((hi_x >> SUBPIXEL_BITS) + 1, x0, x1)
+    bbox[:, 3] = np.clip((hi_y >> SUBPIXEL_BITS) + 1, y0, y1)
     onscreen = (bbox[:, 2] > bbox[:, 0]) & (bbox[:, 3] > bbox[:, 1])
+    keep = onscreen & ~drop
+    every = bool(keep.all())
+    take = (lambda a: a) if every else (lambda a: a[keep])  # noqa: E731
 
-    sel = onscreen
+    depth = reversed_depth(clip).astype(np.float32)
+    inv_w = (1.0 / clip[..., 3]).astype(np.float32)
+    fixed32 = take(fixed.astype(np.int32).reshape(n, 6))
+    screen = take(screen.reshape(n, 6))
+    depth, inv_w = take(depth), take(inv_w)
+    if bary is None:
+        bary32 = np.tile(np.eye(3, dtype=np.float32).ravel(), (int(keep.sum()), 1))
+        orig32 = np.nonzero(keep)[0].astype(np.int32)
+    else:
+        bary32 = take(bary.reshape(n, 9).astype(np.float32))
+        orig32 = take(np.asarray(orig, np.int32))
+    # Clockwise triangles get vertices 1 and 2 swapped so the kernel only ever
+    # sees one winding; everything per vertex moves with them.
+    flip = np.nonzero(take(back))[0]
+    if len(flip):
+        for arr, width_ in ((fixed32, 2), (screen, 2), (depth, 1), (inv_w, 1), (bary32, 3)):
+            v1 = arr[flip, width_:2 * width_].copy()
+            arr[flip, width_:2 * width_] = arr[flip, 2 * width_:3 * width_]
+            arr[flip, 2 * width_:3 * width_] = v1
     return ScreenTriangles(
-        xy=np.ascontiguousarray(fixed[sel].reshape(-1, 6), dtype=np.int32),
+        xy=np.ascontiguousarray(fixed32),
         # Coverage uses the snapped triangle; interpolation the exact one, since
         # a 1/512-pixel snap of a near-plane vertex (w ~ near) moves attributes
         # far away by up to 1e-4 relative (seen on a floor through the camera).
-        screen=np.ascontiguousarray(screen[sel].reshape(-1, 6), dtype=np.float64),
-        bbox=np.ascontiguousarray(bbox[sel], dtype=np.int32),
-        depth=np.ascontiguousarray(reversed_depth(clip[sel]), dtype=np.float32),
-        inv_w=np.ascontiguousarray(1.0 / clip[sel][..., 3], dtype=np.float32),
-        bary=np.ascontiguousarray(bary[sel].reshape(-1, 9), dtype=np.float32),
-        orig=np.ascontiguousarray(orig[sel], dtype=np.int32),
+        screen=np.ascontiguousarray(screen),
+        bbox=np.ascontiguousarray(take(bbox)),
+        depth=np.ascontiguousarray(depth),
+        inv_w=np.ascontiguousarray(inv_w),
+        bary=np.ascontiguousarray(bary32),
+        orig=np.ascontiguousarray(orig32),
         culled=culled,
         degenerate=int(degenerate.sum()),
-        offscreen=int((~onscreen).sum()),
+        offscreen=int((~onscreen & ~drop).sum()),
     )
 
 

@@ -24,9 +24,14 @@ from .texture import FILTERS
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        if argv[:1] == ["report"]:
+            # every option is the report's own (it answers --help too): pass them through
+            args = argparse.Namespace(run=_run_report, report_args=argv[1:])
+        else:
+            args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version and usage errors: return the code instead of exiting
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     try:
@@ -45,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(title="commands", dest="command", required=True, metavar="COMMAND")
     _add_render(commands)
     _add_compare(commands)
+    _add_report(commands)
     return parser
 
 
@@ -103,6 +109,21 @@ def _add_compare(commands) -> None:
     p.add_argument("--eevee-samples", type=int, default=None, help="Eevee's samples (default: 16)")
     p.add_argument("-v", "--verbose", action="store_true", help="print the Tessera render reports")
     p.set_defaults(run=_run_compare)
+
+
+def _run_report(args) -> int:
+    return run_blender_module("tessera_blender.report", args.report_args)
+
+
+def _add_report(commands) -> None:
+    # Listed for `tessera --help`; main() passes the report's arguments through
+    # untouched (tessera_blender.report parses them and answers --help).
+    commands.add_parser(
+        "report", add_help=False,
+        help="anti-aliasing and texture filtering on the sample scenes: error against run time",
+        description="Render every AA method and texture filter on the sample scenes and write a CSV, a "
+                    "Markdown table, error-against-time charts, crops with FLIP maps and a temporal-stability "
+                    "figure (default folder docs/report). Options: tessera report --help.")
 
 
 def _pass_list(text: str) -> tuple:

@@ -137,3 +137,12 @@ def test_version_and_help(capsys):
     assert capsys.readouterr().out.strip() == f"tessera {tessera.__version__}"
     assert main(["--help"]) == 0
     assert "render" in capsys.readouterr().out
+
+
+def test_report_arguments_pass_through_to_the_blender_side(monkeypatch):
+    from tessera import cli
+    seen = []
+    monkeypatch.setattr(cli, "run_blender_module", lambda module, argv: seen.append((module, argv)) or 0)
+    assert cli.main(["report", "--runs", "1", "--scenes", "thin_wires", "--help"]) == 0
+    assert seen == [("tessera_blender.report", ["--runs", "1", "--scenes", "thin_wires", "--help"])]
+    assert "report" in cli.build_parser().format_help()

@@ -10,6 +10,7 @@ kernels = Extension(
     depends=[
         "core/kernels/limits.h",
         "core/kernels/bin.c",
+        "core/kernels/setup.c",
         "core/kernels/raster.c",
         "core/kernels/interpolate.c",
         "core/kernels/texture.c",

@@ -22,7 +22,8 @@ class Corners:
     color: np.ndarray        # (T, 9) float32; (0, 9) when no mesh has colours
     face_normal: np.ndarray  # (T, 3) float32 unit geometric normals
     material: np.ndarray     # (T,) int32 index into the scene's materials
-    clip: np.ndarray         # (T, 3, 4) float64 clip coordinates
+    clip_vertices: np.ndarray  # (V, 4) float64 clip coordinates of every mesh's vertices
+    corner_vertex: np.ndarray  # (T, 3) int32 each corner's row in clip_vertices
     has_uv: bool
     has_colors: bool
     computed_normals: int    # triangles whose normals were averaged from faces
@@ -34,7 +35,8 @@ class Corners:
 
 def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
     """Corners of every mesh, positions relative to ``origin``; ``mvp`` maps those to clip space."""
-    pos, nrm, uv, col, fn, mat, clip = [], [], [], [], [], [], []
+    pos, nrm, uv, col, fn, mat, clip, corner_vertex = [], [], [], [], [], [], [], []
+    vertex_offset = 0
     has_uv = any(m.uvs is not None for m in scene.meshes)
     has_colors = any(m.colors is not None for m in scene.meshes)
     computed = repaired = 0
@@ -68,12 +70,13 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
                         else np.ones((len(tris), 3, 3), np.float32)).reshape(-1, 9))
         fn.append(face_n)
         mat.append(mesh.material_indices)
-        world_h = world @ mvp[:, :3].T + mvp[:, 3]
-        clip.append(world_h[tris])
+        clip.append(world @ mvp[:, :3].T + mvp[:, 3])
+        corner_vertex.append(tris + vertex_offset)
+        vertex_offset += len(world)
     if not pos:
         empty = lambda k: np.zeros((0, k), np.float32)  # noqa: E731
         return Corners(empty(9), empty(9), empty(6), empty(9), empty(3), np.zeros(0, np.int32),
-                       np.zeros((0, 3, 4)), has_uv, has_colors, 0, 0)
+                       np.zeros((0, 4)), np.zeros((0, 3), np.int32), has_uv, has_colors, 0, 0)
     def f32(parts):
         if not parts:
             return np.zeros((0, 9), np.float32)
@@ -83,7 +86,8 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
     return Corners(
         position=f32(pos), normal=f32(nrm), uv=f32(uv), color=f32(col), face_normal=f32(fn),
         material=np.ascontiguousarray(np.concatenate(mat), dtype=np.int32),
-        clip=clip[0] if len(clip) == 1 else np.concatenate(clip), has_uv=has_uv, has_colors=has_colors,
+        clip_vertices=np.ascontiguousarray(clip[0] if len(clip) == 1 else np.concatenate(clip)),
+        corner_vertex=np.ascontiguousarray(np.concatenate(corner_vertex), dtype=np.int32), has_uv=has_uv, has_colors=has_colors,
         computed_normals=computed, repaired_normals=repaired)
 
 

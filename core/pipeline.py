@@ -15,9 +15,8 @@ import numpy as np
 from . import _kernels
 from . import limits as L
 from .aa import sample_offsets
-from .clip import clip_triangles
 from .interpolate import assemble_corners
-from .raster import bin_triangles, setup_triangles, tile_grid
+from .raster import bin_triangles, setup_screen_triangles, tile_grid
 from .report import RenderReport
 from .scene import Camera, RenderSettings, Scene
 from .shade import light_points, pack_lights, pack_materials
@@ -178,14 +177,16 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
         if corners.repaired_normals:
             report.warnings.append(f"{corners.repaired_normals} zero-length normals replaced by face normals")
     check_cancel()
-    with report.stage("clip") as st:
-        clip, bary, orig, crossing = clip_triangles(corners.clip, W, H)
-        st.detail = f"{crossing} times a triangle crossed a plane -> {len(clip)} triangles"
-    check_cancel()
     with report.stage("setup") as st:
-        tris = setup_triangles(clip, bary, orig, W, H, settings.backface_culling, settings.region)
+        tris, cuts, crossing = setup_screen_triangles(corners.clip_vertices, corners.corner_vertex, W, H,
+                                                     settings.backface_culling, settings.region)
         st.detail = (f"{len(tris)} on screen, {tris.degenerate} zero-area after snapping, "
                      f"{tris.culled} back faces culled, {tris.offscreen} off screen")
+    if crossing:
+        report.mark("clip", f"{cuts} times a triangle crossed a plane: {crossing} triangles clipped in "
+                            "homogeneous space (time within setup)")
+    else:
+        report.skip("clip", "no triangle crosses the near/far planes or the guard band")
     check_cancel()
     with report.stage("bin") as st:
         tile_offsets, tile_triangles = bin_triangles(tris, W, H)

@@ -111,6 +111,41 @@ def setup_triangles(clip, bary, orig, width, height, backface_culling=False, reg
     )
 
 
+def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface_culling=False, region=None):
+    """Every triangle of the frame set up: (ScreenTriangles, plane cuts).
+
+    The C kernel sets up the triangles that need no clipping in one pass and
+    flags the rest; those are clipped in homogeneous space (clip.py) and set up
+    here in NumPy, then merged back in submission order."""
+    from .clip import clip_planes, clip_triangles  # noqa: PLC0415
+
+    n = len(corner_vertex)
+    x0, y0, x1, y1 = (0, 0, width, height) if region is None else region
+    planes = clip_planes(width, height)
+    out = dict(xy=np.empty((n, 6), np.int32), screen=np.empty((n, 6)), bbox=np.empty((n, 4), np.int32),
+               depth=np.empty((n, 3), np.float32), inv_w=np.empty((n, 3), np.float32),
+               bary=np.empty((n, 9), np.float32), orig=np.empty(n, np.int32))
+    needs_clip = np.zeros(n, np.uint8)
+    kept, degenerate, culled, offscreen, flagged = _kernels.setup_triangles(
+        clip_vertices, corner_vertex, width, height, x0, y0, x1, y1, bool(backface_culling),
+        float(planes[2, 3]), float(planes[4, 3]), out["xy"], out["screen"], out["bbox"], out["depth"],
+        out["inv_w"], out["bary"], out["orig"], needs_clip)
+    parts = {k: v[:kept] for k, v in out.items()}
+    cuts = 0
+    if flagged:
+        picked = np.nonzero(needs_clip)[0]
+        clip, bary, orig, cuts = clip_triangles(clip_vertices[corner_vertex[picked]], width, height)
+        orig = picked[np.arange(len(picked)) if orig is None else orig].astype(np.int32)
+        extra = setup_triangles(clip, bary, orig, width, height, backface_culling, region)
+        degenerate += extra.degenerate
+        culled += extra.culled
+        offscreen += extra.offscreen
+        order = np.argsort(np.concatenate([parts["orig"], extra.orig]), kind="stable")
+        parts = {k: np.ascontiguousarray(np.concatenate([parts[k], getattr(extra, k)])[order]) for k in parts}
+    tris = ScreenTriangles(**parts, culled=int(culled), degenerate=int(degenerate), offscreen=int(offscreen))
+    return tris, cuts, int(flagged)
+
+
 def tile_grid(width: int, height: int) -> tuple[int, int]:
     return -(-width // TILE_SIZE), -(-height // TILE_SIZE)
 

@@ -16,6 +16,7 @@
 
 #include "limits.h"
 #include "bin.c"
+#include "setup.c"
 #include "raster.c"
 #include "interpolate.c"
 #include "texture.c"
@@ -334,7 +335,58 @@ static PyObject *py_fxaa(PyObject *self, PyObject *args)
     Py_RETURN_NONE;
 }
 
+static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
+{
+    PyObject *o[10];
+    int width, height, x0, y0, x1, y1, culling;
+    double gx, gy;
+    if (!PyArg_ParseTuple(args, "OOiiiiiipddOOOOOOOO", &o[0], &o[1], &width, &height, &x0, &y0, &x1, &y1,
+                          &culling, &gx, &gy, &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9]))
+        return NULL;
+    static const char *names[10] = {"clip_vertices", "corner_vertex", "xy", "screen", "bbox", "depth", "inv_w",
+                                    "bary", "orig", "needs_clip"};
+    Buf b[10];
+    memset(b, 0, sizeof b);
+    for (int i = 0; i < 10; i++)
+        if (get_buffer(o[i], &b[i], i >= 2, 0, names[i]) < 0) { release_all(b, 10); return NULL; }
+    SetupJob j;
+    memset(&j, 0, sizeof j);
+    j.triangles = b[1].view.len / 12;
+    int64_t vertices = b[0].view.len / 32;
+    /* every output must hold a row per triangle, and every index must be a vertex */
+    const Py_ssize_t row_bytes[8] = {24, 48, 16, 12, 12, 36, 4, 1};
+    for (int i = 0; i < 8; i++)
+        if (b[2 + i].view.len < row_bytes[i] * j.triangles) {
+            release_all(b, 10);
+            PyErr_Format(PyExc_ValueError, "setup_triangles: '%s' is too small", names[2 + i]);
+            return NULL;
+        }
+    const int32_t *cv = b[1].view.buf;
+    for (int64_t i = 0; i < 3 * j.triangles; i++)
+        if (cv[i] < 0 || cv[i] >= vertices) {
+            release_all(b, 10);
+            PyErr_SetString(PyExc_ValueError, "setup_triangles: vertex index out of range");
+            return NULL;
+        }
+    j.clip_vertices = b[0].view.buf;
+    j.corner_vertex = cv;
+    j.width = width; j.height = height;
+    j.region[0] = x0; j.region[1] = y0; j.region[2] = x1; j.region[3] = y1;
+    j.backface_culling = culling;
+    j.guard_x = gx; j.guard_y = gy;
+    j.xy = b[2].view.buf; j.screen = b[3].view.buf; j.bbox = b[4].view.buf; j.depth = b[5].view.buf;
+    j.inv_w = b[6].view.buf; j.bary = b[7].view.buf; j.orig = b[8].view.buf; j.needs_clip = b[9].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    setup_triangles_c(&j);
+    Py_END_ALLOW_THREADS
+    release_all(b, 10);
+    return Py_BuildValue("LLLLL", (long long)j.kept, (long long)j.degenerate, (long long)j.culled,
+                         (long long)j.offscreen, (long long)j.clipped);
+}
+
 static PyMethodDef methods[] = {
+    {"setup_triangles", py_setup_triangles, METH_VARARGS,
+     "Set up the triangles that need no clipping; flag the others."},
     {"fxaa", py_fxaa, METH_VARARGS, "FXAA 3.11 (quality 12) on an sRGB-encoded RGBA float image."},
     {"render_tiles", py_render_tiles, METH_VARARGS, "Rasterize, shade and resolve a range of tiles."},
     {"bin_triangles", py_bin_triangles, METH_VARARGS, "Count (fill=False) or fill (fill=True) tile bins."},

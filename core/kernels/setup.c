@@ -1,0 +1,82 @@
+/* Triangle setup for the triangles that need no clipping (nearly all of them).
+ *
+ * The same steps as core/raster.py's setup_triangles, in one pass per triangle
+ * instead of a dozen NumPy passes over the whole mesh: perspective divide and
+ * the notes' viewport transform, snapping to SUBPIXEL_BITS fixed point, the
+ * exact int64 area, orientation, culling, the bounding box, reversed-Z keys.
+ * A triangle that crosses a clip plane is only flagged; core/clip.py clips
+ * those in homogeneous space and raster.py sets the pieces up. */
+#include <math.h>
+#include "limits.h"
+
+typedef struct {
+    const double *clip_vertices;   /* V x 4 */
+    const int32_t *corner_vertex;  /* T x 3 */
+    int64_t triangles;
+    int width, height, region[4], backface_culling;
+    double guard_x, guard_y;       /* |x| <= guard * w keeps screen x in the guard band */
+    /* outputs, compacted: one row per kept triangle */
+    int32_t *xy; double *screen; int32_t *bbox; float *depth; float *inv_w; float *bary; int32_t *orig;
+    uint8_t *needs_clip;           /* T: 1 where core/clip.py must clip */
+    int64_t kept, degenerate, culled, offscreen, clipped;
+} SetupJob;
+
+static inline int64_t floor_shift(int64_t v) { return v >> SUBPIXEL_BITS; }   /* arithmetic: floors */
+
+static void setup_triangles_c(SetupJob *j)
+{
+    const double half_w = j->width * 0.5, half_h = j->height * 0.5;
+    int64_t k = 0;
+    for (int64_t t = 0; t < j->triangles; t++) {
+        const double *v[3];
+        int outside = 0;
+        for (int c = 0; c < 3; c++) {
+            v[c] = j->clip_vertices + 4 * (int64_t)j->corner_vertex[3 * t + c];
+            double x = v[c][0], y = v[c][1], z = v[c][2], w = v[c][3];
+            outside |= (z + w < 0) | (w - z < 0) | (j->guard_x * w - x < 0) | (x + j->guard_x * w < 0)
+                     | (j->guard_y * w - y < 0) | (y + j->guard_y * w < 0);
+        }
+        j->needs_clip[t] = (uint8_t)outside;
+        if (outside) { j->clipped++; continue; }
+        double sx[3], sy[3];
+        int64_t fx[3], fy[3];
+        for (int c = 0; c < 3; c++) {
+            sx[c] = (v[c][0] / v[c][3] + 1.0) * half_w;
+            sy[c] = (v[c][1] / v[c][3] + 1.0) * half_h;
+            /* nearbyint under the default rounding mode: ties to even, as np.rint */
+            fx[c] = (int64_t)nearbyint(sx[c] * SUBPIXEL_ONE);
+            fy[c] = (int64_t)nearbyint(sy[c] * SUBPIXEL_ONE);
+        }
+        int64_t area2 = (fx[1] - fx[0]) * (fy[2] - fy[0]) - (fy[1] - fy[0]) * (fx[2] - fx[0]);
+        if (area2 == 0) { j->degenerate++; continue; }
+        int back = area2 < 0;
+        if (back && j->backface_culling) { j->culled++; continue; }
+        int64_t lo_x = fx[0] < fx[1] ? fx[0] : fx[1], hi_x = fx[0] > fx[1] ? fx[0] : fx[1];
+        int64_t lo_y = fy[0] < fy[1] ? fy[0] : fy[1], hi_y = fy[0] > fy[1] ? fy[0] : fy[1];
+        lo_x = lo_x < fx[2] ? lo_x : fx[2]; hi_x = hi_x > fx[2] ? hi_x : fx[2];
+        lo_y = lo_y < fy[2] ? lo_y : fy[2]; hi_y = hi_y > fy[2] ? hi_y : fy[2];
+        /* samples of pixel i lie in [i, i+1] * ONE: ceil(lo / ONE) - 1 .. floor(hi / ONE) */
+        int64_t b[4] = {-floor_shift(-lo_x) - 1, -floor_shift(-lo_y) - 1, floor_shift(hi_x) + 1, floor_shift(hi_y) + 1};
+        for (int c = 0; c < 4; c++) {
+            int64_t lo = j->region[c & 1], hi = j->region[2 + (c & 1)];
+            b[c] = b[c] < lo ? lo : (b[c] > hi ? hi : b[c]);
+        }
+        if (b[2] <= b[0] || b[3] <= b[1]) { j->offscreen++; continue; }
+        /* clockwise: swap vertices 1 and 2 so the rasterizer sees one winding */
+        int order[3] = {0, back ? 2 : 1, back ? 1 : 2};
+        for (int c = 0; c < 3; c++) {
+            int s = order[c];
+            j->xy[6 * k + 2 * c] = (int32_t)fx[s];
+            j->xy[6 * k + 2 * c + 1] = (int32_t)fy[s];
+            j->screen[6 * k + 2 * c] = sx[s];
+            j->screen[6 * k + 2 * c + 1] = sy[s];
+            j->depth[3 * k + c] = (float)((v[s][3] - v[s][2]) / v[s][3]);
+            j->inv_w[3 * k + c] = (float)(1.0 / v[s][3]);
+            for (int e = 0; e < 3; e++) j->bary[9 * k + 3 * c + e] = e == s ? 1.0f : 0.0f;
+        }
+        for (int c = 0; c < 4; c++) j->bbox[4 * k + c] = (int32_t)b[c];
+        j->orig[k] = (int32_t)t;
+        k++;
+    }
+    j->kept = k;
+}

@@ -11,6 +11,7 @@ kernels = Extension(
         "core/kernels/limits.h",
         "core/kernels/bin.c",
         "core/kernels/setup.c",
+        "core/kernels/transform.c",
         "core/kernels/raster.c",
         "core/kernels/interpolate.c",
         "core/kernels/texture.c",

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .shade import face_normals, vertex_normals
+from . import _kernels
 
 
 @dataclass
@@ -42,26 +42,35 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
     computed = repaired = 0
     for mesh in scene.meshes:
         tris = mesh.triangles
-        order = np.arange(3)
+        order = slice(None)
         m = mesh.matrix
         if np.linalg.det(m[:3, :3]) < 0:
             # A mirroring transform turns counter-clockwise faces clockwise;
             # reorder the corners so front faces stay front faces.
-            order = np.array([0, 2, 1])
-        tris = tris[:, order]
+            order = [0, 2, 1]
+            tris = tris[:, order]
         world = mesh.positions.astype(np.float64) @ m[:3, :3].T + (m[:3, 3] - origin)
-        corner_pos = world[tris]                                    # (T, 3, 3)
-        face_n = face_normals(corner_pos)
-        if mesh.normals is None:
-            corner_n = vertex_normals(world, tris, face_n)[tris]
+        # Corner positions, face normals and averaged vertex normals in one C
+        # pass (kernels/transform.c); the clip coordinates below keep float64.
+        world = np.ascontiguousarray(world)
+        tris = np.ascontiguousarray(tris, dtype=np.int32)
+        corner_pos = np.empty((len(tris), 3, 3), np.float32)
+        face_n = np.empty((len(tris), 3), np.float32)
+        averaged = mesh.normals is None
+        corner_n = np.empty((len(tris), 3, 3), np.float32) if averaged else np.empty(0, np.float32)
+        _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, averaged)
+        if averaged:
             computed += len(tris)
         else:
             # normals transform with the inverse transpose (row vectors: n @ M^-1)
-            corner_n = mesh.normals[:, order].astype(np.float64) @ np.linalg.inv(m[:3, :3])
+            corner_n = mesh.normals[:, order] @ np.linalg.inv(m[:3, :3]).astype(np.float32)
             length = np.linalg.norm(corner_n, axis=-1, keepdims=True)
             bad = ~(length[..., 0] > 1e-30)
-            repaired += int(bad.sum())
-            corner_n = np.where(bad[..., None], face_n[:, None, :], corner_n / np.where(bad[..., None], 1, length))
+            if bad.any():
+                repaired += int(bad.sum())
+                corner_n = np.where(bad[..., None], face_n[:, None, :], corner_n / np.where(bad[..., None], 1, length))
+            else:
+                corner_n /= length
         pos.append(corner_pos.reshape(-1, 9))
         nrm.append(corner_n.reshape(-1, 9))
         uv.append((mesh.uvs[:, order] if mesh.uvs is not None else np.zeros((len(tris), 3, 2), np.float32)).reshape(-1, 6))

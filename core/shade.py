@@ -17,9 +17,16 @@ from .scene import PointLight, SpotLight, SunLight
 
 
 def face_normals(corner_pos: np.ndarray) -> np.ndarray:
-    """Unit normals (p1 - p0) x (p2 - p0) of (T, 3, 3) triangles; zero for degenerate ones."""
-    n = np.cross(corner_pos[:, 1] - corner_pos[:, 0], corner_pos[:, 2] - corner_pos[:, 0])
-    length = np.linalg.norm(n, axis=1, keepdims=True)
+    """Unit normals (p1 - p0) x (p2 - p0) of (T, 3, 3) triangles, in the input's
+    precision; zero for degenerate ones."""
+    a = corner_pos[:, 1] - corner_pos[:, 0]
+    b = corner_pos[:, 2] - corner_pos[:, 0]
+    # the cross product written out: np.cross is several times slower on big arrays
+    n = np.empty_like(a)
+    n[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    n[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    n[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    length = np.sqrt((n * n).sum(axis=1, keepdims=True))
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 

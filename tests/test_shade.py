@@ -607,3 +607,20 @@ def test_point_light_on_the_surface_is_finite_and_the_brightest_pixel(shading):
     # l falls back to n (head on), v = n, so h = n: I / r_min^2 in both terms
     expected = kd * ambient + (kd + ks) * intensity / np.float64(np.float32(LIGHT_MIN_DISTANCE)) ** 2
     np.testing.assert_allclose(color[r, c], expected, rtol=1e-5)
+
+
+def test_c_corner_assembly_equals_the_numpy_formulas():
+    from tessera import _kernels
+    rng = np.random.default_rng(5)
+    world = rng.normal(size=(300, 3))
+    tris = rng.integers(0, 300, (900, 3)).astype(np.int32)
+    tris[:5, 2] = tris[:5, 1]                       # some degenerate faces: zero normal, no vote
+    corner_pos = np.empty((900, 3, 3), np.float32)
+    face_n = np.empty((900, 3), np.float32)
+    corner_n = np.empty((900, 3, 3), np.float32)
+    _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, True)
+    assert np.array_equal(corner_pos, world[tris].astype(np.float32))
+    expected_face = face_normals(world[tris])
+    assert np.allclose(face_n, expected_face, atol=1e-6) and (face_n[:5] == 0).all()
+    expected_vertex = vertex_normals(world, tris, expected_face)[tris]
+    assert np.allclose(corner_n, expected_vertex, atol=1e-6)

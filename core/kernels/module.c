@@ -17,6 +17,7 @@
 #include "limits.h"
 #include "bin.c"
 #include "setup.c"
+#include "transform.c"
 #include "raster.c"
 #include "interpolate.c"
 #include "texture.c"
@@ -384,7 +385,39 @@ static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
                          (long long)j.offscreen, (long long)j.clipped);
 }
 
+static PyObject *py_assemble_mesh(PyObject *self, PyObject *args)
+{
+    PyObject *o[5];
+    int want_normals;
+    if (!PyArg_ParseTuple(args, "OOOOOp", &o[0], &o[1], &o[2], &o[3], &o[4], &want_normals)) return NULL;
+    static const char *names[5] = {"world", "triangles", "corner_position", "face_normal", "corner_normal"};
+    Buf b[5];
+    memset(b, 0, sizeof b);
+    for (int i = 0; i < 5; i++)
+        if (get_buffer(o[i], &b[i], i >= 2, 0, names[i]) < 0) { release_all(b, 5); return NULL; }
+    int64_t vertices = b[0].view.len / 24, triangles = b[1].view.len / 12;
+    const int32_t *tris = b[1].view.buf;
+    int bad = b[2].view.len < triangles * 36 || b[3].view.len < triangles * 12
+              || (want_normals && b[4].view.len < triangles * 36);
+    for (int64_t i = 0; !bad && i < 3 * triangles; i++) bad = tris[i] < 0 || tris[i] >= vertices;
+    if (bad) {
+        release_all(b, 5);
+        PyErr_SetString(PyExc_ValueError, "assemble_mesh: inconsistent array sizes or indices");
+        return NULL;
+    }
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = assemble_mesh(b[0].view.buf, vertices, tris, triangles, b[2].view.buf, b[3].view.buf,
+                       want_normals ? b[4].view.buf : NULL);
+    Py_END_ALLOW_THREADS
+    release_all(b, 5);
+    if (rc) return PyErr_NoMemory();
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
+    {"assemble_mesh", py_assemble_mesh, METH_VARARGS,
+     "Corner positions, face normals and (optionally) averaged vertex normals of one mesh."},
     {"setup_triangles", py_setup_triangles, METH_VARARGS,
      "Set up the triangles that need no clipping; flag the others."},
     {"fxaa", py_fxaa, METH_VARARGS, "FXAA 3.11 (quality 12) on an sRGB-encoded RGBA float image."},

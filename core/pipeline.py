@@ -98,11 +98,15 @@ def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, t
 def _facing(corners, camera, origin) -> np.ndarray:
     """+1 for faces whose geometric normal points at the viewer, -1 otherwise."""
     if camera.orthographic:
-        towards = np.broadcast_to(-camera.forward, (len(corners), 3))
+        dots = corners.face_normal @ (-camera.forward).astype(np.float32)
     else:
-        centroid = corners.position.reshape(-1, 3, 3).mean(axis=1)
-        towards = (camera.position - origin) - centroid
-    return np.where((corners.face_normal * towards).sum(axis=1) >= 0, 1.0, -1.0).astype(np.float32)
+        # towards the eye from the centroid; the sum of the corners is 3x the
+        # centroid, which leaves the sign alone
+        p = corners.position
+        eye = (camera.position - origin).astype(np.float32)
+        towards = 3 * eye - (p[:, 0:3] + p[:, 3:6] + p[:, 6:9])
+        dots = np.einsum("ij,ij->i", corners.face_normal, towards)
+    return np.where(dots >= 0, np.float32(1), np.float32(-1))
 
 
 @dataclass
@@ -192,7 +196,11 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
         tile_offsets, tile_triangles = bin_triangles(tris, W, H)
         st.detail = f"{int(tile_offsets[-1])} triangle-tile pairs over {len(tile_offsets) - 1} tiles"
 
-    used_materials = {int(i) for i in np.unique(corners.material[tris.orig])} if len(tris) else set()
+    if len(scene.materials) == 1:
+        used_materials = {0} if len(tris) else set()
+    else:
+        used = np.bincount(corners.material[tris.orig], minlength=len(scene.materials))
+        used_materials = {int(i) for i in np.nonzero(used)[0]}
     textured = [scene.materials[i] for i in sorted(used_materials) if scene.materials[i].texture is not None]
     textures = list({id(m.texture): m.texture for m in textured}.values())
     texture_index = {id(t): i for i, t in enumerate(textures)}

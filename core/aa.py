@@ -224,7 +224,12 @@ def render_temporal(scene, settings, *, progress=None, cancel=None, history: Tem
     below CURRENT_WEIGHT (the usual exponential blend)."""
     count = settings.aa_samples
     passes = tuple(settings.passes)
-    single = _replace(settings, aa="NONE", passes=passes if "depth" in passes else passes + ("depth",))
+    # N jittered sub-frames sample each pixel N times: each sub-frame's texture
+    # footprint is 1/sqrt(N) of the pixel's, so its mip level drops by 0.5 log2 N
+    # (otherwise the mip prefilter and the jitter box blur twice).
+    lod_bias = settings.lod_bias - 0.5 * np.log2(count)
+    single = _replace(settings, aa="NONE", passes=passes if "depth" in passes else passes + ("depth",),
+                      lod_bias=lod_bias)
     frame, accumulated, seen, motion = None, None, 0, 0.0
     with pipeline.RenderReport().stage("taa") as taa_stage:
         for n, (jx, jy) in enumerate(halton_jitter(count), start=1):

@@ -92,6 +92,7 @@ def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, t
     row = scene.camera.view[2].copy()
     row[3] += row[:3] @ origin  # positions reach the kernel relative to origin
     fp[L.F_VIEW_ROW_Z:L.F_VIEW_ROW_Z + 4] = row
+    fp[L.F_LOD_BIAS] = settings.lod_bias
     return ip, fp
 
 

@@ -113,10 +113,10 @@ def shade_points(p, t, sx, sy):
             duv_x = _interp(corners.uv[orig[sel]], wx[sel], 2)
             duv_y = _interp(corners.uv[orig[sel]], wy[sel], 2)
             lod = mip_level(duv_x[:, 0], duv_x[:, 1], duv_y[:, 0], duv_y[:, 1],
-                            mat.texture.width, mat.texture.height)
+                            mat.texture.width, mat.texture.height) + np.float32(settings.lod_bias)
         if filt == "ANISOTROPIC":
             tex = sample_anisotropic(mat.texture, uv[sel, 0], uv[sel, 1], duv_x[:, 0], duv_x[:, 1],
-                                     duv_y[:, 0], duv_y[:, 1], mat.wrap)
+                                     duv_y[:, 0], duv_y[:, 1], mat.wrap, lod_bias=np.float32(settings.lod_bias))
         else:
             tex = sample(mat.texture, uv[sel, 0], uv[sel, 1], filt, mat.wrap, lod)
         kd[sel] *= tex[:, :3]

@@ -366,6 +366,9 @@ class RenderSettings:
     # Render border: pixel bounds (x0, y0, x1, y1), half-open, y up (row 0 at the
     # bottom, as in Blender); only these pixels are computed and written.
     region: Optional[Sequence[int]] = None
+    # Added to every mip level D: negative sharpens, positive blurs. TAA adds
+    # -0.5 log2 N of its own, since N jittered sub-frames sample a pixel N times.
+    lod_bias: float = 0.0
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -402,6 +405,12 @@ class RenderSettings:
         if not _is_int(self.threads) or self.threads < 0:
             raise ValueError(f"render settings: threads {self.threads!r} must be an integer >= 0 (0 = all cores)")
         self.memory_budget = _scalar("render settings: memory_budget", self.memory_budget)
+        try:
+            self.lod_bias = float(self.lod_bias)
+        except (TypeError, ValueError):
+            raise ValueError(f"render settings: lod_bias {self.lod_bias!r} must be a number") from None
+        if not np.isfinite(self.lod_bias) or abs(self.lod_bias) > 32:
+            raise ValueError(f"render settings: lod_bias {self.lod_bias!r} must be a finite number in [-32, 32]")
         if self.region is not None:
             r = tuple(self.region) if hasattr(self.region, "__iter__") else ()
             if (len(r) != 4 or not all(_is_int(v) for v in r)

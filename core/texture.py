@@ -375,7 +375,7 @@ def sample_trilinear(texture, u, v, lod, wrap="REPEAT"):
     return result
 
 
-def sample_anisotropic(texture, u, v, dudx, dvdx, dudy, dvdy, wrap="REPEAT"):
+def sample_anisotropic(texture, u, v, dudx, dvdx, dudy, dvdy, wrap="REPEAT", lod_bias=0.0):
     """N trilinear probes along the footprint's major axis, at the minor axis's level.
 
     With the axes' lengths in level-0 texels, N = min(ceil(major / minor),
@@ -390,10 +390,12 @@ def sample_anisotropic(texture, u, v, dudx, dvdx, dudy, dvdy, wrap="REPEAT"):
         ly = np.sqrt((d[2] * w) ** 2 + (d[3] * h) ** 2)
         x_major = lx > ly
         major, minor = np.where(x_major, lx, ly), np.where(x_major, ly, lx)
-        au, av = np.where(x_major, d[0], d[2]), np.where(x_major, d[1], d[3])
+        # a bias shrinks (or grows) the whole footprint: the probes' span with it
+        au = np.where(x_major, d[0], d[2]) * 2.0 ** lod_bias
+        av = np.where(x_major, d[1], d[3]) * 2.0 ** lod_bias
         ratio = np.where(minor > 0, np.ceil(major / np.where(minor > 0, minor, 1)), MAX_ANISOTROPY)
         n = np.where(major > 0, np.minimum(ratio, MAX_ANISOTROPY), 1).astype(np.int64)
-        lod = np.where(major > 0, np.log2(major / n), -np.inf)
+        lod = np.where(major > 0, np.log2(major / n) + lod_bias, -np.inf)
     bad = ~(np.isfinite(major) & np.isfinite(minor))
     lod = np.where(bad, np.inf, lod)
     n = np.where(bad, 1, n)

@@ -86,3 +86,14 @@ def test_random_triangle_soup_matches():
             settings = tessera.RenderSettings(48, 48, shading=shading, aa="MSAA" if trial % 2 else "NONE",
                                               passes=("depth", "normal"))
             assert_frames_match(tessera.render(scene, settings), render_reference(scene, settings))
+
+
+@pytest.mark.parametrize("texture_filter", ["TRILINEAR", "ANISOTROPIC"])
+@pytest.mark.parametrize("lod_bias", [-1.5, 0.75])
+def test_lod_bias_matches(texture_filter, lod_bias):
+    scene = _textured_scene("REPEAT")
+    settings = tessera.RenderSettings(72, 48, texture_filter=texture_filter, lod_bias=lod_bias)
+    biased = tessera.render(scene, settings)
+    assert_frames_match(biased, render_reference(scene, settings))
+    plain = tessera.render(scene, tessera.RenderSettings(72, 48, texture_filter=texture_filter))
+    assert np.abs(biased.color - plain.color).max() > 1e-3   # the bias changes the image

@@ -87,7 +87,8 @@ enum {
     F_FORWARD = 6,        /* 3, unit view direction (orthographic viewer vector) */
     F_BACKGROUND = 9,     /* 4, premultiplied RGBA */
     F_VIEW_ROW_Z = 13,    /* 4, third row of the view matrix: axial depth = -row . (P, 1) */
-    FLOAT_PARAMS = 17
+    F_LOD_BIAS = 17,      /* added to every mip level D (TAA sub-frames: -0.5 log2 N) */
+    FLOAT_PARAMS = 18
 };
 
 /* Statistics, int64, summed over threads. */

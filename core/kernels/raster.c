@@ -61,6 +61,15 @@ static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int 
         for (int k = 0; k < 3; k++)
             sample_e[s][k] = e.a[k] * f->sample_xy[2 * s] + e.b[k] * f->sample_xy[2 * s + 1] + e.bias[k];
 
+    /* With several samples, a pixel whose whole square lies outside one edge is
+     * skipped before its samples are tested: an edge function is linear, so its
+     * largest value over the square [0, ONE]^2 is at one corner. Long thin
+     * triangles (wires) otherwise test every sample of a mostly empty box. */
+    int64_t reach[3];
+    for (int k = 0; k < 3; k++)
+        reach[k] = ((e.a[k] > 0 ? e.a[k] : 0) + (e.b[k] > 0 ? e.b[k] : 0)) * SUBPIXEL_ONE + e.bias[k];
+    const int pixel_reject = samples > 1;
+
     const int tile_w = TILE_SIZE;
     int64_t tested = 0, written = 0;
     for (int py = y0; py < y1; py++) {
@@ -69,6 +78,10 @@ static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int 
             row[k] = e.a[k] * ((int64_t)x0 << SUBPIXEL_BITS) + e.b[k] * ((int64_t)py << SUBPIXEL_BITS) + e.c[k];
         for (int px = x0; px < x1; px++) {
             int base = ((py - ty0) * tile_w + (px - tx0)) * samples;
+            if (pixel_reject && ((row[0] + reach[0]) | (row[1] + reach[1]) | (row[2] + reach[2])) < 0) {
+                for (int k = 0; k < 3; k++) row[k] += e.a[k] << SUBPIXEL_BITS;
+                continue;
+            }
             for (int s = 0; s < samples; s++) {
                 int64_t e0 = row[0] + sample_e[s][0];
                 int64_t e1 = row[1] + sample_e[s][1];

@@ -50,7 +50,8 @@ static void shade_point(const Frame *f, int32_t t, double sx, double sy, ShadedP
                 duv[3] += b.dwdy[j] * cuv[2 * j + 1];
             }
         }
-        Texel tx = sample_texture(&f->textures, texture, filter, (int)mat[MAT_WRAP], uv[0], uv[1], duv);
+        Texel tx = sample_texture(&f->textures, texture, filter, (int)mat[MAT_WRAP], uv[0], uv[1], duv,
+                                  f->fp[F_LOD_BIAS]);
         kd[0] *= tx.r; kd[1] *= tx.g; kd[2] *= tx.b;
     }
 

@@ -102,7 +102,7 @@ static Texel sample_trilinear(const Textures *tx, int texture, double u, double 
  * axis cover its length, each at the level of the minor axis, so the long
  * direction is neither blurred (trilinear's max rule) nor aliased. */
 static Texel sample_anisotropic(const Textures *tx, int texture, double u, double v,
-                                double dudx, double dvdx, double dudy, double dvdy, int wrap)
+                                double dudx, double dvdx, double dudy, double dvdy, int wrap, double lod_bias)
 {
     const int32_t *lv0 = tx->level_table + 4 * tx->texture_table[2 * texture];
     double w = lv0[1], h = lv0[2];
@@ -118,7 +118,11 @@ static Texel sample_anisotropic(const Textures *tx, int texture, double u, doubl
     } else if (major > 0) {
         n = MAX_ANISOTROPY;
     }
-    double lod = major > 0 ? log2(major / n) : -INFINITY;
+    /* a bias shrinks (or grows) the whole footprint: the probes' span with it */
+    double scale = exp2(lod_bias);
+    au *= scale;
+    av *= scale;
+    double lod = major > 0 ? log2(major / n) + lod_bias : -INFINITY;
     if (n == 1) return sample_trilinear(tx, texture, u, v, lod, wrap);
     double r = 0, g = 0, b = 0, a = 0;
     for (int i = 0; i < n; i++) {
@@ -131,14 +135,15 @@ static Texel sample_anisotropic(const Textures *tx, int texture, double u, doubl
 }
 
 static Texel sample_texture(const Textures *tx, int texture, int filter, int wrap,
-                            double u, double v, const double duv[4])
+                            double u, double v, const double duv[4], double lod_bias)
 {
     int first = tx->texture_table[2 * texture];
     if (!isfinite(u) || !isfinite(v)) { Texel zero = {0, 0, 0, 0}; return zero; }
     if (filter == FILTER_NEAREST) return sample_nearest(tx, first, u, v, wrap);
     if (filter == FILTER_BILINEAR) return sample_bilinear(tx, first, u, v, wrap);
     if (filter == FILTER_ANISOTROPIC)
-        return sample_anisotropic(tx, texture, u, v, duv[0], duv[1], duv[2], duv[3], wrap);
+        return sample_anisotropic(tx, texture, u, v, duv[0], duv[1], duv[2], duv[3], wrap, lod_bias);
     const int32_t *lv = tx->level_table + 4 * first;
-    return sample_trilinear(tx, texture, u, v, mip_level(duv[0], duv[1], duv[2], duv[3], lv[1], lv[2]), wrap);
+    double lod = mip_level(duv[0], duv[1], duv[2], duv[3], lv[1], lv[2]) + lod_bias;
+    return sample_trilinear(tx, texture, u, v, lod, wrap);
 }

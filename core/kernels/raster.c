@@ -15,6 +15,12 @@ typedef struct {
     double inv_area2;
 } EdgeSetup;
 
+static inline int64_t floor_div(int64_t n, int64_t d)   /* d > 0 */
+{
+    int64_t q = n / d;
+    return (n % d != 0 && n < 0) ? q - 1 : q;
+}
+
 static inline int edge_is_top_left(int64_t dx, int64_t dy)
 {
     return dy < 0 || (dy == 0 && dx < 0);
@@ -61,27 +67,42 @@ static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int 
         for (int k = 0; k < 3; k++)
             sample_e[s][k] = e.a[k] * f->sample_xy[2 * s] + e.b[k] * f->sample_xy[2 * s + 1] + e.bias[k];
 
-    /* With several samples, a pixel whose whole square lies outside one edge is
-     * skipped before its samples are tested: an edge function is linear, so its
-     * largest value over the square [0, ONE]^2 is at one corner. Long thin
-     * triangles (wires) otherwise test every sample of a mostly empty box. */
+    /* Each row is walked only over the span of pixels that can hold a covered
+     * sample. An edge function is linear in the pixel index px: with one
+     * sample the condition "E at the pixel centre >= 0" is A px + C >= 0
+     * exactly; with several, E's largest value over the pixel's square [0, ONE]^2
+     * (at one corner) gives a conservative span. Long thin triangles (wires)
+     * otherwise test every sample of a mostly empty bounding box. The exact
+     * per-sample tests below decide coverage either way. */
     int64_t reach[3];
     for (int k = 0; k < 3; k++)
-        reach[k] = ((e.a[k] > 0 ? e.a[k] : 0) + (e.b[k] > 0 ? e.b[k] : 0)) * SUBPIXEL_ONE + e.bias[k];
-    const int pixel_reject = samples > 1;
+        reach[k] = samples == 1
+            ? (e.a[k] + e.b[k]) * (SUBPIXEL_ONE / 2) + e.bias[k]
+            : ((e.a[k] > 0 ? e.a[k] : 0) + (e.b[k] > 0 ? e.b[k] : 0)) * SUBPIXEL_ONE + e.bias[k];
 
     const int tile_w = TILE_SIZE;
     int64_t tested = 0, written = 0;
     for (int py = y0; py < y1; py++) {
+        int64_t lo = x0, hi = x1 - 1;
+        for (int k = 0; k < 3 && lo <= hi; k++) {
+            int64_t A = e.a[k] << SUBPIXEL_BITS;
+            int64_t C = e.b[k] * ((int64_t)py << SUBPIXEL_BITS) + e.c[k] + reach[k];
+            if (A > 0) {
+                int64_t bound = floor_div(-C + A - 1, A);   /* ceil(-C / A) */
+                if (bound > lo) lo = bound;
+            } else if (A < 0) {
+                int64_t bound = floor_div(C, -A);
+                if (bound < hi) hi = bound;
+            } else if (C < 0) {
+                hi = lo - 1;
+            }
+        }
+        if (lo > hi) continue;
         int64_t row[3];
         for (int k = 0; k < 3; k++)
-            row[k] = e.a[k] * ((int64_t)x0 << SUBPIXEL_BITS) + e.b[k] * ((int64_t)py << SUBPIXEL_BITS) + e.c[k];
-        for (int px = x0; px < x1; px++) {
+            row[k] = e.a[k] * (lo << SUBPIXEL_BITS) + e.b[k] * ((int64_t)py << SUBPIXEL_BITS) + e.c[k];
+        for (int px = (int)lo; px <= hi; px++) {
             int base = ((py - ty0) * tile_w + (px - tx0)) * samples;
-            if (pixel_reject && ((row[0] + reach[0]) | (row[1] + reach[1]) | (row[2] + reach[2])) < 0) {
-                for (int k = 0; k < 3; k++) row[k] += e.a[k] << SUBPIXEL_BITS;
-                continue;
-            }
             for (int s = 0; s < samples; s++) {
                 int64_t e0 = row[0] + sample_e[s][0];
                 int64_t e1 = row[1] + sample_e[s][1];

@@ -21,6 +21,7 @@ class Corners:
     uv: np.ndarray           # (T, 6) float32
     color: np.ndarray        # (T, 9) float32; (0, 9) when no mesh has colours
     face_normal: np.ndarray  # (T, 3) float32 unit geometric normals
+    facing: np.ndarray       # (T,) float32: +1 where the face normal points at the viewer, else -1
     material: np.ndarray     # (T,) int32 index into the scene's materials
     clip_vertices: np.ndarray  # (V, 4) float64 clip coordinates of every mesh's vertices
     corner_vertex: np.ndarray  # (T, 3) int32 each corner's row in clip_vertices
@@ -39,9 +40,12 @@ def _rows_times(rows: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     return np.einsum("...i,ij->...j", rows, matrix)
 
 
-def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
+def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None) -> Corners:
     """Corners of every mesh, positions relative to ``origin``; ``mvp`` maps those to clip space."""
-    pos, nrm, uv, col, fn, mat, clip, corner_vertex = [], [], [], [], [], [], [], []
+    camera = camera or scene.camera
+    eye = tuple(float(v) for v in camera.position - origin)
+    forward = tuple(float(v) for v in camera.forward)
+    pos, nrm, uv, col, fn, mat, clip, corner_vertex, facing = [], [], [], [], [], [], [], [], []
     vertex_offset = 0
     has_uv = any(m.uvs is not None for m in scene.meshes)
     has_colors = any(m.colors is not None for m in scene.meshes)
@@ -64,7 +68,10 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
         face_n = np.empty((len(tris), 3), np.float32)
         averaged = mesh.normals is None
         corner_n = np.empty((len(tris), 3, 3), np.float32) if averaged else np.empty(0, np.float32)
-        _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, averaged)
+        faces_viewer = np.empty(len(tris), np.float32)
+        _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, averaged, faces_viewer,
+                               eye, forward, camera.orthographic)
+        facing.append(faces_viewer)
         if averaged:
             computed += len(tris)
         else:
@@ -90,7 +97,7 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
         vertex_offset += len(world)
     if not pos:
         empty = lambda k: np.zeros((0, k), np.float32)  # noqa: E731
-        return Corners(empty(9), empty(9), empty(6), empty(9), empty(3), np.zeros(0, np.int32),
+        return Corners(empty(9), empty(9), empty(6), empty(9), empty(3), np.zeros(0, np.float32), np.zeros(0, np.int32),
                        np.zeros((0, 4)), np.zeros((0, 3), np.int32), has_uv, has_colors, 0, 0)
     def f32(parts):
         if not parts:
@@ -100,6 +107,7 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray) -> Corners:
 
     return Corners(
         position=f32(pos), normal=f32(nrm), uv=f32(uv), color=f32(col), face_normal=f32(fn),
+        facing=np.ascontiguousarray(facing[0] if len(facing) == 1 else np.concatenate(facing)),
         material=np.ascontiguousarray(np.concatenate(mat), dtype=np.int32),
         clip_vertices=np.ascontiguousarray(clip[0] if len(clip) == 1 else np.concatenate(clip)),
         corner_vertex=np.ascontiguousarray(np.concatenate(corner_vertex), dtype=np.int32), has_uv=has_uv, has_colors=has_colors,

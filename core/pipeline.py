@@ -96,20 +96,6 @@ def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, t
     return ip, fp
 
 
-def _facing(corners, camera, origin) -> np.ndarray:
-    """+1 for faces whose geometric normal points at the viewer, -1 otherwise."""
-    if camera.orthographic:
-        dots = corners.face_normal @ (-camera.forward).astype(np.float32)
-    else:
-        # towards the eye from the centroid; the sum of the corners is 3x the
-        # centroid, which leaves the sign alone
-        p = corners.position
-        eye = (camera.position - origin).astype(np.float32)
-        towards = 3 * eye - (p[:, 0:3] + p[:, 3:6] + p[:, 6:9])
-        dots = np.einsum("ij,ij->i", corners.face_normal, towards)
-    return np.where(dots >= 0, np.float32(1), np.float32(-1))
-
-
 @dataclass
 class Prepared:
     """Everything the per-pixel stage reads, built by the vectorized setup."""
@@ -175,7 +161,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
     view_rel[:3, 3] += view_rel[:3, :3] @ origin
     mvp = camera.projection @ view_rel
     with report.stage("transform") as st:
-        corners = assemble_corners(scene, mvp, origin)
+        corners = assemble_corners(scene, mvp, origin, camera)
         st.detail = f"{len(corners)} triangles"
         if corners.computed_normals:
             st.detail += f", vertex normals averaged from faces for {corners.computed_normals}"
@@ -235,7 +221,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
         if no_spec and settings.skip_unused:
             report.skip("specular", f"k_s = 0 for materials {no_spec}")
 
-    facing = _facing(corners, camera, origin) if settings.two_sided else np.ones(len(corners), np.float32)
+    facing = corners.facing if settings.two_sided else np.ones(len(corners), np.float32)
     corner_light = np.zeros((1, 18), np.float32)
     face_light = np.zeros((1, 6), np.float32)
     if lit and scene.lights and settings.shading != "PHONG":

@@ -387,30 +387,34 @@ static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
 
 static PyObject *py_assemble_mesh(PyObject *self, PyObject *args)
 {
-    PyObject *o[5];
-    int want_normals;
-    if (!PyArg_ParseTuple(args, "OOOOOp", &o[0], &o[1], &o[2], &o[3], &o[4], &want_normals)) return NULL;
-    static const char *names[5] = {"world", "triangles", "corner_position", "face_normal", "corner_normal"};
-    Buf b[5];
+    PyObject *o[6];
+    int want_normals, orthographic;
+    double eye[3], forward[3];
+    if (!PyArg_ParseTuple(args, "OOOOOpO(ddd)(ddd)p", &o[0], &o[1], &o[2], &o[3], &o[4], &want_normals, &o[5],
+                          &eye[0], &eye[1], &eye[2], &forward[0], &forward[1], &forward[2], &orthographic))
+        return NULL;
+    static const char *names[6] = {"world", "triangles", "corner_position", "face_normal", "corner_normal",
+                                   "facing"};
+    Buf b[6];
     memset(b, 0, sizeof b);
-    for (int i = 0; i < 5; i++)
-        if (get_buffer(o[i], &b[i], i >= 2, 0, names[i]) < 0) { release_all(b, 5); return NULL; }
+    for (int i = 0; i < 6; i++)
+        if (get_buffer(o[i], &b[i], i >= 2, 0, names[i]) < 0) { release_all(b, 6); return NULL; }
     int64_t vertices = b[0].view.len / 24, triangles = b[1].view.len / 12;
     const int32_t *tris = b[1].view.buf;
     int bad = b[2].view.len < triangles * 36 || b[3].view.len < triangles * 12
-              || (want_normals && b[4].view.len < triangles * 36);
+              || (want_normals && b[4].view.len < triangles * 36) || b[5].view.len < triangles * 4;
     for (int64_t i = 0; !bad && i < 3 * triangles; i++) bad = tris[i] < 0 || tris[i] >= vertices;
     if (bad) {
-        release_all(b, 5);
+        release_all(b, 6);
         PyErr_SetString(PyExc_ValueError, "assemble_mesh: inconsistent array sizes or indices");
         return NULL;
     }
     int rc;
     Py_BEGIN_ALLOW_THREADS
     rc = assemble_mesh(b[0].view.buf, vertices, tris, triangles, b[2].view.buf, b[3].view.buf,
-                       want_normals ? b[4].view.buf : NULL);
+                       want_normals ? b[4].view.buf : NULL, b[5].view.buf, eye, forward, orthographic);
     Py_END_ALLOW_THREADS
-    release_all(b, 5);
+    release_all(b, 6);
     if (rc) return PyErr_NoMemory();
     Py_RETURN_NONE;
 }

@@ -8,8 +8,12 @@
 #include <stdlib.h>
 #include "limits.h"
 
+/* `facing` (+1 / -1): whether the face's geometric normal points at the
+ * viewer, an eye point (perspective) or against a view direction (orthographic);
+ * two-sided lighting flips the normals of the faces that do not. */
 static int assemble_mesh(const double *world, int64_t vertices, const int32_t *tris, int64_t triangles,
-                         float *corner_pos, float *face_normal, float *corner_normal /* NULL: normals given */)
+                         float *corner_pos, float *face_normal, float *corner_normal /* NULL: normals given */,
+                         float *facing, const double eye[3], const double forward[3], int orthographic)
 {
     double *sums = NULL;
     if (corner_normal) {
@@ -31,6 +35,10 @@ static int assemble_mesh(const double *world, int64_t vertices, const int32_t *t
             n[k] *= inv;
             face_normal[3 * t + k] = (float)n[k];
         }
+        double towards = 0;
+        for (int k = 0; k < 3; k++)
+            towards += n[k] * (orthographic ? -forward[k] : eye[k] - (p[0][k] + p[1][k] + p[2][k]) / 3.0);
+        facing[t] = towards >= 0 ? 1.0f : -1.0f;
         if (sums)
             for (int c = 0; c < 3; c++)
                 for (int k = 0; k < 3; k++) sums[3 * (int64_t)tris[3 * t + c] + k] += n[k];

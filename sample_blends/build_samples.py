@@ -150,6 +150,8 @@ def new_scene(world_color, resolution=(320, 240)):
 
     world = bpy.data.worlds.new("World")
     world.color = world_color
+    if world.node_tree is None:   # Blender 4.x makes node trees on request only
+        world.use_nodes = True
     bg = world.node_tree.nodes.get("Background")
     bg.inputs["Color"].default_value = (*world_color, 1.0)
     bg.inputs["Strength"].default_value = 1.0
@@ -168,6 +170,8 @@ def load_image(name, out_dir):
 def material(name, color, roughness=0.5, specular=0.5, image=None,
              interpolation="Linear", extension="REPEAT"):
     mat = bpy.data.materials.new(name)
+    if mat.node_tree is None:   # Blender 4.x makes node trees on request only
+        mat.use_nodes = True
     nt = mat.node_tree
     bsdf = nt.nodes.get("Principled BSDF")
     bsdf.inputs["Base Color"].default_value = (*color, 1.0)

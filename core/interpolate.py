@@ -34,6 +34,58 @@ class Corners:
         return len(self.material)
 
 
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+def _check_range(mesh, world: np.ndarray, clip: np.ndarray) -> None:
+    """Refuse finite inputs whose transform is not finite where the kernels work.
+
+    Positions reach the kernels as float32, relative to the camera; a finite
+    position times a finite matrix (or seen from a camera far enough away) can
+    leave float32's range, or even float64's, and would arrive as inf and
+    interpolate to NaN. min/max propagate NaN, so one pass each finds it."""
+    if not len(world):
+        return
+    if not (-_F32_MAX <= world.min() and world.max() <= _F32_MAX):
+        bad = int(np.argmax(~(np.abs(world) <= _F32_MAX).all(axis=1)))
+        raise ValueError(
+            f"mesh '{mesh.name}': vertex {bad} lies at {world[bad].tolist()} from the camera after the mesh "
+            f"matrix, beyond float32's range (3.4e38) that rendering works in; scale the matrix down or "
+            f"bring the camera closer")
+    if not (np.isfinite(clip.min()) and np.isfinite(clip.max())):
+        bad = int(np.argmax(~np.isfinite(clip).all(axis=1)))
+        raise ValueError(f"mesh '{mesh.name}': vertex {bad} has clip coordinates {clip[bad].tolist()}: "
+                         "the camera's projection overflows on it")
+
+
+def _unit_normals(given: np.ndarray, inverse: np.ndarray, face_n: np.ndarray):
+    """Given normals (T, 3, 3) through the inverse transpose, normalized; zero
+    ones replaced by their face's normal (face_n, (T, 3)). Returns (normals, zero count).
+
+    Only directions matter, so the inverse is first scaled by a power of two
+    (exact: it changes no bit of the result) to a largest entry in [1, 2):
+    a mesh matrix that scales by 1e-30 no longer overflows float32 here, nor
+    one that scales by 1e30 underflows. Lengths that float32 squares cannot
+    hold (beyond 2^60 or below 2^-60: the squares overflow or lose their
+    digits) are measured again in float64, so any finite non-zero normal keeps
+    its direction; only an exactly zero one falls back to the face normal."""
+    inverse = np.ldexp(inverse, 1 - int(np.frexp(np.abs(inverse).max())[1]))
+    corner_n = _rows_times(given, inverse.astype(np.float32))
+    with np.errstate(over="ignore"):       # such lengths are measured again below
+        length = np.linalg.norm(corner_n, axis=-1, keepdims=True)
+    odd = ~((length > 2.0 ** -60) & (length < 2.0 ** 60))[..., 0]
+    if not odd.any():
+        corner_n /= length
+        return corner_n, 0
+    exact = _rows_times(given[odd].astype(np.float64), inverse)
+    exact_length = np.linalg.norm(exact, axis=-1, keepdims=True)
+    zero = exact_length[..., 0] == 0
+    corner_n[~odd] /= length[~odd]
+    corner_n[odd] = np.where(zero[:, None], face_n[np.nonzero(odd)[0]],
+                             exact / np.where(zero[:, None], 1.0, exact_length))
+    return corner_n, int(zero.sum())
+
+
 def _rows_times(rows: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     """rows @ matrix for many short rows. einsum, not @: a (N, 3) by (3, 4)
     product through BLAS took 190 ms for half a million rows here, einsum 14 ms."""
@@ -54,12 +106,15 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None) ->
         tris = mesh.triangles
         order = slice(None)
         m = mesh.matrix
-        if np.linalg.det(m[:3, :3]) < 0:
+        if np.linalg.slogdet(m[:3, :3])[0] < 0:   # the sign only: det itself can overflow
             # A mirroring transform turns counter-clockwise faces clockwise;
             # reorder the corners so front faces stay front faces.
             order = [0, 2, 1]
             tris = tris[:, order]
-        world = _rows_times(mesh.positions.astype(np.float64), m[:3, :3].T) + (m[:3, 3] - origin)
+        with np.errstate(over="ignore", invalid="ignore"):   # checked by _check_range below
+            world = _rows_times(mesh.positions.astype(np.float64), m[:3, :3].T) + (m[:3, 3] - origin)
+            clip_m = _rows_times(world, mvp[:, :3].T) + mvp[:, 3]
+        _check_range(mesh, world, clip_m)
         # Corner positions, face normals and averaged vertex normals in one C
         # pass (kernels/transform.c); the clip coordinates below keep float64.
         world = np.ascontiguousarray(world)
@@ -76,14 +131,8 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None) ->
             computed += len(tris)
         else:
             # normals transform with the inverse transpose (row vectors: n @ M^-1)
-            corner_n = _rows_times(mesh.normals[:, order], np.linalg.inv(m[:3, :3]).astype(np.float32))
-            length = np.linalg.norm(corner_n, axis=-1, keepdims=True)
-            bad = ~(length[..., 0] > 1e-30)
-            if bad.any():
-                repaired += int(bad.sum())
-                corner_n = np.where(bad[..., None], face_n[:, None, :], corner_n / np.where(bad[..., None], 1, length))
-            else:
-                corner_n /= length
+            corner_n, zero = _unit_normals(mesh.normals[:, order], np.linalg.inv(m[:3, :3]), face_n)
+            repaired += zero
         pos.append(corner_pos.reshape(-1, 9))
         nrm.append(corner_n.reshape(-1, 9))
         uv.append((mesh.uvs[:, order] if mesh.uvs is not None else np.zeros((len(tris), 3, 2), np.float32)).reshape(-1, 6))
@@ -92,7 +141,7 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None) ->
                         else np.ones((len(tris), 3, 3), np.float32)).reshape(-1, 9))
         fn.append(face_n)
         mat.append(mesh.material_indices)
-        clip.append(_rows_times(world, mvp[:, :3].T) + mvp[:, 3])
+        clip.append(clip_m)
         corner_vertex.append(tris + vertex_offset)
         vertex_offset += len(world)
     if not pos:

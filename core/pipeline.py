@@ -63,7 +63,9 @@ def estimate_memory(scene: Scene, settings: RenderSettings) -> int:
     per_triangle = 750
     threads = settings.threads or available_threads()
     tile_buffers = threads * L.TILE_SIZE ** 2 * settings.samples * 8
-    textures = sum(m.texture.levels[0].nbytes * 4 // 3 for m in scene.materials if m.texture is not None)
+    # the packed copy of every distinct texture's pyramid (a 1 x N pyramid is 2x its level 0, not 4/3)
+    distinct = {id(m.texture): m.texture for m in scene.materials if m.texture is not None}
+    textures = sum(level.nbytes for t in distinct.values() for level in t.levels)
     return pixels * per_pixel + triangles * per_triangle + tile_buffers + textures
 
 
@@ -234,7 +236,10 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
                                             n.reshape(-1, 3), np.repeat(shin, 3)).reshape(-1, 18)
                 st.detail = f"Blinn-Phong at {3 * len(corners)} corners"
             else:
-                centroid = corners.position.reshape(-1, 3, 3).mean(axis=1)
+                # summed in float64: three float32 corners add exactly there, so the
+                # centroid (and the face's colour) does not depend on the corners' order,
+                # as a float32 mean does in its last bit
+                centroid = corners.position.reshape(-1, 3, 3).sum(axis=1, dtype=np.float64) / 3
                 face_light = light_points(_kernels, ip, fp, lights, centroid,
                                           corners.face_normal * facing[:, None], shin)
                 st.detail = f"Blinn-Phong at {len(corners)} face centroids"

@@ -68,16 +68,48 @@ def rasterize(tris, width, height, offsets):
 def _barycentrics(tris, t, sx, sy):
     """Perspective-correct weights of the original corners and their screen derivatives."""
     xy = tris.screen[t].reshape(-1, 3, 2)   # unsnapped vertices, as the kernel interpolates
-    area2 = ((xy[:, 1, 0] - xy[:, 0, 0]) * (xy[:, 2, 1] - xy[:, 0, 1])
-             - (xy[:, 1, 1] - xy[:, 0, 1]) * (xy[:, 2, 0] - xy[:, 0, 0]))
-    lam, dlx, dly = [], [], []
-    for k in range(3):
-        a, b = xy[:, (k + 1) % 3], xy[:, (k + 2) % 3]
-        ca, cb = -(b[:, 1] - a[:, 1]), b[:, 0] - a[:, 0]
-        lam.append((ca * (sx - a[:, 0]) + cb * (sy - a[:, 1])) / area2)
-        dlx.append(ca / area2)
-        dly.append(cb / area2)
-    lam, dlx, dly = (np.stack(x, axis=1) for x in (lam, dlx, dly))
+
+    def area(xy):
+        return ((xy[:, 1, 0] - xy[:, 0, 0]) * (xy[:, 2, 1] - xy[:, 0, 1])
+                - (xy[:, 1, 1] - xy[:, 0, 1]) * (xy[:, 2, 0] - xy[:, 0, 0]))
+
+    area2 = area(xy)
+    # exactly collinear before snapping (not after: setup kept it): the snapped triangle
+    flat = ~(area2 != 0)
+    if flat.any():
+        xy = np.where(flat[:, None, None], tris.xy[t].reshape(-1, 3, 2) / L.SUBPIXEL_ONE, xy)
+        area2 = area(xy)
+
+    def weights(px, py):
+        lam, dlx, dly = [], [], []
+        for k in range(3):
+            a, b = xy[:, (k + 1) % 3], xy[:, (k + 2) % 3]
+            ca, cb = -(b[:, 1] - a[:, 1]), b[:, 0] - a[:, 0]
+            lam.append((ca * (px - a[:, 0]) + cb * (py - a[:, 1])) / area2)
+            dlx.append(ca / area2)
+            dly.append(cb / area2)
+        return (np.stack(x, axis=1) for x in (lam, dlx, dly))
+
+    sx, sy = np.broadcast_to(sx, area2.shape).astype(np.float64), np.broadcast_to(sy, area2.shape).astype(np.float64)
+    lam, dlx, dly = weights(sx, sy)
+    # a covered sample outside the exact triangle (snapping moved an edge past
+    # it) is moved to the triangle's nearest point, on an edge: no extrapolation
+    outside = (lam < 0).any(axis=1)
+    if outside.any():
+        best = np.full(len(sx), np.inf)
+        px, py = sx.copy(), sy.copy()
+        for k in range(3):
+            a, e = xy[:, k], xy[:, (k + 1) % 3] - xy[:, k]
+            len2 = (e * e).sum(axis=1)
+            u = np.where(len2 > 0, ((sx - a[:, 0]) * e[:, 0] + (sy - a[:, 1]) * e[:, 1]) / np.where(len2 > 0, len2, 1), 0)
+            u = np.clip(u, 0, 1)
+            qx, qy = a[:, 0] + u * e[:, 0], a[:, 1] + u * e[:, 1]
+            d2 = (qx - sx) ** 2 + (qy - sy) ** 2
+            closer = d2 < best
+            best, px, py = np.where(closer, d2, best), np.where(closer, qx, px), np.where(closer, qy, py)
+        moved, _, _ = weights(px, py)
+        moved = np.maximum(moved, 0)
+        lam = np.where(outside[:, None], moved / moved.sum(axis=1, keepdims=True), lam)
     inv_w = tris.inv_w[t].astype(np.float64)
     w3 = perspective_weights(lam, inv_w)
     den = (lam * inv_w).sum(axis=1, keepdims=True)

@@ -59,6 +59,13 @@ def pack_materials(materials, texture_index, default_filter: str, skip_unused: b
     return out
 
 
+# Strength x colour, each validated <= float32's maximum, can exceed it as a
+# product: stored as inf it would meet a zero cosine (inf * 0 = NaN) in the
+# light loop and blacken the pixel. Clamped here, a huge light saturates the
+# colour clamp instead, and a surface facing away from it keeps its ambient term.
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
 def pack_lights(lights, origin: np.ndarray) -> np.ndarray:
     """Light records; positions relative to ``origin`` (the camera), like the corners."""
     out = np.zeros((max(len(lights), 1), L.LIGHT_STRIDE), np.float32)
@@ -67,11 +74,11 @@ def pack_lights(lights, origin: np.ndarray) -> np.ndarray:
         if isinstance(light, SunLight):
             r[L.LIGHT_TYPE] = L.LIGHT_SUN
             r[L.LIGHT_DIRECTION:L.LIGHT_DIRECTION + 3] = light.direction
-            r[L.LIGHT_INTENSITY:L.LIGHT_INTENSITY + 3] = light.irradiance * light.color
+            r[L.LIGHT_INTENSITY:L.LIGHT_INTENSITY + 3] = np.minimum(light.irradiance * light.color, _F32_MAX)
             continue
         r[L.LIGHT_TYPE] = L.LIGHT_SPOT if isinstance(light, SpotLight) else L.LIGHT_POINT
         r[L.LIGHT_POSITION:L.LIGHT_POSITION + 3] = light.position - origin
-        r[L.LIGHT_INTENSITY:L.LIGHT_INTENSITY + 3] = light.intensity * light.color
+        r[L.LIGHT_INTENSITY:L.LIGHT_INTENSITY + 3] = np.minimum(light.intensity * light.color, _F32_MAX)
         if isinstance(light, SpotLight):
             cos_outer = np.cos(light.cone_angle / 2)
             r[L.LIGHT_DIRECTION:L.LIGHT_DIRECTION + 3] = light.direction

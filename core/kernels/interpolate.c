@@ -7,12 +7,24 @@
  * A clipped triangle's vertices carry their own barycentrics in the original
  * triangle, so the weights are finally mapped back to the original corners,
  * whose attributes are what gets interpolated. */
+#include <math.h>
 #include "limits.h"
 
 typedef struct {
     double w[3];            /* weights of the original triangle's corners */
     double dwdx[3], dwdy[3];/* their screen derivatives (per pixel) */
 } Barycentrics;
+
+/* Affine screen barycentrics of (x, y): edge k (opposite vertex k) has
+ * E_k = ea_k (x - x_a) + eb_k (y - y_a), from its first vertex a. */
+static inline void screen_barycentrics(const double *xy, const double *ea, const double *eb, double area2,
+                                       double x, double y, double lam[3])
+{
+    for (int k = 0; k < 3; k++) {
+        int i = (k + 1) % 3;
+        lam[k] = (ea[k] * (x - xy[2 * i]) + eb[k] * (y - xy[2 * i + 1])) / area2;
+    }
+}
 
 /* Weights at screen point (sx, sy) in pixels. Derivatives only when asked:
  * they are needed for mip selection alone. */
@@ -22,13 +34,51 @@ static void perspective_barycentrics(const Frame *f, int32_t t, double sx, doubl
     const double *xy = f->tri.screen + 6 * (int64_t)t;
     const float *inv_w = f->tri.inv_w + 3 * (int64_t)t;
     const float *bary = f->tri.bary + 9 * (int64_t)t;
-    double lam[3], s[3], dsx[3], dsy[3], den = 0, den_x = 0, den_y = 0;
+    double lam[3], ea[3], eb[3], s[3], dsx[3], dsy[3], den = 0, den_x = 0, den_y = 0;
     double area2 = (xy[2] - xy[0]) * (xy[5] - xy[1]) - (xy[3] - xy[1]) * (xy[4] - xy[0]);
+    double snapped[6];
+    if (!(area2 != 0)) {
+        /* Exactly collinear before snapping but not after (setup drops triangles
+         * whose snapped area is 0, so this one covers samples): the exact
+         * triangle has no barycentrics, so interpolate on the snapped one. */
+        const int32_t *q = f->tri.xy + 6 * (int64_t)t;
+        for (int k = 0; k < 6; k++) snapped[k] = q[k] / (double)SUBPIXEL_ONE;
+        xy = snapped;
+        area2 = (xy[2] - xy[0]) * (xy[5] - xy[1]) - (xy[3] - xy[1]) * (xy[4] - xy[0]);
+    }
     for (int k = 0; k < 3; k++) {
         int i = (k + 1) % 3, j = (k + 2) % 3;
-        double xa = xy[2 * i], ya = xy[2 * i + 1], xb = xy[2 * j], yb = xy[2 * j + 1];
-        double a = -(yb - ya), b = xb - xa;
-        lam[k] = (a * (sx - xa) + b * (sy - ya)) / area2;
+        ea[k] = -(xy[2 * j + 1] - xy[2 * i + 1]);
+        eb[k] = xy[2 * j] - xy[2 * i];
+    }
+    screen_barycentrics(xy, ea, eb, area2, sx, sy, lam);
+    /* Coverage is decided on the snapped triangle, so a covered sample can lie
+     * just outside the exact one (by at most the snap, 1/512 px per axis); for
+     * a sliver thinner than that (a face seen edge-on) its barycentrics there
+     * are far outside [0, 1] and the attributes would extrapolate far beyond
+     * the corners (depths behind the camera, uvs of other texels). Such a
+     * sample is moved to the nearest point of the exact triangle (on an edge,
+     * no further than the snap moved it) and interpolated there. Samples
+     * inside the exact triangle are untouched. */
+    if (lam[0] < 0 || lam[1] < 0 || lam[2] < 0) {
+        double best = INFINITY, px = sx, py = sy;
+        for (int k = 0; k < 3; k++) {
+            double ax = xy[2 * k], ay = xy[2 * k + 1];
+            double ex = xy[2 * ((k + 1) % 3)] - ax, ey = xy[2 * ((k + 1) % 3) + 1] - ay;
+            double len2 = ex * ex + ey * ey;
+            double u = len2 > 0 ? ((sx - ax) * ex + (sy - ay) * ey) / len2 : 0;
+            u = u < 0 ? 0 : (u > 1 ? 1 : u);
+            double qx = ax + u * ex, qy = ay + u * ey;
+            double d2 = (qx - sx) * (qx - sx) + (qy - sy) * (qy - sy);
+            if (d2 < best) { best = d2; px = qx; py = qy; }
+        }
+        screen_barycentrics(xy, ea, eb, area2, px, py, lam);
+        double sum = 0;   /* on an edge: one weight is 0 up to rounding */
+        for (int k = 0; k < 3; k++) { lam[k] = lam[k] > 0 ? lam[k] : 0; sum += lam[k]; }
+        for (int k = 0; k < 3; k++) lam[k] /= sum;
+    }
+    for (int k = 0; k < 3; k++) {
+        double a = ea[k], b = eb[k];
         s[k] = lam[k] * inv_w[k];
         den += s[k];
         dsx[k] = a / area2 * inv_w[k];

@@ -94,6 +94,9 @@ import numpy as np
 
 import bpy
 
+from .export._compat import uses_nodes
+from .export.nodes import linked_source, output_node
+
 GAP = 2            # pixels between panels and rows
 LABEL = 16         # height of the label strip above each row
 # render_aa sample counts used; '32' is left out: it darkens flat colour by 1 % (see docs/compare.md)
@@ -254,41 +257,15 @@ def workbench_aa_for(aa):
     return str(min(WORKBENCH_COUNTS, key=lambda n: (abs(n - target), n)))
 
 
-def _follow(socket):
-    """The node feeding an input, through reroutes; None if unlinked or muted."""
-    while socket is not None and socket.is_linked and socket.links:
-        link = socket.links[0]
-        if link.is_muted:
-            return None
-        node = link.from_node
-        if node.bl_idname != "NodeReroute":
-            return None if node.mute else node
-        socket = node.inputs[0]
-    return None
-
-
-def _output_node(tree, kind):
-    outs = [n for n in tree.nodes if n.bl_idname == kind and not n.mute]
-    good = [n for n in outs if getattr(n, "target", "ALL") in ("ALL", "EEVEE")]
-    return next((n for n in good if n.is_active_output), (good or outs or [None])[0])
-
-
-def _uses_nodes(idblock):
-    if idblock.node_tree is None:
-        return False
-    # use_nodes is deprecated from 5.0 on (always on) and warns when read
-    return bpy.app.version >= (5, 0, 0) or bool(getattr(idblock, "use_nodes", True))
-
-
 def sync_workbench_colors(scene):
     """Make Workbench's Texture colour show what Tessera shades (in memory only)."""
     notes = []
     for mat in bpy.data.materials:
         tree = mat.node_tree
-        if not _uses_nodes(mat):
+        if not uses_nodes(mat):
             continue
-        out = _output_node(tree, "ShaderNodeOutputMaterial")
-        shader = _follow(out.inputs["Surface"]) if out is not None else None
+        out = output_node(tree, "ShaderNodeOutputMaterial")
+        shader = linked_source(out.inputs["Surface"])[0] if out is not None else None
         if shader is None or shader.bl_idname not in ("ShaderNodeBsdfPrincipled", "ShaderNodeBsdfDiffuse"):
             continue
         principled = shader.bl_idname == "ShaderNodeBsdfPrincipled"
@@ -296,7 +273,7 @@ def sync_workbench_colors(scene):
         metal = shader.inputs["Metallic"] if principled else None
         # Tessera's k_d is base colour x (1 - metallic)
         metallic = min(max(float(metal.default_value), 0.0), 1.0) if metal is not None and not metal.is_linked else 0.0
-        src = _follow(socket)
+        src = linked_source(socket)[0]
         if src is None:
             mat.diffuse_color = (*(c * (1.0 - metallic) for c in socket.default_value[:3]), mat.diffuse_color[3])
         elif src.bl_idname == "ShaderNodeTexImage":
@@ -308,9 +285,9 @@ def sync_workbench_colors(scene):
             notes.append(f"material '{mat.name}': base colour comes from a '{src.bl_idname}' node; "
                          "Workbench shows its viewport colour")
     world = scene.world
-    if world is not None and _uses_nodes(world):
-        out = _output_node(world.node_tree, "ShaderNodeOutputWorld")
-        bg = _follow(out.inputs["Surface"]) if out is not None else None
+    if world is not None and uses_nodes(world):
+        out = output_node(world.node_tree, "ShaderNodeOutputWorld")
+        bg = linked_source(out.inputs["Surface"])[0] if out is not None else None
         if bg is not None and bg.bl_idname == "ShaderNodeBackground":
             color, strength = bg.inputs["Color"], bg.inputs["Strength"]
             if not color.is_linked and not strength.is_linked:

@@ -90,7 +90,6 @@ magenta texture, with a warning naming the material and the path.
 from __future__ import annotations
 
 import os
-from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Optional
 
@@ -99,6 +98,8 @@ import numpy as np
 import tessera
 
 from ._compat import uses_nodes
+from .cache import LruCache
+from .nodes import linked_source, output_node
 
 MIN_ROUGHNESS = 0.1
 DEFAULT_GREY = (0.8, 0.8, 0.8)
@@ -128,39 +129,8 @@ def specular_from_principled(roughness: float, f0) -> tuple:
 
 # ---------------------------------------------------------------- textures
 
-class TextureCache:
-    """Textures per image, kept across exports; bounded, least recently used first out."""
-
-    def __init__(self, capacity: int = 64):
-        self.capacity = capacity
-        self._items: "OrderedDict[tuple, tessera.Texture]" = OrderedDict()
-        self.hits = self.misses = 0
-
-    def get(self, key):
-        if key is None or key not in self._items:
-            return None
-        self._items.move_to_end(key)
-        self.hits += 1
-        return self._items[key]
-
-    def put(self, key, texture):
-        self.misses += 1
-        if key is None:
-            return
-        self._items[key] = texture
-        self._items.move_to_end(key)
-        while len(self._items) > self.capacity:
-            self._items.popitem(last=False)
-
-    def clear(self):
-        self._items.clear()
-        self.hits = self.misses = 0
-
-    def __len__(self):
-        return len(self._items)
-
-
-TEXTURES = TextureCache()
+# Textures per image, kept across exports.
+TEXTURES = LruCache(capacity=64)
 _MAGENTA_TEXTURE = None
 
 
@@ -236,7 +206,7 @@ def image_path(image) -> str:
     return os.path.normpath(path) if path else path
 
 
-def texture_for_image(image, material_name: str, log, cache: TextureCache = TEXTURES):
+def texture_for_image(image, material_name: str, log, cache: LruCache = TEXTURES):
     """(Texture, cached?) for a Blender image; magenta with a warning when it cannot be read."""
     if image is None:
         log.warn(f"material '{material_name}': Image Texture node has no image (rendered magenta)")
@@ -306,26 +276,6 @@ def texture_for_image(image, material_name: str, log, cache: TextureCache = TEXT
 
 # ---------------------------------------------------------------- node graph
 
-def _follow(link):
-    """The node and socket a link really comes from, through reroutes; None when muted."""
-    while link is not None and not link.is_muted:
-        node = link.from_node
-        if node.bl_idname == "NodeReroute":
-            inp = node.inputs[0]
-            link = inp.links[0] if inp.is_linked and inp.links else None
-            continue
-        if node.mute:
-            return None, None
-        return node, link.from_socket
-    return None, None
-
-
-def _source(socket):
-    if not socket.is_linked or not socket.links:
-        return None, None
-    return _follow(socket.links[0])
-
-
 def _input(node, *names):
     for n in names:
         s = node.inputs.get(n)
@@ -339,7 +289,7 @@ def _value(node, names, default, material_name, log, what=None):
     socket = _input(node, *names)
     if socket is None:
         return default
-    src, _ = _source(socket)
+    src, _ = linked_source(socket)
     if src is not None:
         log.warn(f"material '{material_name}': '{src.name}' linked into {what or socket.name} is not "
                  "supported; using the input's value")
@@ -350,19 +300,10 @@ def _value(node, names, default, material_name, log, what=None):
         return float(v)
 
 
-def output_node(tree):
-    outs = [n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial" and not n.mute]
-    good = [n for n in outs if n.target in ("ALL", "EEVEE")]
-    for n in good:
-        if n.is_active_output:
-            return n
-    return (good or outs or [None])[0]
-
-
 class MaterialConverter:
     """Turns Blender materials into MaterialInfo, collecting warnings and notes in ``log``."""
 
-    def __init__(self, log, cache: TextureCache = TEXTURES):
+    def __init__(self, log, cache: LruCache = TEXTURES):
         self.log = log
         self.cache = cache
         self.textures_read = 0
@@ -379,11 +320,11 @@ class MaterialConverter:
         if tree is None or not uses_nodes(mat):
             self.log.note(f"material '{name}': no node tree, Viewport Display colour used")
             return self._viewport(mat)
-        out = output_node(tree)
+        out = output_node(tree, "ShaderNodeOutputMaterial")
         if out is None:
             self.log.note(f"material '{name}': no Material Output node, Viewport Display colour used")
             return self._viewport(mat)
-        shader, _ = _source(out.inputs["Surface"])
+        shader, _ = linked_source(out.inputs["Surface"])
         if shader is None:
             self.log.note(f"material '{name}': nothing connected to the Material Output's Surface; black")
             return MaterialInfo(tessera.Material(name, kd=(0, 0, 0)))
@@ -418,7 +359,7 @@ class MaterialConverter:
         info = MaterialInfo(None)
         if socket is None:
             return {"kd": DEFAULT_GREY}, info
-        src, src_socket = _source(socket)
+        src, src_socket = linked_source(socket)
         value = np.clip(np.array(socket.default_value[:3], np.float64), 0, None)
         if src is None:
             return {"kd": value * scale}, info
@@ -443,7 +384,7 @@ class MaterialConverter:
         if src.projection != "FLAT":
             self.log.warn(f"material '{name}': image projection '{src.projection}' is not supported "
                           "(flat UV mapping used)")
-        vec, vec_socket = _source(src.inputs["Vector"])
+        vec, vec_socket = linked_source(src.inputs["Vector"])
         if vec is not None:
             if vec.bl_idname == "ShaderNodeUVMap":
                 info.uv_map = vec.uv_map or None

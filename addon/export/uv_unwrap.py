@@ -21,45 +21,17 @@ operator reports how many faces were affected.
 from __future__ import annotations
 
 import hashlib
-from collections import OrderedDict
 
 import bpy
 import numpy as np
 
 from . import mesh as mesh_io
+from .cache import LruCache
 
 LAYER_NAME = "xatlas"
 
 
-class UnwrapCache:
-    def __init__(self, capacity: int = 16):
-        self.capacity = capacity
-        self._items: "OrderedDict[tuple, np.ndarray]" = OrderedDict()
-        self.hits = self.misses = 0
-
-    def get(self, key):
-        value = self._items.get(key)
-        if value is not None:
-            self._items.move_to_end(key)
-            self.hits += 1
-        return value
-
-    def put(self, key, value):
-        self.misses += 1
-        self._items[key] = value
-        self._items.move_to_end(key)
-        while len(self._items) > self.capacity:
-            self._items.popitem(last=False)
-
-    def clear(self):
-        self._items.clear()
-        self.hits = self.misses = 0
-
-    def __len__(self):
-        return len(self._items)
-
-
-CACHE = UnwrapCache()
+CACHE = LruCache(capacity=16)
 
 
 def content_key(name: str, positions: np.ndarray, triangles: np.ndarray) -> tuple:
@@ -84,7 +56,7 @@ def unwrap_triangles(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray
     return out
 
 
-def corner_uvs(name: str, positions: np.ndarray, triangles: np.ndarray, cache: UnwrapCache = CACHE):
+def corner_uvs(name: str, positions: np.ndarray, triangles: np.ndarray, cache: LruCache = CACHE):
     """(uvs, cached?) for a mesh without UVs."""
     key = content_key(name, positions, triangles)
     uvs = cache.get(key)

@@ -21,20 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._compat import uses_nodes
-
-
-def _follow(socket):
-    if not socket.is_linked or not socket.links:
-        return None
-    link = socket.links[0]
-    while link is not None and not link.is_muted:
-        node = link.from_node
-        if node.bl_idname == "NodeReroute":
-            inp = node.inputs[0]
-            link = inp.links[0] if inp.is_linked and inp.links else None
-            continue
-        return None if node.mute else node
-    return None
+from .nodes import linked_source, output_node
 
 
 def world_radiance(world, log) -> np.ndarray:
@@ -44,12 +31,10 @@ def world_radiance(world, log) -> np.ndarray:
     tree = world.node_tree
     if tree is None or not uses_nodes(world):
         return np.clip(np.array(world.color[:3], np.float64), 0, None)
-    outs = [n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputWorld" and not n.mute]
-    good = [n for n in outs if n.target in ("ALL", "EEVEE")]
-    out = next((n for n in good if n.is_active_output), (good or outs or [None])[0])
+    out = output_node(tree, "ShaderNodeOutputWorld")
     if out is None:
         return np.zeros(3)
-    node = _follow(out.inputs["Surface"])
+    node, _ = linked_source(out.inputs["Surface"])
     if node is None:
         return np.zeros(3)
     if node.bl_idname != "ShaderNodeBackground":
@@ -58,7 +43,7 @@ def world_radiance(world, log) -> np.ndarray:
         return np.clip(np.array(world.color[:3], np.float64), 0, None)
     color_in, strength_in = node.inputs["Color"], node.inputs["Strength"]
     for s in (color_in, strength_in):
-        src = _follow(s)
+        src, _ = linked_source(s)
         if src is not None:
             log.warn(f"world '{world.name}': '{src.name}' linked into the Background's {s.name} is not "
                      "supported (uniform colour only); using the input's value")

@@ -213,8 +213,9 @@ def render_reference(scene: Scene, settings: RenderSettings) -> Frame:
     S = len(offsets)
     _, ids = rasterize(p.tris, W, H, offsets)
 
-    # Group samples by (pixel, triangle); shade each group once at the centroid
-    # of its samples; the pixel is the coverage-weighted mean.
+    # Group samples by (pixel, triangle); shade each group once, at the pixel
+    # centre if it covers every sample, else at the centroid of its samples;
+    # the pixel is the coverage-weighted mean.
     flat = ids.reshape(-1, S)
     pix, samp = np.nonzero(flat >= 0)
     tri = flat[pix, samp]
@@ -229,8 +230,9 @@ def render_reference(scene: Scene, settings: RenderSettings) -> Frame:
         g_tri = (groups % (len(p.tris) + 1)).astype(np.int64)
         ox = np.bincount(inverse, offsets[samp, 0], minlength=len(groups))
         oy = np.bincount(inverse, offsets[samp, 1], minlength=len(groups))
-        sx = (g_pix % W) + ox / (counts * L.SUBPIXEL_ONE)
-        sy = (g_pix // W) + oy / (counts * L.SUBPIXEL_ONE)
+        full = counts == S   # every sample: the pixel centre (the 16x centroid is off it)
+        sx = (g_pix % W) + np.where(full, 0.5, ox / (counts * L.SUBPIXEL_ONE))
+        sy = (g_pix // W) + np.where(full, 0.5, oy / (counts * L.SUBPIXEL_ONE))
         c, n, uv, d = shade_points(p, g_tri, sx, sy)
         weight = counts / S
         for k in range(3):

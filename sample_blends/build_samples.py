@@ -335,7 +335,8 @@ def save(scene_name, out_dir):
 # --------------------------------------------------------------------------
 
 def build_horizon_plane(out):
-    """Checker plane to the horizon, low camera: the mipmap / texture-filter scene."""
+    """Checker plane to the horizon, low rolled camera: the mipmap / texture-filter scene,
+    with one long slanted edge (the horizon)."""
     new_scene(world_color=(0.40, 0.58, 0.85))
     checker = material("Checker", (0.8, 0.8, 0.8), roughness=0.8, specular=0.2,
                        image=load_image("checker.png", out))
@@ -345,7 +346,9 @@ def build_horizon_plane(out):
     mesh_object("CheckerPlane", bm, [checker])
     add_camera((0.0, 0.0, 1.0), target=None, lens=35.0, clip_start=0.1, clip_end=1000.0)
     cam = bpy.context.scene.camera
-    cam.rotation_euler = Euler((math.radians(84.0), 0.0, math.radians(-20.0)), "XYZ")
+    # rolled 2 degrees: a horizon along the pixel rows leaves no pixel partly
+    # covered, so it would show no edge aliasing for anti-aliasing to remove
+    cam.rotation_euler = Euler((math.radians(84.0), math.radians(2.0), math.radians(-20.0)), "XYZ")
     add_light("Sun", "SUN", (0.0, 0.0, 10.0), energy=3.0, target=(0.3, 0.6, 0.0))
     return save("horizon_plane", out)
 

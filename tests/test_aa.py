@@ -148,6 +148,33 @@ def test_on_a_horizon_plane_trilinear_beats_bilinear_and_anisotropic_beats_trili
     assert err["ANISOTROPIC"] > err["TRILINEAR"] + 0.5, err
 
 
+def test_taa_jitter_is_centred_so_the_accumulated_frame_is_not_shifted():
+    for n in (1, 2, 4, 8, 16, 32):
+        assert np.abs(halton_jitter(n).mean(axis=0)).max() < 1e-12, n
+    # one sub-frame is then the unjittered frame
+    scene, settings = _horizon_scene(48, 32, "TRILINEAR")
+    taa1 = tessera.render(scene, tessera.RenderSettings(48, 32, lighting="UNLIT", aa="TAA", aa_samples=1,
+                                                        texture_filter="TRILINEAR")).color
+    assert np.array_equal(taa1, tessera.render(scene, settings).color)
+
+
+@pytest.mark.parametrize("samples", [2, 4, 8, 16])
+def test_msaa_shades_a_fully_covered_pixel_at_its_centre(samples):
+    """Inside a triangle MSAA must equal no AA: one shade at the pixel centre,
+    not at the sample pattern's centroid (16x's is 1/32 px off the centre)."""
+    W, H = 64, 48
+    scene, _ = _horizon_scene(W, H, "TRILINEAR")
+    p = np.array([(-1000.0, -20.0, 0.0), (1000.0, -20.0, 0.0), (0.0, 1000.0, 0.0)])
+    scene.meshes[0] = tessera.Mesh(p, np.array([[0, 1, 2]]), uvs=(p[:, :2] / 4)[None])   # one triangle
+    kw = dict(lighting="UNLIT", texture_filter="TRILINEAR")
+    plain = tessera.render(scene, tessera.RenderSettings(W, H, **kw)).color
+    msaa = tessera.render(scene, tessera.RenderSettings(W, H, aa="MSAA", aa_samples=samples,
+                                                        passes=("coverage",), **kw))
+    full = (msaa.coverage == 1).all(axis=-1)
+    assert full.mean() > 0.5
+    assert np.abs(msaa.color[full] - plain[full]).max() < 1e-6
+
+
 def test_taa_history_is_reprojected_for_camera_motion():
     from tessera.aa import TemporalHistory, reproject
     from tessera.demo import demo_scene, demo_settings

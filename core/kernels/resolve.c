@@ -1,9 +1,12 @@
 /* Shading from the visibility buffer, and the resolve.
  *
  * Rasterization leaves each sample with a triangle id. Here every pixel groups
- * its samples by triangle and shades each triangle once, at the centroid of the
- * samples it covers (always inside the triangle, so attributes never
- * extrapolate); the pixel is the coverage-weighted mean (box resolve).
+ * its samples by triangle and shades each triangle once: at the pixel centre
+ * if the triangle covers every sample (as D3D's centroid rule has it; the 16x
+ * pattern's own centroid is 1/32 px off the centre, which shifted every mip
+ * footprint), else at the centroid of the samples it covers (always inside
+ * the triangle, so attributes never extrapolate). The pixel is the
+ * coverage-weighted mean (box resolve).
  * Without anti-aliasing there is one sample at the pixel centre and this is
  * plain per-pixel shading. */
 #include <math.h>
@@ -137,8 +140,11 @@ static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
             int main_count = 0;
             for (int u = 0; u < n_uniq; u++) {
                 ShadedPoint sp;
-                double sx = px + (double)sum_x[u] / (count[u] * (double)SUBPIXEL_ONE);
-                double sy = py + (double)sum_y[u] / (count[u] * (double)SUBPIXEL_ONE);
+                double sx = px + 0.5, sy = py + 0.5;
+                if (count[u] != samples) {
+                    sx = px + (double)sum_x[u] / (count[u] * (double)SUBPIXEL_ONE);
+                    sy = py + (double)sum_y[u] / (count[u] * (double)SUBPIXEL_ONE);
+                }
                 shade_point(f, uniq[u], sx, sy, &sp);
                 double weight = (double)count[u] / samples;
                 for (int k = 0; k < 3; k++) rgba[k] += weight * sp.color[k];

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels
+from .workspace import WORKSPACE
 
 
 @dataclass
@@ -58,32 +59,13 @@ def _check_range(mesh, world: np.ndarray, clip: np.ndarray) -> None:
                          "the camera's projection overflows on it")
 
 
-def _unit_normals(given: np.ndarray, inverse: np.ndarray, face_n: np.ndarray):
-    """Given normals (T, 3, 3) through the inverse transpose, normalized; zero
-    ones replaced by their face's normal (face_n, (T, 3)). Returns (normals, zero count).
-
-    Only directions matter, so the inverse is first scaled by a power of two
-    (exact: it changes no bit of the result) to a largest entry in [1, 2):
-    a mesh matrix that scales by 1e-30 no longer overflows float32 here, nor
-    one that scales by 1e30 underflows. Lengths that float32 squares cannot
-    hold (beyond 2^60 or below 2^-60: the squares overflow or lose their
-    digits) are measured again in float64, so any finite non-zero normal keeps
-    its direction; only an exactly zero one falls back to the face normal."""
-    inverse = np.ldexp(inverse, 1 - int(np.frexp(np.abs(inverse).max())[1]))
-    corner_n = _rows_times(given, inverse.astype(np.float32))
-    with np.errstate(over="ignore"):       # such lengths are measured again below
-        length = np.linalg.norm(corner_n, axis=-1, keepdims=True)
-    odd = ~((length > 2.0 ** -60) & (length < 2.0 ** 60))[..., 0]
-    if not odd.any():
-        corner_n /= length
-        return corner_n, 0
-    exact = _rows_times(given[odd].astype(np.float64), inverse)
-    exact_length = np.linalg.norm(exact, axis=-1, keepdims=True)
-    zero = exact_length[..., 0] == 0
-    corner_n[~odd] /= length[~odd]
-    corner_n[odd] = np.where(zero[:, None], face_n[np.nonzero(odd)[0]],
-                             exact / np.where(zero[:, None], 1.0, exact_length))
-    return corner_n, int(zero.sum())
+def _normal_matrix(matrix: np.ndarray) -> np.ndarray:
+    """The inverse of a mesh's 3x3 matrix, which carries normals as row vectors
+    (n' = n M^-1, the inverse transpose), scaled by a power of two (exact: no
+    direction changes) to a largest entry in [1, 2), so that a matrix scaling by
+    1e-30 or 1e30 neither overflows nor underflows the products in the kernel."""
+    inverse = np.linalg.inv(matrix)
+    return np.ldexp(inverse, 1 - int(np.frexp(np.abs(inverse).max())[1]))
 
 
 def _rows_times(rows: np.ndarray, matrix: np.ndarray) -> np.ndarray:
@@ -92,75 +74,91 @@ def _rows_times(rows: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     return np.einsum("...i,ij->...j", rows, matrix)
 
 
-def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None) -> Corners:
-    """Corners of every mesh, positions relative to ``origin``; ``mvp`` maps those to clip space."""
+def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None, threads: int = 1) -> Corners:
+    """Corners of every mesh, positions relative to ``origin``; ``mvp`` maps those to clip space.
+
+    The per-triangle arrays come from the workspace (reused frame to frame);
+    each mesh writes its rows of them in place."""
     camera = camera or scene.camera
     eye = tuple(float(v) for v in camera.position - origin)
     forward = tuple(float(v) for v in camera.forward)
-    pos, nrm, uv, col, fn, mat, clip, corner_vertex, facing = [], [], [], [], [], [], [], [], []
-    vertex_offset = 0
+    T = sum(len(m.triangles) for m in scene.meshes)
+    V = sum(len(m.positions) for m in scene.meshes)
     has_uv = any(m.uvs is not None for m in scene.meshes)
     has_colors = any(m.colors is not None for m in scene.meshes)
+    if not scene.meshes:
+        empty = lambda k: np.zeros((0, k), np.float32)  # noqa: E731
+        return Corners(empty(9), empty(9), empty(6), empty(9), empty(3), np.zeros(0, np.float32),
+                       np.zeros(0, np.int32), np.zeros((0, 4)), np.zeros((0, 3), np.int32), has_uv, has_colors, 0, 0)
+    single = len(scene.meshes) == 1
+    ws = WORKSPACE
+    position = ws.empty("corner position", (T, 9), np.float32)
+    normal = ws.empty("corner normal", (T, 9), np.float32)
+    face_normal = ws.empty("face normal", (T, 3), np.float32)
+    facing = ws.empty("facing", T, np.float32)
+    clip = ws.empty("clip vertices", (V, 4), np.float64)
+    # a lone mesh's own arrays serve as they are; several are gathered
+    uv = corner_vertex = material = None
+    if not has_uv:
+        uv = np.zeros((T, 6), np.float32)      # calloc: pages never read cost nothing
+    color = ws.empty("corner color", (T, 9), np.float32) if has_colors else np.zeros((0, 9), np.float32)
     computed = repaired = 0
+    t0 = v0 = 0
     for mesh in scene.meshes:
         tris = mesh.triangles
-        order = slice(None)
+        n, nv = len(tris), len(mesh.positions)
+        rows, vrows = slice(t0, t0 + n), slice(v0, v0 + nv)
+        order, order_c = slice(None), (0, 1, 2)
         m = mesh.matrix
-        if np.linalg.slogdet(m[:3, :3])[0] < 0:   # the sign only: det itself can overflow
+        mirrored = np.linalg.slogdet(m[:3, :3])[0] < 0   # the sign only: det itself can overflow
+        if mirrored:
             # A mirroring transform turns counter-clockwise faces clockwise;
             # reorder the corners so front faces stay front faces.
-            order = [0, 2, 1]
+            order = order_c = [0, 2, 1]
             tris = tris[:, order]
-        with np.errstate(over="ignore", invalid="ignore"):   # checked by _check_range below
-            world = _rows_times(mesh.positions.astype(np.float64), m[:3, :3].T) + (m[:3, 3] - origin)
-            clip_m = _rows_times(world, mvp[:, :3].T) + mvp[:, 3]
+        world = ws.empty("world", (nv, 3), np.float64)
+        clip_m = clip[vrows]
+        to_world = m[:3].copy()
+        to_world[:, 3] -= origin
+        # overflow to inf is possible and is what _check_range looks for
+        _kernels.transform_vertices(np.ascontiguousarray(mesh.positions, dtype=np.float32),
+                                    tuple(to_world.ravel()), tuple(mvp.ravel()), world, clip_m, threads)
         _check_range(mesh, world, clip_m)
-        # Corner positions, face normals and averaged vertex normals in one C
-        # pass (kernels/transform.c); the clip coordinates below keep float64.
-        world = np.ascontiguousarray(world)
+        # Corner positions, face normals, facing and corner normals (given ones
+        # through the inverse transpose, or averaged from the faces) in C
+        # (kernels/transform.c), on all threads; the clip coordinates keep float64.
         tris = np.ascontiguousarray(tris, dtype=np.int32)
-        corner_pos = np.empty((len(tris), 3, 3), np.float32)
-        face_n = np.empty((len(tris), 3), np.float32)
         averaged = mesh.normals is None
-        corner_n = np.empty((len(tris), 3, 3), np.float32) if averaged else np.empty(0, np.float32)
-        faces_viewer = np.empty(len(tris), np.float32)
-        _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, averaged, faces_viewer,
-                               eye, forward, camera.orthographic)
-        facing.append(faces_viewer)
+        given = np.zeros(1, np.float32) if averaged else np.ascontiguousarray(mesh.normals, dtype=np.float32)
+        inverse = np.eye(3) if averaged else _normal_matrix(m[:3, :3])
+        repaired += _kernels.assemble_mesh(world, tris, position[rows], face_normal[rows], normal[rows], averaged,
+                                           given, tuple(inverse.ravel()), tuple(order_c), facing[rows],
+                                           eye, forward, camera.orthographic, threads)
         if averaged:
-            computed += len(tris)
-        else:
-            # normals transform with the inverse transpose (row vectors: n @ M^-1)
-            corner_n, zero = _unit_normals(mesh.normals[:, order], np.linalg.inv(m[:3, :3]), face_n)
-            repaired += zero
-        pos.append(corner_pos.reshape(-1, 9))
-        nrm.append(corner_n.reshape(-1, 9))
-        uv.append((mesh.uvs[:, order] if mesh.uvs is not None else np.zeros((len(tris), 3, 2), np.float32)).reshape(-1, 6))
+            computed += n
+        if has_uv:
+            if single and mesh.uvs is not None and not mirrored:
+                uv = mesh.uvs.reshape(n, 6)
+            else:
+                if uv is None:
+                    uv = ws.empty("corner uv", (T, 6), np.float32)
+                uv[rows] = 0 if mesh.uvs is None else mesh.uvs[:, order].reshape(n, 6)
         if has_colors:   # without any colours the kernel never reads them
-            col.append((mesh.colors[:, order] if mesh.colors is not None
-                        else np.ones((len(tris), 3, 3), np.float32)).reshape(-1, 9))
-        fn.append(face_n)
-        mat.append(mesh.material_indices)
-        clip.append(clip_m)
-        corner_vertex.append(tris + vertex_offset)
-        vertex_offset += len(world)
-    if not pos:
-        empty = lambda k: np.zeros((0, k), np.float32)  # noqa: E731
-        return Corners(empty(9), empty(9), empty(6), empty(9), empty(3), np.zeros(0, np.float32), np.zeros(0, np.int32),
-                       np.zeros((0, 4)), np.zeros((0, 3), np.int32), has_uv, has_colors, 0, 0)
-    def f32(parts):
-        if not parts:
-            return np.zeros((0, 9), np.float32)
-        joined = parts[0] if len(parts) == 1 else np.concatenate(parts)
-        return np.ascontiguousarray(joined, dtype=np.float32)
-
+            color[rows] = 1 if mesh.colors is None else mesh.colors[:, order].reshape(n, 9)
+        if single:
+            corner_vertex, material = tris, mesh.material_indices
+        else:
+            if corner_vertex is None:
+                corner_vertex = ws.empty("corner vertex", (T, 3), np.int32)
+                material = ws.empty("material", T, np.int32)
+            np.add(tris, v0, out=corner_vertex[rows])
+            material[rows] = mesh.material_indices
+        t0, v0 = t0 + n, v0 + nv
     return Corners(
-        position=f32(pos), normal=f32(nrm), uv=f32(uv), color=f32(col), face_normal=f32(fn),
-        facing=np.ascontiguousarray(facing[0] if len(facing) == 1 else np.concatenate(facing)),
-        material=np.ascontiguousarray(np.concatenate(mat), dtype=np.int32),
-        clip_vertices=np.ascontiguousarray(clip[0] if len(clip) == 1 else np.concatenate(clip)),
-        corner_vertex=np.ascontiguousarray(np.concatenate(corner_vertex), dtype=np.int32), has_uv=has_uv, has_colors=has_colors,
-        computed_normals=computed, repaired_normals=repaired)
+        position=position, normal=normal, uv=np.ascontiguousarray(uv, dtype=np.float32), color=color,
+        face_normal=face_normal, facing=facing, material=np.ascontiguousarray(material, dtype=np.int32),
+        clip_vertices=clip, corner_vertex=np.ascontiguousarray(corner_vertex, dtype=np.int32),
+        has_uv=has_uv, has_colors=has_colors, computed_normals=computed, repaired_normals=repaired)
 
 
 def perspective_weights(lam: np.ndarray, inv_w: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from .report import RenderReport
 from .scene import Camera, RenderSettings, Scene
 from .shade import light_points, pack_lights, pack_materials
 from .texture import pack_textures
+from .workspace import WORKSPACE
 
 
 class RenderCancelled(Exception):
@@ -147,6 +148,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
     if not isinstance(settings, RenderSettings):
         raise ValueError(f"render: expected RenderSettings, got {type(settings).__name__}")
     report = RenderReport()
+    WORKSPACE.next_render()
     need = estimate_memory(scene, settings)
     if need > settings.memory_budget:
         raise ValueError(
@@ -163,7 +165,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
     view_rel[:3, 3] += view_rel[:3, :3] @ origin
     mvp = camera.projection @ view_rel
     with report.stage("transform") as st:
-        corners = assemble_corners(scene, mvp, origin, camera)
+        corners = assemble_corners(scene, mvp, origin, camera, threads)
         st.detail = f"{len(corners)} triangles"
         if corners.computed_normals:
             st.detail += f", vertex normals averaged from faces for {corners.computed_normals}"

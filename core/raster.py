@@ -13,6 +13,7 @@ import numpy as np
 from . import _kernels
 from .depth import reversed_depth
 from .limits import SUBPIXEL_BITS, SUBPIXEL_ONE, TILE_SIZE
+from .workspace import WORKSPACE
 
 
 @dataclass
@@ -122,10 +123,12 @@ def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface
     n = len(corner_vertex)
     x0, y0, x1, y1 = (0, 0, width, height) if region is None else region
     planes = clip_planes(width, height)
-    out = dict(xy=np.empty((n, 6), np.int32), screen=np.empty((n, 6)), bbox=np.empty((n, 4), np.int32),
-               depth=np.empty((n, 3), np.float32), inv_w=np.empty((n, 3), np.float32),
-               bary=np.empty((n, 9), np.float32), orig=np.empty(n, np.int32))
-    needs_clip = np.zeros(n, np.uint8)
+    ws = WORKSPACE
+    out = dict(xy=ws.empty("xy", (n, 6), np.int32), screen=ws.empty("screen", (n, 6), np.float64),
+               bbox=ws.empty("bbox", (n, 4), np.int32), depth=ws.empty("depth", (n, 3), np.float32),
+               inv_w=ws.empty("inv_w", (n, 3), np.float32), bary=ws.empty("bary", (n, 9), np.float32),
+               orig=ws.empty("orig", n, np.int32))
+    needs_clip = ws.empty("needs clip", n, np.uint8)
     kept, degenerate, culled, offscreen, flagged = _kernels.setup_triangles(
         clip_vertices, corner_vertex, width, height, x0, y0, x1, y1, bool(backface_culling),
         float(planes[2, 3]), float(planes[4, 3]), out["xy"], out["screen"], out["bbox"], out["depth"],
@@ -160,6 +163,6 @@ def bin_triangles(tris: ScreenTriangles, width: int, height: int):
     if offsets[-1] >= 2**31:
         raise ValueError(f"render: {offsets[-1]} triangle-tile pairs exceed the binning limit of 2^31")
     offsets = offsets.astype(np.int32)
-    indices = np.empty(max(int(offsets[-1]), 1), np.int32)
+    indices = WORKSPACE.empty("tile triangles", max(int(offsets[-1]), 1), np.int32)
     _kernels.bin_triangles(tris.bbox, tiles_x, tiles_y, offsets, indices, True)
     return offsets, indices

@@ -620,7 +620,9 @@ def test_c_corner_assembly_equals_the_numpy_formulas():
     corner_n = np.empty((900, 3, 3), np.float32)
     facing = np.empty(900, np.float32)
     eye = (0.3, -4.0, 0.5)
-    _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, True, facing, eye, (0.0, 1.0, 0.0), False)
+    none = np.zeros(1, np.float32)
+    _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, True, none, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0, 1, 2), facing, eye,
+                           (0.0, 1.0, 0.0), False, 2)
     assert np.array_equal(corner_pos, world[tris].astype(np.float32))
     expected_face = face_normals(world[tris])
     assert np.allclose(face_n, expected_face, atol=1e-6) and (face_n[:5] == 0).all()
@@ -629,5 +631,21 @@ def test_c_corner_assembly_equals_the_numpy_formulas():
     towards = np.asarray(eye) - world[tris].mean(axis=1)
     expected_facing = np.where((expected_face * towards).sum(axis=1) >= 0, 1, -1)
     assert np.array_equal(facing, expected_facing)
-    _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, True, facing, eye, (0.0, 1.0, 0.0), True)
+    _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, True, none, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0, 1, 2), facing, eye,
+                           (0.0, 1.0, 0.0), True, 1)
     assert np.array_equal(facing, np.where(expected_face @ [0.0, -1.0, 0.0] >= 0, 1, -1))
+    # given normals: through the inverse transpose (row vectors, n M^-1), unit,
+    # corners permuted for a mirrored mesh, zero ones replaced by the face normal
+    given = rng.normal(size=(900, 3, 3)).astype(np.float32)
+    given[7, 1] = 0
+    inverse = rng.normal(size=(3, 3))
+    for threads in (1, 2):
+        repaired = _kernels.assemble_mesh(world, tris, corner_pos, face_n, corner_n, False, given,
+                                          tuple(inverse.ravel()), (0, 2, 1), facing, eye, (0.0, 1.0, 0.0),
+                                          False, threads)
+        expected = given[:, [0, 2, 1]].astype(np.float64) @ inverse
+        with np.errstate(invalid="ignore"):       # the zero normal: replaced below
+            expected /= np.linalg.norm(expected, axis=-1, keepdims=True)
+        expected[7, 2] = face_n[7]
+        assert repaired == 1
+        assert np.allclose(corner_n, expected, atol=1e-6)

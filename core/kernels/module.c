@@ -59,6 +59,39 @@ static void release_all(Buf *bufs, int n)
         if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
 }
 
+/* ---- parallel loops over triangles --------------------------------------- */
+
+typedef void (*RangeFn)(void *ctx, int thread, int64_t begin, int64_t end);
+typedef struct { RangeFn fn; void *ctx; int thread; int64_t begin, end; } RangeTask;
+
+static void *range_worker(void *arg)
+{
+    RangeTask *r = arg;
+    r->fn(r->ctx, r->thread, r->begin, r->end);
+    return NULL;
+}
+
+/* fn over [0, n) in `threads` contiguous chunks, the last on the calling
+ * thread; a thread that cannot be started leaves its chunk to the caller.
+ * Small jobs stay on one thread (a spawn costs tens of microseconds). */
+static void parallel_for(int threads, int64_t n, RangeFn fn, void *ctx)
+{
+    if (threads > MAX_THREADS) threads = MAX_THREADS;
+    if (threads < 1 || n < 4096) threads = 1;
+    RangeTask tasks[MAX_THREADS];
+    pthread_t handles[MAX_THREADS];
+    int started[MAX_THREADS] = {0};
+    for (int i = 0; i < threads; i++) {
+        tasks[i] = (RangeTask){fn, ctx, i, n * i / threads, n * (i + 1) / threads};
+        if (i < threads - 1) started[i] = pthread_create(&handles[i], NULL, range_worker, &tasks[i]) == 0;
+    }
+    range_worker(&tasks[threads - 1]);
+    for (int i = 0; i < threads - 1; i++) {
+        if (started[i]) pthread_join(handles[i], NULL);
+        else range_worker(&tasks[i]);
+    }
+}
+
 /* ---- tile workers ------------------------------------------------------- */
 
 typedef struct {
@@ -385,41 +418,86 @@ static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
                          (long long)j.offscreen, (long long)j.clipped);
 }
 
-static PyObject *py_assemble_mesh(PyObject *self, PyObject *args)
+static PyObject *py_transform_vertices(PyObject *self, PyObject *args)
 {
-    PyObject *o[6];
-    int want_normals, orthographic;
-    double eye[3], forward[3];
-    if (!PyArg_ParseTuple(args, "OOOOOpO(ddd)(ddd)p", &o[0], &o[1], &o[2], &o[3], &o[4], &want_normals, &o[5],
-                          &eye[0], &eye[1], &eye[2], &forward[0], &forward[1], &forward[2], &orthographic))
+    PyObject *o[3];
+    VertexJob j;
+    int threads;
+    if (!PyArg_ParseTuple(args, "O(dddddddddddd)(dddddddddddddddd)OOi", &o[0],
+                          &j.m[0], &j.m[1], &j.m[2], &j.m[3], &j.m[4], &j.m[5], &j.m[6], &j.m[7], &j.m[8],
+                          &j.m[9], &j.m[10], &j.m[11], &j.mvp[0], &j.mvp[1], &j.mvp[2], &j.mvp[3], &j.mvp[4],
+                          &j.mvp[5], &j.mvp[6], &j.mvp[7], &j.mvp[8], &j.mvp[9], &j.mvp[10], &j.mvp[11],
+                          &j.mvp[12], &j.mvp[13], &j.mvp[14], &j.mvp[15], &o[1], &o[2], &threads))
         return NULL;
-    static const char *names[6] = {"world", "triangles", "corner_position", "face_normal", "corner_normal",
-                                   "facing"};
-    Buf b[6];
+    static const char *names[3] = {"positions", "world", "clip"};
+    Buf b[3];
     memset(b, 0, sizeof b);
-    for (int i = 0; i < 6; i++)
-        if (get_buffer(o[i], &b[i], i >= 2, 0, names[i]) < 0) { release_all(b, 6); return NULL; }
-    int64_t vertices = b[0].view.len / 24, triangles = b[1].view.len / 12;
-    const int32_t *tris = b[1].view.buf;
-    int bad = b[2].view.len < triangles * 36 || b[3].view.len < triangles * 12
-              || (want_normals && b[4].view.len < triangles * 36) || b[5].view.len < triangles * 4;
-    for (int64_t i = 0; !bad && i < 3 * triangles; i++) bad = tris[i] < 0 || tris[i] >= vertices;
-    if (bad) {
-        release_all(b, 6);
-        PyErr_SetString(PyExc_ValueError, "assemble_mesh: inconsistent array sizes or indices");
+    for (int i = 0; i < 3; i++)
+        if (get_buffer(o[i], &b[i], i > 0, 0, names[i]) < 0) { release_all(b, 3); return NULL; }
+    int64_t n = b[0].view.len / 12;
+    if (b[1].view.len < n * 24 || b[2].view.len < n * 32) {
+        release_all(b, 3);
+        PyErr_SetString(PyExc_ValueError, "transform_vertices: output arrays too small");
         return NULL;
     }
-    int rc;
+    j.positions = b[0].view.buf; j.world = b[1].view.buf; j.clip = b[2].view.buf;
     Py_BEGIN_ALLOW_THREADS
-    rc = assemble_mesh(b[0].view.buf, vertices, tris, triangles, b[2].view.buf, b[3].view.buf,
-                       want_normals ? b[4].view.buf : NULL, b[5].view.buf, eye, forward, orthographic);
+    parallel_for(threads, n, transform_vertices_range, &j);
     Py_END_ALLOW_THREADS
-    release_all(b, 6);
-    if (rc) return PyErr_NoMemory();
+    release_all(b, 3);
     Py_RETURN_NONE;
 }
 
+static PyObject *py_assemble_mesh(PyObject *self, PyObject *args)
+{
+    PyObject *o[7];
+    int averaged, orthographic, threads, order[3];
+    double eye[3], forward[3], inverse[9];
+    if (!PyArg_ParseTuple(args, "OOOOOpO(ddddddddd)(iii)O(ddd)(ddd)pi", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &averaged, &o[5], &inverse[0], &inverse[1], &inverse[2], &inverse[3], &inverse[4],
+                          &inverse[5], &inverse[6], &inverse[7], &inverse[8], &order[0], &order[1], &order[2],
+                          &o[6], &eye[0], &eye[1], &eye[2], &forward[0], &forward[1], &forward[2],
+                          &orthographic, &threads))
+        return NULL;
+    static const char *names[7] = {"world", "triangles", "corner_position", "face_normal", "corner_normal",
+                                   "given_normals", "facing"};
+    Buf b[7];
+    memset(b, 0, sizeof b);
+    for (int i = 0; i < 7; i++)
+        if (get_buffer(o[i], &b[i], i >= 2 && i != 5, 0, names[i]) < 0) { release_all(b, 7); return NULL; }
+    int64_t vertices = b[0].view.len / 24, triangles = b[1].view.len / 12;
+    const int32_t *tris = b[1].view.buf;
+    int bad = b[2].view.len < triangles * 36 || b[3].view.len < triangles * 12 || b[4].view.len < triangles * 36
+              || (!averaged && b[5].view.len < triangles * 36) || b[6].view.len < triangles * 4;
+    for (int c = 0; c < 3; c++) bad |= order[c] < 0 || order[c] > 2;
+    for (int64_t i = 0; !bad && i < 3 * triangles; i++) bad = tris[i] < 0 || tris[i] >= vertices;
+    if (bad) {
+        release_all(b, 7);
+        PyErr_SetString(PyExc_ValueError, "assemble_mesh: inconsistent array sizes or indices");
+        return NULL;
+    }
+    AssembleJob a = {b[0].view.buf, tris, b[2].view.buf, b[3].view.buf, b[6].view.buf,
+                     {eye[0], eye[1], eye[2]}, {forward[0], forward[1], forward[2]}, orthographic};
+    NormalJob nj;
+    memset(&nj, 0, sizeof nj);
+    nj.given = b[5].view.buf; nj.inverse = inverse; nj.face_normal = b[3].view.buf; nj.out = b[4].view.buf;
+    for (int c = 0; c < 3; c++) nj.order[c] = order[c];
+    int rc = 0;
+    Py_BEGIN_ALLOW_THREADS
+    parallel_for(threads, triangles, assemble_range, &a);
+    if (averaged) rc = average_vertex_normals(tris, triangles, vertices, b[3].view.buf, b[4].view.buf);
+    else parallel_for(threads, triangles, transform_normals_range, &nj);
+    Py_END_ALLOW_THREADS
+    release_all(b, 7);
+    if (rc) return PyErr_NoMemory();
+    int64_t repaired = 0;
+    for (int i = 0; i < MAX_THREADS; i++) repaired += nj.repaired[i];
+    return PyLong_FromLongLong((long long)repaired);
+}
+
 static PyMethodDef methods[] = {
+    {"transform_vertices", py_transform_vertices, METH_VARARGS,
+     "World (relative to the camera) and clip coordinates of one mesh's vertices."},
     {"assemble_mesh", py_assemble_mesh, METH_VARARGS,
      "Corner positions, face normals and (optionally) averaged vertex normals of one mesh."},
     {"setup_triangles", py_setup_triangles, METH_VARARGS,

@@ -1,0 +1,46 @@
+"""The workspace: scratch arrays reused across renders, never while someone holds them."""
+import numpy as np
+
+import tessera
+from tessera.demo import demo_scene
+from tessera.workspace import KEEP_RENDERS, Workspace, WORKSPACE
+
+
+def test_an_array_is_reused_only_once_nobody_holds_it():
+    ws = Workspace()
+    a = ws.empty("x", (100, 3), np.float32)
+    a[:] = 7
+    b = ws.empty("x", (100, 3), np.float32)           # a is held: a new buffer
+    assert not np.shares_memory(a, b)
+    view = a[10:20]
+    del a
+    c = ws.empty("x", (100, 3), np.float32)           # a's view still holds its buffer
+    assert not np.shares_memory(c, view) and (view == 7).all()
+    del b, c, view
+    d = ws.empty("x", (50, 3), np.float32)            # smaller fits in a free buffer
+    assert d.shape == (50, 3) and d.flags.c_contiguous and d.ctypes.data % 64 == 0
+
+
+def test_buffers_of_different_tags_start_at_different_cache_sets():
+    ws = Workspace()
+    offsets = {ws.empty(tag, 1 << 20, np.float32).ctypes.data % 4096 for tag in ("xy", "bbox", "depth", "screen")}
+    assert len(offsets) == 4
+
+
+def test_unused_buffers_are_released_after_a_few_renders():
+    ws = Workspace()
+    ws.empty("big", 1 << 20, np.float64)
+    assert ws.held_bytes() >= 8 << 20
+    for _ in range(KEEP_RENDERS + 1):
+        ws.next_render()
+    assert ws.held_bytes() == 0
+
+
+def test_a_frame_kept_by_the_caller_is_not_overwritten_by_the_next_render():
+    scene = demo_scene(64, 48)
+    settings = tessera.RenderSettings(64, 48)
+    first = tessera.render(scene, settings)
+    kept = first.color.copy()
+    moved = tessera.render(scene, tessera.RenderSettings(64, 48, background=(1, 0, 0, 1)))
+    assert np.array_equal(first.color, kept) and not np.array_equal(moved.color, kept)
+    assert WORKSPACE.held_bytes() > 0

@@ -25,6 +25,9 @@ LIGHT_POINT, LIGHT_SUN, LIGHT_SPOT = 0, 1, 2
 WRAP_CODES = {"REPEAT": 0, "EXTEND": 1, "CLIP": 2, "MIRROR": 3}
 FILTER_CODES = {"NEAREST": 0, "BILINEAR": 1, "TRILINEAR": 2, "ANISOTROPIC": 3}
 MAX_ANISOTROPY = 16
+# ScreenTriangles.piece: the original corners in order, vertices 1 and 2
+# swapped, or (>= 0) a row of ScreenTriangles.piece_bary
+PIECE_WHOLE, PIECE_SWAPPED = -1, -2
 LIGHTING_CODES = {"BLINN_PHONG": 0, "UNLIT": 1}
 SHADING_CODES = {"FLAT": 0, "GOURAUD": 1, "PHONG": 2}
 
@@ -49,7 +52,8 @@ STATS_COUNT = 8
 def check_against(kernels) -> None:
     """Raise ImportError if the compiled kernels disagree with these values."""
     for name in ("SUBPIXEL_BITS", "GUARD_BAND", "TILE_SIZE", "MAX_SAMPLES", "MAX_THREADS",
-                 "MATERIAL_STRIDE", "LIGHT_STRIDE", "INT_PARAMS", "FLOAT_PARAMS", "STATS_COUNT", "MAX_ANISOTROPY"):
+                 "MATERIAL_STRIDE", "LIGHT_STRIDE", "INT_PARAMS", "FLOAT_PARAMS", "STATS_COUNT", "MAX_ANISOTROPY",
+                 "PIECE_WHOLE", "PIECE_SWAPPED"):
         if getattr(kernels, name) != globals()[name]:
             raise ImportError(f"tessera: compiled kernels disagree on {name} "
                               f"({getattr(kernels, name)} != {globals()[name]}); rebuild the package")

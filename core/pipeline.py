@@ -174,7 +174,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
     check_cancel()
     with report.stage("setup") as st:
         tris, cuts, crossing = setup_screen_triangles(corners.clip_vertices, corners.corner_vertex, W, H,
-                                                     settings.backface_culling, settings.region)
+                                                     settings.backface_culling, settings.region, threads)
         st.detail = (f"{len(tris)} on screen, {tris.degenerate} zero-area after snapping, "
                      f"{tris.culled} back faces culled, {tris.offscreen} off screen")
     if crossing:
@@ -184,7 +184,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
         report.skip("clip", "no triangle crosses the near/far planes or the guard band")
     check_cancel()
     with report.stage("bin") as st:
-        tile_offsets, tile_triangles = bin_triangles(tris, W, H)
+        tile_offsets, tile_triangles = bin_triangles(tris, W, H, threads)
         st.detail = f"{int(tile_offsets[-1])} triangle-tile pairs over {len(tile_offsets) - 1} tiles"
 
     if len(scene.materials) == 1:
@@ -289,7 +289,8 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     stats = np.zeros(L.STATS_COUNT, np.int64)
     dummy = np.zeros(1, np.float32)
     args = [p.ip, p.fp, sample_offsets(settings.samples),
-            tris.xy, tris.screen, tris.bbox, tris.depth, tris.inv_w, tris.bary, tris.orig,
+            tris.xy, tris.screen, tris.bbox, tris.depth, tris.inv_w, tris.piece,
+            tris.piece_bary if len(tris.piece_bary) else np.zeros(9), tris.orig,
             tile_offsets, tile_triangles,
             corners.position if len(corners) else np.zeros(9, np.float32),
             corners.normal if len(corners) else np.zeros(9, np.float32),

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _kernels
 from .depth import reversed_depth
-from .limits import SUBPIXEL_BITS, SUBPIXEL_ONE, TILE_SIZE
+from .limits import PIECE_SWAPPED, PIECE_WHOLE, SUBPIXEL_BITS, SUBPIXEL_ONE, TILE_SIZE
 from .workspace import WORKSPACE
 
 
@@ -23,7 +23,8 @@ class ScreenTriangles:
     bbox: np.ndarray      # (N, 4) int32 pixel bounds, half-open, clamped to the frame
     depth: np.ndarray     # (N, 3) float32 reversed-Z keys
     inv_w: np.ndarray     # (N, 3) float32
-    bary: np.ndarray      # (N, 9) float32 vertex barycentrics in the original triangle
+    piece: np.ndarray     # (N,) int32 PIECE_WHOLE, PIECE_SWAPPED or a row of piece_bary
+    piece_bary: np.ndarray  # (M, 9) float64: clipped pieces' vertex barycentrics in the original triangle
     orig: np.ndarray      # (N,) int32 original triangle index
     culled: int = 0
     degenerate: int = 0
@@ -31,6 +32,20 @@ class ScreenTriangles:
 
     def __len__(self):
         return len(self.orig)
+
+    def barycentrics(self, t) -> np.ndarray:
+        """(len(t), 3, 3) float64: row k = screen vertex k's barycentrics in the original triangle."""
+        piece = self.piece[t]
+        out = np.broadcast_to(np.eye(3), (len(piece), 3, 3)).copy()
+        out[piece == PIECE_SWAPPED] = np.eye(3)[[0, 2, 1]]
+        cut = piece >= 0
+        out[cut] = self.piece_bary[piece[cut]].reshape(-1, 3, 3)
+        return out
+
+    def subset(self, pick) -> "ScreenTriangles":
+        return ScreenTriangles(xy=self.xy[pick], screen=self.screen[pick], bbox=self.bbox[pick],
+                               depth=self.depth[pick], inv_w=self.inv_w[pick], piece=self.piece[pick],
+                               piece_bary=self.piece_bary, orig=self.orig[pick])
 
 
 def to_screen(clip: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -81,17 +96,21 @@ def setup_triangles(clip, bary, orig, width, height, backface_culling=False, reg
     fixed32 = take(fixed.astype(np.int32).reshape(n, 6))
     screen = take(screen.reshape(n, 6))
     depth, inv_w = take(depth), take(inv_w)
+    kept_back = take(back)
     if bary is None:
-        bary32 = np.tile(np.eye(3, dtype=np.float32).ravel(), (int(keep.sum()), 1))
+        piece_bary = np.zeros((0, 9))
+        piece = np.where(kept_back, PIECE_SWAPPED, PIECE_WHOLE).astype(np.int32)
         orig32 = np.nonzero(keep)[0].astype(np.int32)
     else:
-        bary32 = take(bary.reshape(n, 9).astype(np.float32))
+        piece_bary = np.array(take(bary.reshape(n, 9)), np.float64)
+        piece = np.arange(len(piece_bary), dtype=np.int32)
         orig32 = take(np.asarray(orig, np.int32))
     # Clockwise triangles get vertices 1 and 2 swapped so the kernel only ever
     # sees one winding; everything per vertex moves with them.
-    flip = np.nonzero(take(back))[0]
+    flip = np.nonzero(kept_back)[0]
     if len(flip):
-        for arr, width_ in ((fixed32, 2), (screen, 2), (depth, 1), (inv_w, 1), (bary32, 3)):
+        arrays = ((fixed32, 2), (screen, 2), (depth, 1), (inv_w, 1)) + (((piece_bary, 3),) if bary is not None else ())
+        for arr, width_ in arrays:
             v1 = arr[flip, width_:2 * width_].copy()
             arr[flip, width_:2 * width_] = arr[flip, 2 * width_:3 * width_]
             arr[flip, 2 * width_:3 * width_] = v1
@@ -104,7 +123,8 @@ def setup_triangles(clip, bary, orig, width, height, backface_culling=False, reg
         bbox=np.ascontiguousarray(take(bbox)),
         depth=np.ascontiguousarray(depth),
         inv_w=np.ascontiguousarray(inv_w),
-        bary=np.ascontiguousarray(bary32),
+        piece=np.ascontiguousarray(piece),
+        piece_bary=np.ascontiguousarray(piece_bary),
         orig=np.ascontiguousarray(orig32),
         culled=culled,
         degenerate=int(degenerate.sum()),
@@ -112,7 +132,8 @@ def setup_triangles(clip, bary, orig, width, height, backface_culling=False, reg
     )
 
 
-def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface_culling=False, region=None):
+def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface_culling=False, region=None,
+                           threads=1):
     """Every triangle of the frame set up: (ScreenTriangles, plane cuts).
 
     The C kernel sets up the triangles that need no clipping in one pass and
@@ -126,14 +147,15 @@ def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface
     ws = WORKSPACE
     out = dict(xy=ws.empty("xy", (n, 6), np.int32), screen=ws.empty("screen", (n, 6), np.float64),
                bbox=ws.empty("bbox", (n, 4), np.int32), depth=ws.empty("depth", (n, 3), np.float32),
-               inv_w=ws.empty("inv_w", (n, 3), np.float32), bary=ws.empty("bary", (n, 9), np.float32),
+               inv_w=ws.empty("inv_w", (n, 3), np.float32), piece=ws.empty("piece", n, np.int32),
                orig=ws.empty("orig", n, np.int32))
     needs_clip = ws.empty("needs clip", n, np.uint8)
     kept, degenerate, culled, offscreen, flagged = _kernels.setup_triangles(
         clip_vertices, corner_vertex, width, height, x0, y0, x1, y1, bool(backface_culling),
         float(planes[2, 3]), float(planes[4, 3]), out["xy"], out["screen"], out["bbox"], out["depth"],
-        out["inv_w"], out["bary"], out["orig"], needs_clip)
+        out["inv_w"], out["piece"], out["orig"], needs_clip, threads)
     parts = {k: v[:kept] for k, v in out.items()}
+    piece_bary = np.zeros((0, 9))
     cuts = 0
     if flagged:
         picked = np.nonzero(needs_clip)[0]
@@ -145,7 +167,9 @@ def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface
         offscreen += extra.offscreen
         order = np.argsort(np.concatenate([parts["orig"], extra.orig]), kind="stable")
         parts = {k: np.ascontiguousarray(np.concatenate([parts[k], getattr(extra, k)])[order]) for k in parts}
-    tris = ScreenTriangles(**parts, culled=int(culled), degenerate=int(degenerate), offscreen=int(offscreen))
+        piece_bary = extra.piece_bary
+    tris = ScreenTriangles(**parts, piece_bary=piece_bary, culled=int(culled), degenerate=int(degenerate),
+                           offscreen=int(offscreen))
     return tris, cuts, int(flagged)
 
 
@@ -153,16 +177,17 @@ def tile_grid(width: int, height: int) -> tuple[int, int]:
     return -(-width // TILE_SIZE), -(-height // TILE_SIZE)
 
 
-def bin_triangles(tris: ScreenTriangles, width: int, height: int):
+def bin_triangles(tris: ScreenTriangles, width: int, height: int, threads: int = 1):
     """Per-tile lists of triangle indices (CSR: offsets (tiles + 1,), indices)."""
     tiles_x, tiles_y = tile_grid(width, height)
-    counts = np.zeros(tiles_x * tiles_y, np.int32)
-    _kernels.bin_triangles(tris.bbox, tiles_x, tiles_y, counts, counts, False)
-    offsets = np.zeros(len(counts) + 1, np.int64)
-    np.cumsum(counts, out=offsets[1:])
+    chunk_counts = np.empty((max(threads, 1), tiles_x * tiles_y), np.int32)
+    none = np.zeros(1, np.int32)
+    chunks = _kernels.bin_triangles(tris.bbox, tiles_x, tiles_y, chunk_counts, none, none, False, threads)
+    offsets = np.zeros(tiles_x * tiles_y + 1, np.int64)
+    np.cumsum(chunk_counts[:chunks].sum(axis=0, dtype=np.int64), out=offsets[1:])
     if offsets[-1] >= 2**31:
         raise ValueError(f"render: {offsets[-1]} triangle-tile pairs exceed the binning limit of 2^31")
     offsets = offsets.astype(np.int32)
     indices = WORKSPACE.empty("tile triangles", max(int(offsets[-1]), 1), np.int32)
-    _kernels.bin_triangles(tris.bbox, tiles_x, tiles_y, offsets, indices, True)
+    _kernels.bin_triangles(tris.bbox, tiles_x, tiles_y, chunk_counts, offsets, indices, True, threads)
     return offsets, indices

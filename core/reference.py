@@ -115,7 +115,7 @@ def _barycentrics(tris, t, sx, sy):
     den = (lam * inv_w).sum(axis=1, keepdims=True)
     dwx = (dlx * inv_w - w3 * (dlx * inv_w).sum(axis=1, keepdims=True)) / den
     dwy = (dly * inv_w - w3 * (dly * inv_w).sum(axis=1, keepdims=True)) / den
-    bary = tris.bary[t].astype(np.float64).reshape(-1, 3, 3)
+    bary = tris.barycentrics(t)
     to_orig = lambda w: np.einsum("nk,nkj->nj", w, bary)  # noqa: E731
     return to_orig(w3), to_orig(dwx), to_orig(dwy)
 

@@ -154,16 +154,16 @@ def inverted_footprint(scene, settings):
     W, H = settings.width, settings.height
     if not len(pick):
         return np.zeros((H, W, settings.samples), bool), 0
-    sub = ScreenTriangles(xy=t.xy[pick], screen=t.screen[pick], bbox=t.bbox[pick], depth=t.depth[pick],
-                          inv_w=t.inv_w[pick], bary=t.bary[pick], orig=t.orig[pick])
+    sub = t.subset(pick)
     _, ids = rasterize(sub, W, H, sample_offsets(settings.samples).astype(np.int64))
     return (ids >= 0)[::-1], len(pick)     # the reference works y up; frames are top row first
 
 
-# Clipped pieces of a triangle interpolate its original corners through float32
-# barycentrics (ScreenTriangles.bary): attributes are exact to about 2^-24 of the
-# corners' distance from the camera, 3 corners at most adding up.
-BARY_EPS = 3 * 2.0 ** -24
+# Clipped pieces of a triangle interpolate its original corners through float64
+# barycentrics (ScreenTriangles.piece_bary): attributes are exact to a few units
+# of 2^-52 of the corners' distance from the camera, 3 corners at most adding up.
+# (With float32 barycentrics this was 2^-24: 6 cm on a floor 1000 km long.)
+BARY_EPS = 3 * 2.0 ** -50
 
 
 def check_passes(frame, near, far, what="", extent=0.0):

@@ -177,15 +177,18 @@ def test_c_triangle_setup_equals_the_numpy_setup(rng):
                             rng.uniform(0.5, 3.0, (600, 1))], axis=1)
     verts[:, :3] *= verts[:, 3:]                      # homogeneous clip coordinates, w > 0
     verts[:40, 3] = -0.2                              # some behind the camera: those need clipping
-    tris = rng.integers(0, 600, (2000, 3)).astype(np.int32)
+    tris = rng.integers(0, 600, (9000, 3)).astype(np.int32)   # over 4096: two threads split it
     for culling in (False, True):
         for region in (None, (10, 20, 100, 90)):
-            fast, cuts, clipped = setup_screen_triangles(verts, tris, W, H, culling, region)
+            fast, cuts, clipped = setup_screen_triangles(verts, tris, W, H, culling, region, threads=2)
+            one, _, _ = setup_screen_triangles(verts, tris, W, H, culling, region, threads=1)
+            for name in ("xy", "screen", "bbox", "depth", "inv_w", "piece", "piece_bary", "orig"):
+                assert np.array_equal(getattr(fast, name), getattr(one, name)), name
             assert clipped > 0 and cuts >= clipped
             ref = setup_triangles(verts[tris], None, None, W, H, culling, region)
             # the NumPy path on everything, then the same clipped pieces: compare the unclipped rows
             unclipped = ~np.isin(fast.orig, np.nonzero((verts[tris][..., 3] < 0).any(axis=1))[0])
             mask = np.isin(ref.orig, fast.orig[unclipped])
-            for name in ("xy", "screen", "bbox", "depth", "inv_w", "bary", "orig"):
+            for name in ("xy", "screen", "bbox", "depth", "inv_w", "piece", "orig"):
                 assert np.array_equal(getattr(fast, name)[unclipped], getattr(ref, name)[mask]), name
             assert (np.diff(fast.orig) >= 0).all()     # submission order is kept

@@ -2,7 +2,7 @@
  * its bounding box touches. Triangle order is kept inside a tile, so the depth
  * test's tie-break (first submitted wins) does not depend on threads.
  * Two passes over the bounding boxes (count, then fill into offsets computed
- * by the caller) so no list ever grows. */
+ * by the caller) so no list ever grows, each on all threads. */
 #include "limits.h"
 
 static void bin_tile_range(const int32_t *bbox, int tiles_x, int tiles_y,
@@ -16,27 +16,37 @@ static void bin_tile_range(const int32_t *bbox, int tiles_x, int tiles_y,
     if (*ty1 > tiles_y) *ty1 = tiles_y;
 }
 
-static void bin_count(const int32_t *bbox, int64_t n, int tiles_x, int tiles_y, int32_t *counts)
+/* The triangles are split into the same chunks for counting and filling;
+ * chunk c's triangles go into each tile after those of chunks before it. */
+typedef struct {
+    const int32_t *bbox; int tiles_x, tiles_y;
+    int32_t *chunk_counts;      /* chunks x tiles */
+    int32_t *cursors;           /* chunks x tiles: where chunk c writes next in each tile */
+    int32_t *tile_triangles;
+} BinJob;
+
+static void bin_count_range(void *ctx, int chunk, int64_t begin, int64_t end)
 {
-    for (int64_t t = 0; t < n; t++) {
+    BinJob *j = ctx;
+    int32_t *counts = j->chunk_counts + (int64_t)chunk * j->tiles_x * j->tiles_y;
+    for (int64_t t = begin; t < end; t++) {
         int tx0, ty0, tx1, ty1;
-        bin_tile_range(bbox + 4 * t, tiles_x, tiles_y, &tx0, &ty0, &tx1, &ty1);
+        bin_tile_range(j->bbox + 4 * t, j->tiles_x, j->tiles_y, &tx0, &ty0, &tx1, &ty1);
         for (int ty = ty0; ty < ty1; ty++)
             for (int tx = tx0; tx < tx1; tx++)
-                counts[ty * tiles_x + tx]++;
+                counts[ty * j->tiles_x + tx]++;
     }
 }
 
-static void bin_fill(const int32_t *bbox, int64_t n, int tiles_x, int tiles_y,
-                     const int32_t *offsets, int32_t *cursor, int32_t *tile_triangles)
+static void bin_fill_range(void *ctx, int chunk, int64_t begin, int64_t end)
 {
-    int ntiles = tiles_x * tiles_y;
-    for (int i = 0; i < ntiles; i++) cursor[i] = offsets[i];
-    for (int64_t t = 0; t < n; t++) {
+    BinJob *j = ctx;
+    int32_t *cursor = j->cursors + (int64_t)chunk * j->tiles_x * j->tiles_y;
+    for (int64_t t = begin; t < end; t++) {
         int tx0, ty0, tx1, ty1;
-        bin_tile_range(bbox + 4 * t, tiles_x, tiles_y, &tx0, &ty0, &tx1, &ty1);
+        bin_tile_range(j->bbox + 4 * t, j->tiles_x, j->tiles_y, &tx0, &ty0, &tx1, &ty1);
         for (int ty = ty0; ty < ty1; ty++)
             for (int tx = tx0; tx < tx1; tx++)
-                tile_triangles[cursor[ty * tiles_x + tx]++] = (int32_t)t;
+                j->tile_triangles[cursor[ty * j->tiles_x + tx]++] = (int32_t)t;
     }
 }

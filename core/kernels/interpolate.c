@@ -33,7 +33,7 @@ static void perspective_barycentrics(const Frame *f, int32_t t, double sx, doubl
 {
     const double *xy = f->tri.screen + 6 * (int64_t)t;
     const float *inv_w = f->tri.inv_w + 3 * (int64_t)t;
-    const float *bary = f->tri.bary + 9 * (int64_t)t;
+    const int32_t piece = f->tri.piece[t];
     double lam[3], ea[3], eb[3], s[3], dsx[3], dsy[3], den = 0, den_x = 0, den_y = 0;
     double area2 = (xy[2] - xy[0]) * (xy[5] - xy[1]) - (xy[3] - xy[1]) * (xy[4] - xy[0]);
     double snapped[6];
@@ -92,6 +92,16 @@ static void perspective_barycentrics(const Frame *f, int32_t t, double sx, doubl
         lpx[k] = (dsx[k] - lp[k] * den_x) / den;
         lpy[k] = (dsy[k] - lp[k] * den_y) / den;
     }
+    if (piece < 0) {
+        const int swap = piece == PIECE_SWAPPED;
+        for (int j = 0; j < 3; j++) {
+            int v = swap && j ? 3 - j : j;   /* corner j is screen vertex v */
+            out->w[j] = lp[v];
+            if (want_derivatives) { out->dwdx[j] = lpx[v]; out->dwdy[j] = lpy[v]; }
+        }
+        return;
+    }
+    const double *bary = f->tri.piece_bary + 9 * (int64_t)piece;
     for (int j = 0; j < 3; j++) {
         out->w[j] = lp[0] * bary[j] + lp[1] * bary[3 + j] + lp[2] * bary[6 + j];
         if (want_derivatives) {

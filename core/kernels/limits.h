@@ -97,6 +97,14 @@ enum {
     S_SHADES, S_RASTER_NS, S_SHADE_NS, S_TILES, STATS_COUNT
 };
 
+/* How a screen triangle's vertices map to its original triangle's corners:
+ * the same ones in order, vertices 1 and 2 swapped (a clockwise triangle made
+ * counter-clockwise), or, for a piece clipping cut out, a row (>= 0) of
+ * barycentrics in double: float32 ones would move attributes by 2^-24 of the
+ * triangle's extent, visible on a floor kilometres long. */
+#define PIECE_WHOLE (-1)
+#define PIECE_SWAPPED (-2)
+
 /* A clipped, snapped, counter-clockwise screen triangle. */
 typedef struct {
     const int32_t *xy;      /* 6: fixed-point x0 y0 x1 y1 x2 y2 */
@@ -104,7 +112,8 @@ typedef struct {
     const int32_t *bbox;    /* 4: pixel x0 y0 x1 y1, half-open */
     const float *depth;     /* 3: reversed-Z key per vertex */
     const float *inv_w;     /* 3 */
-    const float *bary;      /* 9: row k = barycentrics of vertex k in the original triangle */
+    const int32_t *piece;   /* PIECE_WHOLE, PIECE_SWAPPED, or a row of piece_bary (a clipped piece) */
+    const double *piece_bary; /* 9 per row: row k = barycentrics of vertex k in the original triangle */
     const int32_t *orig;    /* original triangle index */
 } ScreenTriangles;
 

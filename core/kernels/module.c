@@ -71,13 +71,20 @@ static void *range_worker(void *arg)
     return NULL;
 }
 
+/* How many chunks parallel_for splits n items into. */
+static int parallel_chunks(int threads, int64_t n)
+{
+    if (threads > MAX_THREADS) threads = MAX_THREADS;
+    if (threads < 1 || n < 4096) threads = 1;
+    return threads;
+}
+
 /* fn over [0, n) in `threads` contiguous chunks, the last on the calling
  * thread; a thread that cannot be started leaves its chunk to the caller.
  * Small jobs stay on one thread (a spawn costs tens of microseconds). */
 static void parallel_for(int threads, int64_t n, RangeFn fn, void *ctx)
 {
-    if (threads > MAX_THREADS) threads = MAX_THREADS;
-    if (threads < 1 || n < 4096) threads = 1;
+    threads = parallel_chunks(threads, n);
     RangeTask tasks[MAX_THREADS];
     pthread_t handles[MAX_THREADS];
     int started[MAX_THREADS] = {0};
@@ -158,14 +165,14 @@ static void *tile_worker(void *arg)
 /* ---- Python entry points ------------------------------------------------ */
 
 enum {
-    A_IP, A_FP, A_SAMPLE_XY, A_TRI_XY, A_TRI_SCREEN, A_TRI_BBOX, A_TRI_DEPTH, A_TRI_INV_W, A_TRI_BARY, A_TRI_ORIG,
+    A_IP, A_FP, A_SAMPLE_XY, A_TRI_XY, A_TRI_SCREEN, A_TRI_BBOX, A_TRI_DEPTH, A_TRI_INV_W, A_TRI_PIECE, A_TRI_PIECE_BARY, A_TRI_ORIG,
     A_TILE_OFFSETS, A_TILE_TRIANGLES, A_C_POSITION, A_C_NORMAL, A_C_UV, A_C_COLOR, A_C_LIGHT,
     A_F_LIGHT, A_F_NORMAL, A_MATERIAL, A_FACING, A_MATERIALS, A_LIGHTS, A_TEXELS, A_LEVEL_TABLE,
     A_TEXTURE_TABLE, A_OUT_COLOR, A_OUT_DEPTH, A_OUT_NORMAL, A_OUT_UV, A_OUT_COVERAGE, A_STATS, RENDER_ARGS
 };
 
 static const char *render_arg_names[RENDER_ARGS] = {
-    "ip", "fp", "sample_xy", "tri_xy", "tri_screen", "tri_bbox", "tri_depth", "tri_inv_w", "tri_bary", "tri_orig",
+    "ip", "fp", "sample_xy", "tri_xy", "tri_screen", "tri_bbox", "tri_depth", "tri_inv_w", "tri_piece", "tri_piece_bary", "tri_orig",
     "tile_offsets", "tile_triangles", "corner_position", "corner_normal", "corner_uv", "corner_color",
     "corner_light", "face_light", "face_normal", "material", "facing", "materials", "lights", "texels",
     "level_table", "texture_table", "out_color", "out_depth", "out_normal", "out_uv", "out_coverage", "stats"
@@ -204,7 +211,8 @@ static PyObject *py_render_tiles(PyObject *self, PyObject *args)
     f.tri.bbox = BUF(A_TRI_BBOX, const int32_t);
     f.tri.depth = BUF(A_TRI_DEPTH, const float);
     f.tri.inv_w = BUF(A_TRI_INV_W, const float);
-    f.tri.bary = BUF(A_TRI_BARY, const float);
+    f.tri.piece = BUF(A_TRI_PIECE, const int32_t);
+    f.tri.piece_bary = BUF(A_TRI_PIECE_BARY, const double);
     f.tri.orig = BUF(A_TRI_ORIG, const int32_t);
     f.tile_offsets = BUF(A_TILE_OFFSETS, const int32_t);
     f.tile_triangles = BUF(A_TILE_TRIANGLES, const int32_t);
@@ -276,34 +284,48 @@ static PyObject *py_render_tiles(PyObject *self, PyObject *args)
 
 static PyObject *py_bin_triangles(PyObject *self, PyObject *args)
 {
-    PyObject *o_bbox, *o_offsets, *o_out;
-    int tiles_x, tiles_y, fill;
-    if (!PyArg_ParseTuple(args, "OiiOOp", &o_bbox, &tiles_x, &tiles_y, &o_offsets, &o_out, &fill))
+    PyObject *o[4];
+    int tiles_x, tiles_y, fill, threads;
+    if (!PyArg_ParseTuple(args, "OiiOOOpi", &o[0], &tiles_x, &tiles_y, &o[1], &o[2], &o[3], &fill, &threads))
         return NULL;
-    Buf b[3];
+    Buf b[4];
     memset(b, 0, sizeof b);
-    int ntiles = tiles_x * tiles_y;
-    if (get_buffer(o_bbox, &b[0], 0, 0, "bbox") < 0
-        || get_buffer(o_offsets, &b[1], !fill, (Py_ssize_t)(ntiles + (fill ? 1 : 0)) * 4, "offsets") < 0
-        || get_buffer(o_out, &b[2], 1, fill ? 0 : 0, "out") < 0) {
-        release_all(b, 3);
+    int64_t ntiles = (int64_t)tiles_x * tiles_y;
+    if (get_buffer(o[0], &b[0], 0, 0, "bbox") < 0) { release_all(b, 4); return NULL; }
+    int64_t n = b[0].view.len / 16;
+    int chunks = parallel_chunks(threads, n);
+    if (get_buffer(o[1], &b[1], !fill, (Py_ssize_t)(chunks * ntiles * 4), "chunk_counts") < 0
+        || get_buffer(o[2], &b[2], 0, fill ? (Py_ssize_t)(ntiles + 1) * 4 : 0, "offsets") < 0
+        || get_buffer(o[3], &b[3], 1, 0, "tile_triangles") < 0) {
+        release_all(b, 4);
         return NULL;
     }
-    int64_t n = b[0].view.len / 16;
+    BinJob j = {b[0].view.buf, tiles_x, tiles_y, b[1].view.buf, NULL, b[3].view.buf};
+    int failed = 0;
     Py_BEGIN_ALLOW_THREADS
     if (!fill) {
-        bin_count((const int32_t *)b[0].view.buf, n, tiles_x, tiles_y, (int32_t *)b[1].view.buf);
+        memset(j.chunk_counts, 0, (size_t)(chunks * ntiles) * sizeof(int32_t));
+        parallel_for(threads, n, bin_count_range, &j);
     } else {
-        int32_t *cursor = malloc(sizeof(int32_t) * (size_t)(ntiles > 0 ? ntiles : 1));
-        if (cursor) {
-            bin_fill((const int32_t *)b[0].view.buf, n, tiles_x, tiles_y, (const int32_t *)b[1].view.buf,
-                     cursor, (int32_t *)b[2].view.buf);
-            free(cursor);
+        const int32_t *offsets = b[2].view.buf;
+        j.cursors = malloc(sizeof(int32_t) * (size_t)(chunks * ntiles > 0 ? chunks * ntiles : 1));
+        if (!j.cursors) failed = 1;
+        else {
+            for (int64_t tile = 0; tile < ntiles; tile++) {
+                int32_t at = offsets[tile];
+                for (int c = 0; c < chunks; c++) {
+                    j.cursors[c * ntiles + tile] = at;
+                    at += j.chunk_counts[c * ntiles + tile];
+                }
+            }
+            parallel_for(threads, n, bin_fill_range, &j);
+            free(j.cursors);
         }
     }
     Py_END_ALLOW_THREADS
-    release_all(b, 3);
-    Py_RETURN_NONE;
+    release_all(b, 4);
+    if (failed) return PyErr_NoMemory();
+    return PyLong_FromLong(chunks);
 }
 
 /* Light sums at arbitrary points: the same light_terms() the Phong path uses,
@@ -372,50 +394,61 @@ static PyObject *py_fxaa(PyObject *self, PyObject *args)
 static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
 {
     PyObject *o[10];
-    int width, height, x0, y0, x1, y1, culling;
+    int width, height, x0, y0, x1, y1, culling, threads;
     double gx, gy;
-    if (!PyArg_ParseTuple(args, "OOiiiiiipddOOOOOOOO", &o[0], &o[1], &width, &height, &x0, &y0, &x1, &y1,
-                          &culling, &gx, &gy, &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9]))
+    if (!PyArg_ParseTuple(args, "OOiiiiiipddOOOOOOOOi", &o[0], &o[1], &width, &height, &x0, &y0, &x1, &y1,
+                          &culling, &gx, &gy, &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &threads))
         return NULL;
     static const char *names[10] = {"clip_vertices", "corner_vertex", "xy", "screen", "bbox", "depth", "inv_w",
-                                    "bary", "orig", "needs_clip"};
+                                    "piece", "orig", "needs_clip"};
     Buf b[10];
     memset(b, 0, sizeof b);
     for (int i = 0; i < 10; i++)
         if (get_buffer(o[i], &b[i], i >= 2, 0, names[i]) < 0) { release_all(b, 10); return NULL; }
-    SetupJob j;
-    memset(&j, 0, sizeof j);
-    j.triangles = b[1].view.len / 12;
+    SetupJob *j = calloc(1, sizeof(SetupJob));
+    if (!j) { release_all(b, 10); return PyErr_NoMemory(); }
+    j->triangles = b[1].view.len / 12;
     int64_t vertices = b[0].view.len / 32;
     /* every output must hold a row per triangle, and every index must be a vertex */
-    const Py_ssize_t row_bytes[8] = {24, 48, 16, 12, 12, 36, 4, 1};
+    const Py_ssize_t row_bytes[8] = {24, 48, 16, 12, 12, 4, 4, 1};
     for (int i = 0; i < 8; i++)
-        if (b[2 + i].view.len < row_bytes[i] * j.triangles) {
+        if (b[2 + i].view.len < row_bytes[i] * j->triangles) {
             release_all(b, 10);
+            free(j);
             PyErr_Format(PyExc_ValueError, "setup_triangles: '%s' is too small", names[2 + i]);
             return NULL;
         }
     const int32_t *cv = b[1].view.buf;
-    for (int64_t i = 0; i < 3 * j.triangles; i++)
+    for (int64_t i = 0; i < 3 * j->triangles; i++)
         if (cv[i] < 0 || cv[i] >= vertices) {
             release_all(b, 10);
+            free(j);
             PyErr_SetString(PyExc_ValueError, "setup_triangles: vertex index out of range");
             return NULL;
         }
-    j.clip_vertices = b[0].view.buf;
-    j.corner_vertex = cv;
-    j.width = width; j.height = height;
-    j.region[0] = x0; j.region[1] = y0; j.region[2] = x1; j.region[3] = y1;
-    j.backface_culling = culling;
-    j.guard_x = gx; j.guard_y = gy;
-    j.xy = b[2].view.buf; j.screen = b[3].view.buf; j.bbox = b[4].view.buf; j.depth = b[5].view.buf;
-    j.inv_w = b[6].view.buf; j.bary = b[7].view.buf; j.orig = b[8].view.buf; j.needs_clip = b[9].view.buf;
+    j->clip_vertices = b[0].view.buf;
+    j->corner_vertex = cv;
+    j->width = width; j->height = height;
+    j->region[0] = x0; j->region[1] = y0; j->region[2] = x1; j->region[3] = y1;
+    j->backface_culling = culling;
+    j->guard_x = gx; j->guard_y = gy;
+    j->xy = b[2].view.buf; j->screen = b[3].view.buf; j->bbox = b[4].view.buf; j->depth = b[5].view.buf;
+    j->inv_w = b[6].view.buf; j->piece = b[7].view.buf; j->orig = b[8].view.buf; j->needs_clip = b[9].view.buf;
+    int chunks = parallel_chunks(threads, j->triangles);
+    int64_t kept;
     Py_BEGIN_ALLOW_THREADS
-    setup_triangles_c(&j);
+    parallel_for(threads, j->triangles, setup_range, j);
+    kept = setup_compact(j, chunks);
     Py_END_ALLOW_THREADS
+    int64_t sum[4] = {0, 0, 0, 0};
+    for (int i = 0; i < chunks; i++) {
+        sum[0] += j->chunk[i].degenerate; sum[1] += j->chunk[i].culled;
+        sum[2] += j->chunk[i].offscreen; sum[3] += j->chunk[i].clipped;
+    }
+    free(j);
     release_all(b, 10);
-    return Py_BuildValue("LLLLL", (long long)j.kept, (long long)j.degenerate, (long long)j.culled,
-                         (long long)j.offscreen, (long long)j.clipped);
+    return Py_BuildValue("LLLLL", (long long)kept, (long long)sum[0], (long long)sum[1], (long long)sum[2],
+                         (long long)sum[3]);
 }
 
 static PyObject *py_transform_vertices(PyObject *self, PyObject *args)
@@ -520,7 +553,7 @@ PyMODINIT_FUNC PyInit__kernels(void)
 #define CONST(name) PyModule_AddIntConstant(m, #name, name)
     CONST(SUBPIXEL_BITS); CONST(GUARD_BAND); CONST(TILE_SIZE); CONST(MAX_SAMPLES); CONST(MAX_THREADS);
     CONST(MATERIAL_STRIDE); CONST(LIGHT_STRIDE); CONST(INT_PARAMS); CONST(FLOAT_PARAMS); CONST(STATS_COUNT);
-    CONST(MAX_ANISOTROPY);
+    CONST(MAX_ANISOTROPY); CONST(PIECE_WHOLE); CONST(PIECE_SWAPPED);
 #undef CONST
     PyModule_AddObject(m, "LIGHT_MIN_DISTANCE", PyFloat_FromDouble(LIGHT_MIN_DISTANCE));
     return m;

@@ -7,6 +7,7 @@
  * A triangle that crosses a clip plane is only flagged; core/clip.py clips
  * those in homogeneous space and raster.py sets the pieces up. */
 #include <math.h>
+#include <string.h>
 #include "limits.h"
 
 typedef struct {
@@ -15,19 +16,20 @@ typedef struct {
     int64_t triangles;
     int width, height, region[4], backface_culling;
     double guard_x, guard_y;       /* |x| <= guard * w keeps screen x in the guard band */
-    /* outputs, compacted: one row per kept triangle */
-    int32_t *xy; double *screen; int32_t *bbox; float *depth; float *inv_w; float *bary; int32_t *orig;
+    /* outputs: each chunk of triangles writes its kept rows from its first row on */
+    int32_t *xy; double *screen; int32_t *bbox; float *depth; float *inv_w; int32_t *piece; int32_t *orig;
     uint8_t *needs_clip;           /* T: 1 where core/clip.py must clip */
-    int64_t kept, degenerate, culled, offscreen, clipped;
+    struct { int64_t begin, kept, degenerate, culled, offscreen, clipped; } chunk[MAX_THREADS];
 } SetupJob;
 
 static inline int64_t floor_shift(int64_t v) { return v >> SUBPIXEL_BITS; }   /* arithmetic: floors */
 
-static void setup_triangles_c(SetupJob *j)
+static void setup_range(void *ctx, int thread, int64_t begin, int64_t end)
 {
+    SetupJob *j = ctx;
     const double half_w = j->width * 0.5, half_h = j->height * 0.5;
-    int64_t k = 0;
-    for (int64_t t = 0; t < j->triangles; t++) {
+    int64_t k = begin, degenerate = 0, culled = 0, offscreen = 0, clipped = 0;
+    for (int64_t t = begin; t < end; t++) {
         const double *v[3];
         int outside = 0;
         for (int c = 0; c < 3; c++) {
@@ -37,7 +39,7 @@ static void setup_triangles_c(SetupJob *j)
                      | (j->guard_y * w - y < 0) | (y + j->guard_y * w < 0);
         }
         j->needs_clip[t] = (uint8_t)outside;
-        if (outside) { j->clipped++; continue; }
+        if (outside) { clipped++; continue; }
         double sx[3], sy[3];
         int64_t fx[3], fy[3];
         for (int c = 0; c < 3; c++) {
@@ -48,9 +50,9 @@ static void setup_triangles_c(SetupJob *j)
             fy[c] = (int64_t)nearbyint(sy[c] * SUBPIXEL_ONE);
         }
         int64_t area2 = (fx[1] - fx[0]) * (fy[2] - fy[0]) - (fy[1] - fy[0]) * (fx[2] - fx[0]);
-        if (area2 == 0) { j->degenerate++; continue; }
+        if (area2 == 0) { degenerate++; continue; }
         int back = area2 < 0;
-        if (back && j->backface_culling) { j->culled++; continue; }
+        if (back && j->backface_culling) { culled++; continue; }
         int64_t lo_x = fx[0] < fx[1] ? fx[0] : fx[1], hi_x = fx[0] > fx[1] ? fx[0] : fx[1];
         int64_t lo_y = fy[0] < fy[1] ? fy[0] : fy[1], hi_y = fy[0] > fy[1] ? fy[0] : fy[1];
         lo_x = lo_x < fx[2] ? lo_x : fx[2]; hi_x = hi_x > fx[2] ? hi_x : fx[2];
@@ -61,7 +63,7 @@ static void setup_triangles_c(SetupJob *j)
             int64_t lo = j->region[c & 1], hi = j->region[2 + (c & 1)];
             b[c] = b[c] < lo ? lo : (b[c] > hi ? hi : b[c]);
         }
-        if (b[2] <= b[0] || b[3] <= b[1]) { j->offscreen++; continue; }
+        if (b[2] <= b[0] || b[3] <= b[1]) { offscreen++; continue; }
         /* clockwise: swap vertices 1 and 2 so the rasterizer sees one winding */
         int order[3] = {0, back ? 2 : 1, back ? 1 : 2};
         for (int c = 0; c < 3; c++) {
@@ -72,11 +74,36 @@ static void setup_triangles_c(SetupJob *j)
             j->screen[6 * k + 2 * c + 1] = sy[s];
             j->depth[3 * k + c] = (float)((v[s][3] - v[s][2]) / v[s][3]);
             j->inv_w[3 * k + c] = (float)(1.0 / v[s][3]);
-            for (int e = 0; e < 3; e++) j->bary[9 * k + 3 * c + e] = e == s ? 1.0f : 0.0f;
         }
         for (int c = 0; c < 4; c++) j->bbox[4 * k + c] = (int32_t)b[c];
+        j->piece[k] = back ? PIECE_SWAPPED : PIECE_WHOLE;
         j->orig[k] = (int32_t)t;
         k++;
     }
-    j->kept = k;
+    j->chunk[thread].begin = begin;
+    j->chunk[thread].kept = k - begin;
+    j->chunk[thread].degenerate = degenerate;
+    j->chunk[thread].culled = culled;
+    j->chunk[thread].offscreen = offscreen;
+    j->chunk[thread].clipped = clipped;
+}
+
+/* Close the gaps between the chunks' kept rows (the first chunk is in place). */
+static int64_t setup_compact(SetupJob *j, int chunks)
+{
+    int64_t at = j->chunk[0].kept;
+    for (int i = 1; i < chunks; i++) {
+        int64_t from = j->chunk[i].begin, n = j->chunk[i].kept;
+        if (from != at && n > 0) {
+            memmove(j->xy + 6 * at, j->xy + 6 * from, (size_t)n * 6 * sizeof(int32_t));
+            memmove(j->screen + 6 * at, j->screen + 6 * from, (size_t)n * 6 * sizeof(double));
+            memmove(j->bbox + 4 * at, j->bbox + 4 * from, (size_t)n * 4 * sizeof(int32_t));
+            memmove(j->depth + 3 * at, j->depth + 3 * from, (size_t)n * 3 * sizeof(float));
+            memmove(j->inv_w + 3 * at, j->inv_w + 3 * from, (size_t)n * 3 * sizeof(float));
+            memmove(j->piece + at, j->piece + from, (size_t)n * sizeof(int32_t));
+            memmove(j->orig + at, j->orig + from, (size_t)n * sizeof(int32_t));
+        }
+        at += n;
+    }
+    return at;
 }

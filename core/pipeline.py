@@ -279,13 +279,26 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     report, corners, tris, threads = p.report, p.corners, p.tris, p.threads
     W, H = settings.width, settings.height
     tile_offsets, tile_triangles = p.tile_offsets, p.tile_triangles
-    color = np.empty((H, W, 4), np.float32)
-    color[:] = settings.background
-    depth = np.full((H, W), np.inf, np.float32) if "depth" in settings.passes else np.zeros(1, np.float32)
-    normal = np.zeros((H, W, 3), np.float32) if "normal" in settings.passes else np.zeros(1, np.float32)
-    uv = np.zeros((H, W, 2), np.float32) if "uv" in settings.passes else np.zeros(1, np.float32)
-    coverage = (np.zeros((H, W, settings.samples), np.int32) if "coverage" in settings.passes
-                else np.zeros(1, np.int32))
+    # The kernel writes every pixel of the region, background included, so the
+    # outputs need no clearing unless a region leaves pixels to the background
+    # (a 4-vector fill of a 1080p frame alone took 14 ms). They come from the
+    # workspace: a buffer is only handed out again once no Frame holds it.
+    whole = settings.region is None or tuple(settings.region) == (0, 0, W, H)
+    passes = settings.passes
+
+    def output(name, shape, dtype, clear):
+        if name != "color" and name not in passes:
+            return np.zeros(1, dtype)
+        out = WORKSPACE.empty(f"frame {name}", shape, dtype)
+        if not whole:
+            out[:] = clear
+        return out
+
+    color = output("color", (H, W, 4), np.float32, settings.background)
+    depth = output("depth", (H, W), np.float32, np.inf)
+    normal = output("normal", (H, W, 3), np.float32, 0)
+    uv = output("uv", (H, W, 2), np.float32, 0)
+    coverage = output("coverage", (H, W, settings.samples), np.int32, 0)
     stats = np.zeros(L.STATS_COUNT, np.int64)
     dummy = np.zeros(1, np.float32)
     args = [p.ip, p.fp, sample_offsets(settings.samples),

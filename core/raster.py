@@ -153,7 +153,8 @@ def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface
     kept, degenerate, culled, offscreen, flagged = _kernels.setup_triangles(
         clip_vertices, corner_vertex, width, height, x0, y0, x1, y1, bool(backface_culling),
         float(planes[2, 3]), float(planes[4, 3]), out["xy"], out["screen"], out["bbox"], out["depth"],
-        out["inv_w"], out["piece"], out["orig"], needs_clip, threads)
+        out["inv_w"], out["piece"], out["orig"], needs_clip,
+        ws.empty("screen vertices", len(clip_vertices) * _kernels.SCREEN_VERTEX_BYTES, np.uint8), threads)
     parts = {k: v[:kept] for k, v in out.items()}
     piece_bary = np.zeros((0, 9))
     cuts = 0

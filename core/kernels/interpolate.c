@@ -26,31 +26,56 @@ static inline void screen_barycentrics(const double *xy, const double *ea, const
     }
 }
 
-/* Weights at screen point (sx, sy) in pixels. Derivatives only when asked:
- * they are needed for mip selection alone. */
-static void perspective_barycentrics(const Frame *f, int32_t t, double sx, double sy,
-                                     int want_derivatives, Barycentrics *out)
+/* What the weights of every point of one screen triangle share: its edge
+ * coefficients and the screen derivatives of lambda_k / w_k, which are
+ * constant over the triangle. A pixel's neighbours mostly show the same
+ * triangle, so resolve.c keeps a few of these. */
+typedef struct {
+    int32_t t;              /* -1: empty */
+    int32_t piece;
+    double xy[6], ea[3], eb[3], area2;
+    double inv_w[3], dsx[3], dsy[3], den_x, den_y;
+} TriangleSetup;
+
+static void triangle_setup(const Frame *f, int32_t t, TriangleSetup *ts)
 {
     const double *xy = f->tri.screen + 6 * (int64_t)t;
     const float *inv_w = f->tri.inv_w + 3 * (int64_t)t;
-    const int32_t piece = f->tri.piece[t];
-    double lam[3], ea[3], eb[3], s[3], dsx[3], dsy[3], den = 0, den_x = 0, den_y = 0;
+    ts->t = t;
+    ts->piece = f->tri.piece[t];
+    for (int k = 0; k < 6; k++) ts->xy[k] = xy[k];
     double area2 = (xy[2] - xy[0]) * (xy[5] - xy[1]) - (xy[3] - xy[1]) * (xy[4] - xy[0]);
-    double snapped[6];
     if (!(area2 != 0)) {
         /* Exactly collinear before snapping but not after (setup drops triangles
          * whose snapped area is 0, so this one covers samples): the exact
          * triangle has no barycentrics, so interpolate on the snapped one. */
         const int32_t *q = f->tri.xy + 6 * (int64_t)t;
-        for (int k = 0; k < 6; k++) snapped[k] = q[k] / (double)SUBPIXEL_ONE;
-        xy = snapped;
+        for (int k = 0; k < 6; k++) ts->xy[k] = q[k] / (double)SUBPIXEL_ONE;
+        xy = ts->xy;
         area2 = (xy[2] - xy[0]) * (xy[5] - xy[1]) - (xy[3] - xy[1]) * (xy[4] - xy[0]);
     }
+    ts->area2 = area2;
+    ts->den_x = ts->den_y = 0;
     for (int k = 0; k < 3; k++) {
         int i = (k + 1) % 3, j = (k + 2) % 3;
-        ea[k] = -(xy[2 * j + 1] - xy[2 * i + 1]);
-        eb[k] = xy[2 * j] - xy[2 * i];
+        ts->ea[k] = -(ts->xy[2 * j + 1] - ts->xy[2 * i + 1]);
+        ts->eb[k] = ts->xy[2 * j] - ts->xy[2 * i];
+        ts->inv_w[k] = inv_w[k];
+        ts->dsx[k] = ts->ea[k] / area2 * inv_w[k];
+        ts->dsy[k] = ts->eb[k] / area2 * inv_w[k];
+        ts->den_x += ts->dsx[k];
+        ts->den_y += ts->dsy[k];
     }
+}
+
+/* Weights at screen point (sx, sy) in pixels. Derivatives only when asked:
+ * they are needed for mip selection alone. */
+static void perspective_barycentrics(const Frame *f, const TriangleSetup *ts, double sx, double sy,
+                                     int want_derivatives, Barycentrics *out)
+{
+    const double *xy = ts->xy, *ea = ts->ea, *eb = ts->eb, area2 = ts->area2;
+    const int32_t piece = ts->piece;
+    double lam[3], s[3], den = 0;
     screen_barycentrics(xy, ea, eb, area2, sx, sy, lam);
     /* Coverage is decided on the snapped triangle, so a covered sample can lie
      * just outside the exact one (by at most the snap, 1/512 px per axis); for
@@ -78,19 +103,16 @@ static void perspective_barycentrics(const Frame *f, int32_t t, double sx, doubl
         for (int k = 0; k < 3; k++) lam[k] /= sum;
     }
     for (int k = 0; k < 3; k++) {
-        double a = ea[k], b = eb[k];
-        s[k] = lam[k] * inv_w[k];
+        s[k] = lam[k] * ts->inv_w[k];
         den += s[k];
-        dsx[k] = a / area2 * inv_w[k];
-        dsy[k] = b / area2 * inv_w[k];
-        den_x += dsx[k];
-        den_y += dsy[k];
     }
     double lp[3], lpx[3], lpy[3];
     for (int k = 0; k < 3; k++) {
         lp[k] = s[k] / den;
-        lpx[k] = (dsx[k] - lp[k] * den_x) / den;
-        lpy[k] = (dsy[k] - lp[k] * den_y) / den;
+        if (want_derivatives) {
+            lpx[k] = (ts->dsx[k] - lp[k] * ts->den_x) / den;
+            lpy[k] = (ts->dsy[k] - lp[k] * ts->den_y) / den;
+        }
     }
     if (piece < 0) {
         const int swap = piece == PIECE_SWAPPED;

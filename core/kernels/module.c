@@ -393,40 +393,49 @@ static PyObject *py_fxaa(PyObject *self, PyObject *args)
 
 static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
 {
-    PyObject *o[10];
+    PyObject *o[11];
     int width, height, x0, y0, x1, y1, culling, threads;
     double gx, gy;
-    if (!PyArg_ParseTuple(args, "OOiiiiiipddOOOOOOOOi", &o[0], &o[1], &width, &height, &x0, &y0, &x1, &y1,
-                          &culling, &gx, &gy, &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &threads))
+    if (!PyArg_ParseTuple(args, "OOiiiiiipddOOOOOOOOOi", &o[0], &o[1], &width, &height, &x0, &y0, &x1, &y1,
+                          &culling, &gx, &gy, &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10],
+                          &threads))
         return NULL;
-    static const char *names[10] = {"clip_vertices", "corner_vertex", "xy", "screen", "bbox", "depth", "inv_w",
-                                    "piece", "orig", "needs_clip"};
-    Buf b[10];
+    static const char *names[11] = {"clip_vertices", "corner_vertex", "xy", "screen", "bbox", "depth", "inv_w",
+                                    "piece", "orig", "needs_clip", "vertex_scratch"};
+    Buf b[11];
     memset(b, 0, sizeof b);
-    for (int i = 0; i < 10; i++)
-        if (get_buffer(o[i], &b[i], i >= 2, 0, names[i]) < 0) { release_all(b, 10); return NULL; }
+    for (int i = 0; i < 11; i++)
+        if (get_buffer(o[i], &b[i], i >= 2, 0, names[i]) < 0) { release_all(b, 11); return NULL; }
     SetupJob *j = calloc(1, sizeof(SetupJob));
-    if (!j) { release_all(b, 10); return PyErr_NoMemory(); }
+    if (!j) { release_all(b, 11); return PyErr_NoMemory(); }
     j->triangles = b[1].view.len / 12;
     int64_t vertices = b[0].view.len / 32;
     /* every output must hold a row per triangle, and every index must be a vertex */
     const Py_ssize_t row_bytes[8] = {24, 48, 16, 12, 12, 4, 4, 1};
     for (int i = 0; i < 8; i++)
         if (b[2 + i].view.len < row_bytes[i] * j->triangles) {
-            release_all(b, 10);
+            release_all(b, 11);
             free(j);
             PyErr_Format(PyExc_ValueError, "setup_triangles: '%s' is too small", names[2 + i]);
             return NULL;
         }
+    if (b[10].view.len < (Py_ssize_t)(vertices * sizeof(ScreenVertex))) {
+        release_all(b, 11);
+        free(j);
+        PyErr_SetString(PyExc_ValueError, "setup_triangles: 'vertex_scratch' is too small");
+        return NULL;
+    }
     const int32_t *cv = b[1].view.buf;
     for (int64_t i = 0; i < 3 * j->triangles; i++)
         if (cv[i] < 0 || cv[i] >= vertices) {
-            release_all(b, 10);
+            release_all(b, 11);
             free(j);
             PyErr_SetString(PyExc_ValueError, "setup_triangles: vertex index out of range");
             return NULL;
         }
     j->clip_vertices = b[0].view.buf;
+    j->screen_vertices = b[10].view.buf;
+    j->vertices = vertices;
     j->corner_vertex = cv;
     j->width = width; j->height = height;
     j->region[0] = x0; j->region[1] = y0; j->region[2] = x1; j->region[3] = y1;
@@ -437,6 +446,7 @@ static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
     int chunks = parallel_chunks(threads, j->triangles);
     int64_t kept;
     Py_BEGIN_ALLOW_THREADS
+    parallel_for(threads, vertices, setup_vertices_range, j);
     parallel_for(threads, j->triangles, setup_range, j);
     kept = setup_compact(j, chunks);
     Py_END_ALLOW_THREADS
@@ -446,7 +456,7 @@ static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
         sum[2] += j->chunk[i].offscreen; sum[3] += j->chunk[i].clipped;
     }
     free(j);
-    release_all(b, 10);
+    release_all(b, 11);
     return Py_BuildValue("LLLLL", (long long)kept, (long long)sum[0], (long long)sum[1], (long long)sum[2],
                          (long long)sum[3]);
 }
@@ -554,6 +564,7 @@ PyMODINIT_FUNC PyInit__kernels(void)
     CONST(SUBPIXEL_BITS); CONST(GUARD_BAND); CONST(TILE_SIZE); CONST(MAX_SAMPLES); CONST(MAX_THREADS);
     CONST(MATERIAL_STRIDE); CONST(LIGHT_STRIDE); CONST(INT_PARAMS); CONST(FLOAT_PARAMS); CONST(STATS_COUNT);
     CONST(MAX_ANISOTROPY); CONST(PIECE_WHOLE); CONST(PIECE_SWAPPED);
+    PyModule_AddIntConstant(m, "SCREEN_VERTEX_BYTES", (long)sizeof(ScreenVertex));
 #undef CONST
     PyModule_AddObject(m, "LIGHT_MIN_DISTANCE", PyFloat_FromDouble(LIGHT_MIN_DISTANCE));
     return m;

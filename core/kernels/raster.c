@@ -8,6 +8,11 @@
  * directions in the two, and the rule is antisymmetric. */
 #include "limits.h"
 
+/* Bounding boxes of at most this many pixels are tested without row spans
+ * (a triangle inside one pixel has a box of 2 x 2 to 3 x 3: setup widens it
+ * by a pixel each way for samples on pixel edges). */
+#define SMALL_BOX_PIXELS 16
+
 typedef struct {
     int64_t a[3], b[3];     /* E_k(p) = a_k * px + b_k * py + c_k, px/py fixed point */
     int64_t c[3];
@@ -81,10 +86,13 @@ static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int 
             : ((e.a[k] > 0 ? e.a[k] : 0) + (e.b[k] > 0 ? e.b[k] : 0)) * SUBPIXEL_ONE + e.bias[k];
 
     const int tile_w = TILE_SIZE;
+    /* A box of a few pixels is cheaper to test whole than to bound row by row
+     * (three 64-bit divisions a row); most triangles of a dense mesh are that small. */
+    const int small = (x1 - x0) * (y1 - y0) <= SMALL_BOX_PIXELS;
     int64_t tested = 0, written = 0;
     for (int py = y0; py < y1; py++) {
         int64_t lo = x0, hi = x1 - 1;
-        for (int k = 0; k < 3 && lo <= hi; k++) {
+        for (int k = 0; k < 3 && lo <= hi && !small; k++) {
             int64_t A = e.a[k] << SUBPIXEL_BITS;
             int64_t C = e.b[k] * ((int64_t)py << SUBPIXEL_BITS) + e.c[k] + reach[k];
             if (A > 0) {

@@ -12,6 +12,9 @@
 #include <math.h>
 #include "limits.h"
 
+/* Triangle setups kept while shading a tile, direct-mapped by id (a power of two). */
+#define TRIANGLE_CACHE 16
+
 typedef struct {
     double color[3];
     double normal[3];
@@ -19,8 +22,9 @@ typedef struct {
     double depth;       /* axial camera depth */
 } ShadedPoint;
 
-static void shade_point(const Frame *f, int32_t t, double sx, double sy, ShadedPoint *out)
+static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, double sy, ShadedPoint *out)
 {
+    const int32_t t = ts->t;
     const Corners *c = &f->corners;
     const int64_t orig = f->tri.orig[t];
     const float *mat = f->materials + (int64_t)MATERIAL_STRIDE * c->material[orig];
@@ -32,7 +36,7 @@ static void shade_point(const Frame *f, int32_t t, double sx, double sy, ShadedP
     const double facing = f->ip[P_TWO_SIDED] ? c->facing[orig] : 1.0;
 
     Barycentrics b;
-    perspective_barycentrics(f, t, sx, sy, want_derivatives, &b);
+    perspective_barycentrics(f, ts, sx, sy, want_derivatives, &b);
 
     double kd[3] = {mat[MAT_KD], mat[MAT_KD + 1], mat[MAT_KD + 2]};
     if (f->ip[P_HAS_COLORS]) {
@@ -119,6 +123,8 @@ static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
     const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT];
     const float *bg = f->fp + F_BACKGROUND;
     int64_t shades = 0, pixels = 0;
+    TriangleSetup cache[TRIANGLE_CACHE];
+    for (int i = 0; i < TRIANGLE_CACHE; i++) cache[i].t = -1;
     for (int py = ty0; py < ty1; py++) {
         for (int px = tx0; px < tx1; px++) {
             const int32_t *pid = ids + ((py - ty0) * TILE_SIZE + (px - tx0)) * samples;
@@ -145,7 +151,9 @@ static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
                     sx = px + (double)sum_x[u] / (count[u] * (double)SUBPIXEL_ONE);
                     sy = py + (double)sum_y[u] / (count[u] * (double)SUBPIXEL_ONE);
                 }
-                shade_point(f, uniq[u], sx, sy, &sp);
+                TriangleSetup *ts = &cache[uniq[u] & (TRIANGLE_CACHE - 1)];
+                if (ts->t != uniq[u]) triangle_setup(f, uniq[u], ts);
+                shade_point(f, ts, sx, sy, &sp);
                 double weight = (double)count[u] / samples;
                 for (int k = 0; k < 3; k++) rgba[k] += weight * sp.color[k];
                 rgba[3] += weight;

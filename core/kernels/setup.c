@@ -10,8 +10,21 @@
 #include <string.h>
 #include "limits.h"
 
+/* Each vertex is projected and snapped once, not once per triangle using it
+ * (six on average in a closed mesh): the same expressions as NumPy's, so the
+ * records are bit for bit those of core/raster.py's setup_triangles. */
+typedef struct {
+    double sx, sy;                 /* pixels, unsnapped */
+    int32_t fx, fy;                /* fixed point */
+    float depth, inv_w;            /* reversed-Z key, 1 / w */
+    int32_t outside;               /* bit per clip plane the vertex is outside of */
+    int32_t pad;
+} ScreenVertex;
+
 typedef struct {
     const double *clip_vertices;   /* V x 4 */
+    ScreenVertex *screen_vertices; /* V */
+    int64_t vertices;
     const int32_t *corner_vertex;  /* T x 3 */
     int64_t triangles;
     int width, height, region[4], backface_culling;
@@ -24,31 +37,43 @@ typedef struct {
 
 static inline int64_t floor_shift(int64_t v) { return v >> SUBPIXEL_BITS; }   /* arithmetic: floors */
 
-static void setup_range(void *ctx, int thread, int64_t begin, int64_t end)
+static void setup_vertices_range(void *ctx, int thread, int64_t begin, int64_t end)
 {
     SetupJob *j = ctx;
     const double half_w = j->width * 0.5, half_h = j->height * 0.5;
+    (void)thread;
+    for (int64_t i = begin; i < end; i++) {
+        const double *v = j->clip_vertices + 4 * i;
+        double x = v[0], y = v[1], z = v[2], w = v[3];
+        ScreenVertex *o = j->screen_vertices + i;
+        o->outside = (z + w < 0) | (w - z < 0) << 1 | (j->guard_x * w - x < 0) << 2 | (x + j->guard_x * w < 0) << 3
+                   | (j->guard_y * w - y < 0) << 4 | (y + j->guard_y * w < 0) << 5;
+        if (o->outside) continue;     /* its triangles are clipped: nothing else is read */
+        o->sx = (x / w + 1.0) * half_w;
+        o->sy = (y / w + 1.0) * half_h;
+        /* nearbyint under the default rounding mode: ties to even, as np.rint;
+         * inside the guard band the fixed-point values fit 32 bits */
+        o->fx = (int32_t)nearbyint(o->sx * SUBPIXEL_ONE);
+        o->fy = (int32_t)nearbyint(o->sy * SUBPIXEL_ONE);
+        o->depth = (float)((w - z) / w);
+        o->inv_w = (float)(1.0 / w);
+    }
+}
+
+static void setup_range(void *ctx, int thread, int64_t begin, int64_t end)
+{
+    SetupJob *j = ctx;
     int64_t k = begin, degenerate = 0, culled = 0, offscreen = 0, clipped = 0;
     for (int64_t t = begin; t < end; t++) {
-        const double *v[3];
+        const ScreenVertex *v[3];
         int outside = 0;
         for (int c = 0; c < 3; c++) {
-            v[c] = j->clip_vertices + 4 * (int64_t)j->corner_vertex[3 * t + c];
-            double x = v[c][0], y = v[c][1], z = v[c][2], w = v[c][3];
-            outside |= (z + w < 0) | (w - z < 0) | (j->guard_x * w - x < 0) | (x + j->guard_x * w < 0)
-                     | (j->guard_y * w - y < 0) | (y + j->guard_y * w < 0);
+            v[c] = j->screen_vertices + j->corner_vertex[3 * t + c];
+            outside |= v[c]->outside;
         }
-        j->needs_clip[t] = (uint8_t)outside;
+        j->needs_clip[t] = (uint8_t)(outside != 0);
         if (outside) { clipped++; continue; }
-        double sx[3], sy[3];
-        int64_t fx[3], fy[3];
-        for (int c = 0; c < 3; c++) {
-            sx[c] = (v[c][0] / v[c][3] + 1.0) * half_w;
-            sy[c] = (v[c][1] / v[c][3] + 1.0) * half_h;
-            /* nearbyint under the default rounding mode: ties to even, as np.rint */
-            fx[c] = (int64_t)nearbyint(sx[c] * SUBPIXEL_ONE);
-            fy[c] = (int64_t)nearbyint(sy[c] * SUBPIXEL_ONE);
-        }
+        int64_t fx[3] = {v[0]->fx, v[1]->fx, v[2]->fx}, fy[3] = {v[0]->fy, v[1]->fy, v[2]->fy};
         int64_t area2 = (fx[1] - fx[0]) * (fy[2] - fy[0]) - (fy[1] - fy[0]) * (fx[2] - fx[0]);
         if (area2 == 0) { degenerate++; continue; }
         int back = area2 < 0;
@@ -67,13 +92,13 @@ static void setup_range(void *ctx, int thread, int64_t begin, int64_t end)
         /* clockwise: swap vertices 1 and 2 so the rasterizer sees one winding */
         int order[3] = {0, back ? 2 : 1, back ? 1 : 2};
         for (int c = 0; c < 3; c++) {
-            int s = order[c];
-            j->xy[6 * k + 2 * c] = (int32_t)fx[s];
-            j->xy[6 * k + 2 * c + 1] = (int32_t)fy[s];
-            j->screen[6 * k + 2 * c] = sx[s];
-            j->screen[6 * k + 2 * c + 1] = sy[s];
-            j->depth[3 * k + c] = (float)((v[s][3] - v[s][2]) / v[s][3]);
-            j->inv_w[3 * k + c] = (float)(1.0 / v[s][3]);
+            const ScreenVertex *sv = v[order[c]];
+            j->xy[6 * k + 2 * c] = sv->fx;
+            j->xy[6 * k + 2 * c + 1] = sv->fy;
+            j->screen[6 * k + 2 * c] = sv->sx;
+            j->screen[6 * k + 2 * c + 1] = sv->sy;
+            j->depth[3 * k + c] = sv->depth;
+            j->inv_w[3 * k + c] = sv->inv_w;
         }
         for (int c = 0; c < 4; c++) j->bbox[4 * k + c] = (int32_t)b[c];
         j->piece[k] = back ? PIECE_SWAPPED : PIECE_WHOLE;

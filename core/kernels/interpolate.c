@@ -17,12 +17,12 @@ typedef struct {
 
 /* Affine screen barycentrics of (x, y): edge k (opposite vertex k) has
  * E_k = ea_k (x - x_a) + eb_k (y - y_a), from its first vertex a. */
-static inline void screen_barycentrics(const double *xy, const double *ea, const double *eb, double area2,
+static inline void screen_barycentrics(const double *xy, const double *ea, const double *eb, double inv_area2,
                                        double x, double y, double lam[3])
 {
     for (int k = 0; k < 3; k++) {
         int i = (k + 1) % 3;
-        lam[k] = (ea[k] * (x - xy[2 * i]) + eb[k] * (y - xy[2 * i + 1])) / area2;
+        lam[k] = (ea[k] * (x - xy[2 * i]) + eb[k] * (y - xy[2 * i + 1])) * inv_area2;
     }
 }
 
@@ -33,7 +33,7 @@ static inline void screen_barycentrics(const double *xy, const double *ea, const
 typedef struct {
     int32_t t;              /* -1: empty */
     int32_t piece;
-    double xy[6], ea[3], eb[3], area2;
+    double xy[6], ea[3], eb[3], inv_area2;
     double inv_w[3], dsx[3], dsy[3], den_x, den_y;
 } TriangleSetup;
 
@@ -54,7 +54,7 @@ static void triangle_setup(const Frame *f, int32_t t, TriangleSetup *ts)
         xy = ts->xy;
         area2 = (xy[2] - xy[0]) * (xy[5] - xy[1]) - (xy[3] - xy[1]) * (xy[4] - xy[0]);
     }
-    ts->area2 = area2;
+    ts->inv_area2 = 1.0 / area2;
     ts->den_x = ts->den_y = 0;
     for (int k = 0; k < 3; k++) {
         int i = (k + 1) % 3, j = (k + 2) % 3;
@@ -73,10 +73,10 @@ static void triangle_setup(const Frame *f, int32_t t, TriangleSetup *ts)
 static void perspective_barycentrics(const Frame *f, const TriangleSetup *ts, double sx, double sy,
                                      int want_derivatives, Barycentrics *out)
 {
-    const double *xy = ts->xy, *ea = ts->ea, *eb = ts->eb, area2 = ts->area2;
+    const double *xy = ts->xy, *ea = ts->ea, *eb = ts->eb, inv_area2 = ts->inv_area2;
     const int32_t piece = ts->piece;
     double lam[3], s[3], den = 0;
-    screen_barycentrics(xy, ea, eb, area2, sx, sy, lam);
+    screen_barycentrics(xy, ea, eb, inv_area2, sx, sy, lam);
     /* Coverage is decided on the snapped triangle, so a covered sample can lie
      * just outside the exact one (by at most the snap, 1/512 px per axis); for
      * a sliver thinner than that (a face seen edge-on) its barycentrics there
@@ -97,7 +97,7 @@ static void perspective_barycentrics(const Frame *f, const TriangleSetup *ts, do
             double d2 = (qx - sx) * (qx - sx) + (qy - sy) * (qy - sy);
             if (d2 < best) { best = d2; px = qx; py = qy; }
         }
-        screen_barycentrics(xy, ea, eb, area2, px, py, lam);
+        screen_barycentrics(xy, ea, eb, inv_area2, px, py, lam);
         double sum = 0;   /* on an edge: one weight is 0 up to rounding */
         for (int k = 0; k < 3; k++) { lam[k] = lam[k] > 0 ? lam[k] : 0; sum += lam[k]; }
         for (int k = 0; k < 3; k++) lam[k] /= sum;
@@ -106,12 +106,12 @@ static void perspective_barycentrics(const Frame *f, const TriangleSetup *ts, do
         s[k] = lam[k] * ts->inv_w[k];
         den += s[k];
     }
-    double lp[3], lpx[3], lpy[3];
+    double lp[3], lpx[3], lpy[3], inv_den = 1.0 / den;
     for (int k = 0; k < 3; k++) {
-        lp[k] = s[k] / den;
+        lp[k] = s[k] * inv_den;
         if (want_derivatives) {
-            lpx[k] = (ts->dsx[k] - lp[k] * ts->den_x) / den;
-            lpy[k] = (ts->dsy[k] - lp[k] * ts->den_y) / den;
+            lpx[k] = (ts->dsx[k] - lp[k] * ts->den_x) * inv_den;
+            lpy[k] = (ts->dsy[k] - lp[k] * ts->den_y) * inv_den;
         }
     }
     if (piece < 0) {

@@ -121,9 +121,9 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None, th
         to_world = m[:3].copy()
         to_world[:, 3] -= origin
         # overflow to inf is possible and is what _check_range looks for
-        _kernels.transform_vertices(np.ascontiguousarray(mesh.positions, dtype=np.float32),
-                                    tuple(to_world.ravel()), tuple(mvp.ravel()), world, clip_m, threads)
-        _check_range(mesh, world, clip_m)
+        if _kernels.transform_vertices(np.ascontiguousarray(mesh.positions, dtype=np.float32),
+                                       tuple(to_world.ravel()), tuple(mvp.ravel()), world, clip_m, threads):
+            _check_range(mesh, world, clip_m)   # finds the first bad vertex and says what is wrong
         # Corner positions, face normals, facing and corner normals (given ones
         # through the inverse transpose, or averaged from the faces) in C
         # (kernels/transform.c), on all threads; the clip coordinates keep float64.

@@ -82,6 +82,20 @@ class Texture:
     def __repr__(self):
         return f"Texture({self.name!r}, {self.width}x{self.height}, {self.level_count} levels)"
 
+    def packed_levels(self) -> np.ndarray:
+        """(texels, 4) float32: every level, row-major, one after the other (made once)."""
+        packed = getattr(self, "_packed", None)
+        if packed is None:
+            packed = np.concatenate([level.reshape(-1, 4) for level in self.levels]).astype(np.float32, copy=False)
+            self._packed = packed = np.ascontiguousarray(packed)
+            # the levels become views of the packed copy: one copy is kept, not two
+            views, at = [], 0
+            for level in self.levels:
+                views.append(packed[at:at + level.shape[0] * level.shape[1]].reshape(level.shape))
+                at += level.shape[0] * level.shape[1]
+            self.levels = views
+        return packed
+
     @classmethod
     def from_array(cls, pixels, colorspace=None, origin="top", name="texture"):
         """Validate and convert a user image (top row first unless origin='bottom')."""
@@ -246,10 +260,18 @@ def pack_textures(textures):
             offset += width * height
     if offset > np.iinfo(np.int32).max:
         raise ValueError(f"textures hold {offset} texels, more than int32 offsets can address")
-    texels = np.zeros((max(offset, 1), 4), dtype=np.float32)
-    for (start, width, height, _), level in zip(level_rows, levels):
-        texels[start:start + width * height] = level.reshape(-1, 4)
     level_table = np.array(level_rows, dtype=np.int32).reshape(-1, 4)
+    if len(textures) == 1:
+        # a lone texture's pyramid, packed once and kept with it (a texture's
+        # levels do not change after it is made): no copy per frame
+        texels = textures[0].packed_levels()
+    else:
+        from .workspace import WORKSPACE  # noqa: PLC0415
+        texels = WORKSPACE.empty("texels", (max(offset, 1), 4), np.float32)
+        if not offset:
+            texels[:] = 0
+        for (start, width, height, _), level in zip(level_rows, levels):
+            texels[start:start + width * height] = level.reshape(-1, 4)
     texture_table = np.array(texture_rows, dtype=np.int32).reshape(-1, 2)
     return texels, level_table, texture_table
 

@@ -484,11 +484,14 @@ static PyObject *py_transform_vertices(PyObject *self, PyObject *args)
         return NULL;
     }
     j.positions = b[0].view.buf; j.world = b[1].view.buf; j.clip = b[2].view.buf;
+    memset(j.out_of_range, 0, sizeof j.out_of_range);
     Py_BEGIN_ALLOW_THREADS
     parallel_for(threads, n, transform_vertices_range, &j);
     Py_END_ALLOW_THREADS
     release_all(b, 3);
-    Py_RETURN_NONE;
+    int bad = 0;
+    for (int i = 0; i < MAX_THREADS; i++) bad |= j.out_of_range[i];
+    return PyBool_FromLong(bad);
 }
 
 static PyObject *py_assemble_mesh(PyObject *self, PyObject *args)

@@ -21,9 +21,20 @@ static inline double wrap_scaled(double u, int size, int wrap)
 static inline int wrap_index(int64_t i, int n, int wrap)
 {
     switch (wrap) {
-    case WRAP_REPEAT: { int64_t m = i % n; return (int)(m < 0 ? m + n : m); }
+    case WRAP_REPEAT: {
+        /* after wrap_scaled i is in [-1, n]: a compare instead of a division */
+        if (i >= 0 && i < n) return (int)i;
+        if (i == -1) return n - 1;
+        if (i == n) return 0;
+        int64_t m = i % n;
+        return (int)(m < 0 ? m + n : m);
+    }
     case WRAP_EXTEND: return (int)(i < 0 ? 0 : (i >= n ? n - 1 : i));
-    case WRAP_MIRROR: { int64_t m = i % (2 * n); if (m < 0) m += 2 * n; return (int)(m >= n ? 2 * n - 1 - m : m); }
+    case WRAP_MIRROR: {
+        int64_t m = i;
+        if (m < 0 || m >= 2 * n) { m = i % (2 * n); if (m < 0) m += 2 * n; }
+        return (int)(m >= n ? 2 * n - 1 - m : m);
+    }
     default: return (i < 0 || i >= n) ? -1 : (int)i;
     }
 }

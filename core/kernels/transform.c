@@ -3,6 +3,7 @@
  * ones transformed, or vertex normals averaged from the faces). The per-
  * triangle passes run on all threads. The NumPy equivalents
  * (shade.face_normals, shade.vertex_normals) are the reference in the tests. */
+#include <float.h>
 #include <math.h>
 #include <stdlib.h>
 #include "limits.h"
@@ -12,13 +13,14 @@
 typedef struct {
     const float *positions; double *world, *clip;
     double m[12], mvp[16];
+    int out_of_range[MAX_THREADS];  /* a world coordinate beyond float32, or a clip one not finite */
 } VertexJob;
 
 static void transform_vertices_range(void *ctx, int thread, int64_t begin, int64_t end)
 {
     VertexJob *j = ctx;
     const double *m = j->m, *q = j->mvp;
-    (void)thread;
+    int bad = 0;
     for (int64_t v = begin; v < end; v++) {
         const float *p = j->positions + 3 * v;
         double x = p[0], y = p[1], z = p[2];
@@ -28,7 +30,11 @@ static void transform_vertices_range(void *ctx, int thread, int64_t begin, int64
         double *w = j->world + 3 * v, *c = j->clip + 4 * v;
         w[0] = wx; w[1] = wy; w[2] = wz;
         for (int r = 0; r < 4; r++) c[r] = q[4 * r] * wx + q[4 * r + 1] * wy + q[4 * r + 2] * wz + q[4 * r + 3];
+        /* written so that NaN fails too */
+        bad |= !(fabs(wx) <= FLT_MAX && fabs(wy) <= FLT_MAX && fabs(wz) <= FLT_MAX)
+             | !(fabs(c[0]) <= DBL_MAX && fabs(c[1]) <= DBL_MAX && fabs(c[2]) <= DBL_MAX && fabs(c[3]) <= DBL_MAX);
     }
+    j->out_of_range[thread] = bad;
 }
 
 /* `facing` (+1 / -1): whether the face's geometric normal points at the

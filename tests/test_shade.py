@@ -649,3 +649,24 @@ def test_c_corner_assembly_equals_the_numpy_formulas():
         expected[7, 2] = face_n[7]
         assert repaired == 1
         assert np.allclose(corner_n, expected, atol=1e-6)
+
+
+def test_simd_and_baseline_lighting_agree(tmp_path):
+    """The batched Blinn-Phong has an AVX2 + FMA build and a baseline one; both
+    must give the formula's image (run in child processes: the choice is made once)."""
+    import subprocess
+    import sys
+    script = (
+        "import numpy as np, tessera\n"
+        "from tessera.demo import demo_scene\n"
+        "s = demo_scene(96, 64)\n"
+        "f = tessera.render(s, tessera.RenderSettings(96, 64, aa='MSAA', aa_samples=4))\n"
+        "np.save(__import__('sys').argv[1], f.color)\n")
+    images = {}
+    for simd in ("0", "1"):
+        out = tmp_path / f"simd{simd}.npy"
+        env = dict(__import__("os").environ, TESSERA_SIMD=simd)
+        subprocess.run([sys.executable, "-c", script, str(out)], check=True, env=env)
+        images[simd] = np.load(out)
+    assert np.isfinite(images["0"]).all() and images["0"].max() > 0.1
+    np.testing.assert_allclose(images["1"], images["0"], rtol=1e-6, atol=1e-7)

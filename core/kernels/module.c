@@ -122,9 +122,10 @@ static void *tile_worker(void *arg)
     float *depth = malloc(n * sizeof(float));
     int32_t *ids = malloc(n * sizeof(int32_t));
     int32_t *coverage = f->ip[P_PASS_COVERAGE] ? malloc(n * sizeof(int32_t)) : NULL;
+    PixelBatch *batch = malloc(sizeof(PixelBatch));
     int64_t *stats = job->stats[w->index];
-    if (!depth || !ids || (f->ip[P_PASS_COVERAGE] && !coverage)) {
-        job->failed = 1; free(depth); free(ids); free(coverage); return NULL;
+    if (!depth || !ids || !batch || (f->ip[P_PASS_COVERAGE] && !coverage)) {
+        job->failed = 1; free(depth); free(ids); free(coverage); free(batch); return NULL;
     }
     for (;;) {
         int tile = atomic_fetch_add(&job->next_tile, 1);
@@ -149,7 +150,7 @@ static void *tile_worker(void *arg)
                        coverage + (size_t)(py - ty0) * TILE_SIZE * samples,
                        (size_t)(tx1 - tx0) * samples * sizeof(int32_t));
         int64_t t1 = now_ns();
-        shade_tile(f, tx0, ty0, tx1, ty1, ids, stats);
+        shade_tile(f, tx0, ty0, tx1, ty1, ids, stats, batch);
         int64_t t2 = now_ns();
         stats[S_TRIANGLES_BINNED] += f->tile_offsets[tile + 1] - f->tile_offsets[tile];
         stats[S_RASTER_NS] += t1 - t0;
@@ -159,6 +160,7 @@ static void *tile_worker(void *arg)
     free(depth);
     free(ids);
     free(coverage);
+    free(batch);
     return NULL;
 }
 

@@ -20,9 +20,16 @@ typedef struct {
     double normal[3];
     double uv[2];
     double depth;       /* axial camera depth */
+    /* a point lit in a LightBatch: color = base + kd diffuse + ks specular */
+    int batched;
+    double base[3], kd[3], ks[3];
 } ShadedPoint;
 
-static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, double sy, ShadedPoint *out)
+/* Everything of a point's shading but per-pixel (Phong) lighting, which, when
+ * the point needs it, is left to a LightBatch: its position, normal and
+ * material go into row `slot` of `lb`. */
+static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, double sy, ShadedPoint *out,
+                        LightBatch *lb, int slot)
 {
     const int32_t t = ts->t;
     const Corners *c = &f->corners;
@@ -79,6 +86,7 @@ static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, doub
         n = v3_scale(v3_normalize_or(v3(nn[0], nn[1], nn[2]), v3_load(fn)), facing);
     }
 
+    out->batched = 0;
     if (!lit) {
         for (int k = 0; k < 3; k++) out->color[k] = kd[k];
     } else {
@@ -86,8 +94,11 @@ static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, doub
         const int want_specular = mat[MAT_HAS_SPECULAR] != 0 || !f->ip[P_SKIP_UNUSED];
         if (shading == SHADING_PHONG) {
             if (f->ip[P_N_LIGHTS] > 0) {
-                Vec3 Pv = v3(P[0], P[1], P[2]);
-                light_terms(f, Pv, n, viewer_direction(f, Pv), mat[MAT_SHININESS], want_specular, diffuse, specular);
+                out->batched = 1;
+                lb->px[slot] = P[0]; lb->py[slot] = P[1]; lb->pz[slot] = P[2];
+                lb->nx[slot] = n.x; lb->ny[slot] = n.y; lb->nz[slot] = n.z;
+                lb->shininess[slot] = mat[MAT_SHININESS];
+                lb->want_specular[slot] = want_specular ? 1.0 : 0.0;
             }
         } else if (f->ip[P_N_LIGHTS] == 0) {
             /* no light loop ran in setup either: nothing to interpolate */
@@ -102,8 +113,10 @@ static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, doub
         const int ka_follows = mat[MAT_KA_FOLLOWS_KD] != 0;
         for (int k = 0; k < 3; k++) {
             double ka = ka_follows ? kd[k] : mat[MAT_KA + k];
-            out->color[k] = ka * f->fp[F_AMBIENT + k] + mat[MAT_EMISSION + k]
-                          + kd[k] * diffuse[k] + mat[MAT_KS + k] * specular[k];
+            out->base[k] = ka * f->fp[F_AMBIENT + k] + mat[MAT_EMISSION + k];
+            out->kd[k] = kd[k];
+            out->ks[k] = mat[MAT_KS + k];
+            out->color[k] = out->base[k] + kd[k] * diffuse[k] + mat[MAT_KS + k] * specular[k];
         }
     }
     out->normal[0] = n.x; out->normal[1] = n.y; out->normal[2] = n.z;
@@ -115,16 +128,68 @@ static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, doub
     }
 }
 
-/* Shade and resolve one tile's pixels into the frame's outputs. */
-static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
-                       const int32_t *ids, int64_t *stats)
+/* A run of pixels whose shading points are lit together. */
+typedef struct {
+    int pixels, points;
+    int px[LIGHT_BATCH], py[LIGHT_BATCH], first[LIGHT_BATCH + 1], covered[LIGHT_BATCH];
+    int count[LIGHT_BATCH];             /* samples of each point */
+    ShadedPoint point[LIGHT_BATCH];
+    LightBatch light;
+} PixelBatch;
+
+/* Light the batch's points, then resolve its pixels into the frame's outputs. */
+static void resolve_batch(const Frame *f, PixelBatch *pb)
 {
     const int samples = f->ip[P_SAMPLES];
     const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT];
     const float *bg = f->fp + F_BACKGROUND;
+    int any = 0;
+    for (int i = 0; i < pb->points && !any; i++) any = pb->point[i].batched;
+    if (any) {
+        pb->light.n = pb->points;
+        light_terms_batch(f, &pb->light);
+        for (int i = 0; i < pb->points; i++) {
+            ShadedPoint *sp = &pb->point[i];
+            if (!sp->batched) continue;
+            for (int k = 0; k < 3; k++)
+                sp->color[k] = sp->base[k] + sp->kd[k] * pb->light.diffuse[k][i] + sp->ks[k] * pb->light.specular[k][i];
+        }
+    }
+    for (int p = 0; p < pb->pixels; p++) {
+        double rgba[4] = {0, 0, 0, 0};
+        const ShadedPoint *main_point = NULL;
+        int main_count = 0;
+        for (int i = pb->first[p]; i < pb->first[p + 1]; i++) {
+            double weight = (double)pb->count[i] / samples;
+            for (int k = 0; k < 3; k++) rgba[k] += weight * pb->point[i].color[k];
+            rgba[3] += weight;
+            if (pb->count[i] > main_count) { main_count = pb->count[i]; main_point = &pb->point[i]; }
+        }
+        double empty = (double)(samples - pb->covered[p]) / samples;
+        for (int k = 0; k < 4; k++) rgba[k] += empty * bg[k];
+        int64_t o = (int64_t)(H - 1 - pb->py[p]) * W + pb->px[p];
+        float *oc = f->out_color + 4 * o;
+        for (int k = 0; k < 4; k++) oc[k] = clamp_color(rgba[k]);
+        if (f->ip[P_PASS_DEPTH]) f->out_depth[o] = main_point ? (float)main_point->depth : INFINITY;
+        if (f->ip[P_PASS_NORMAL])
+            for (int k = 0; k < 3; k++) f->out_normal[3 * o + k] = main_point ? (float)main_point->normal[k] : 0.0f;
+        if (f->ip[P_PASS_UV])
+            for (int k = 0; k < 2; k++) f->out_uv[2 * o + k] = main_point ? (float)main_point->uv[k] : 0.0f;
+    }
+    pb->pixels = pb->points = 0;
+    pb->first[0] = 0;
+}
+
+/* Shade and resolve one tile's pixels into the frame's outputs. */
+static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
+                       const int32_t *ids, int64_t *stats, PixelBatch *pb)
+{
+    const int samples = f->ip[P_SAMPLES];
     int64_t shades = 0, pixels = 0;
     TriangleSetup cache[TRIANGLE_CACHE];
     for (int i = 0; i < TRIANGLE_CACHE; i++) cache[i].t = -1;
+    pb->pixels = pb->points = 0;
+    pb->first[0] = 0;
     for (int py = ty0; py < ty1; py++) {
         for (int px = tx0; px < tx1; px++) {
             const int32_t *pid = ids + ((py - ty0) * TILE_SIZE + (px - tx0)) * samples;
@@ -141,11 +206,8 @@ static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
                 sum_x[u] += f->sample_xy[2 * s];
                 sum_y[u] += f->sample_xy[2 * s + 1];
             }
-            double rgba[4] = {0, 0, 0, 0};
-            ShadedPoint main_point = {{0, 0, 0}, {0, 0, 0}, {0, 0}, 0};
-            int main_count = 0;
+            if (pb->points + n_uniq > LIGHT_BATCH || pb->pixels == LIGHT_BATCH) resolve_batch(f, pb);
             for (int u = 0; u < n_uniq; u++) {
-                ShadedPoint sp;
                 double sx = px + 0.5, sy = py + 0.5;
                 if (count[u] != samples) {
                     sx = px + (double)sum_x[u] / (count[u] * (double)SUBPIXEL_ONE);
@@ -153,27 +215,18 @@ static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
                 }
                 TriangleSetup *ts = &cache[uniq[u] & (TRIANGLE_CACHE - 1)];
                 if (ts->t != uniq[u]) triangle_setup(f, uniq[u], ts);
-                shade_point(f, ts, sx, sy, &sp);
-                double weight = (double)count[u] / samples;
-                for (int k = 0; k < 3; k++) rgba[k] += weight * sp.color[k];
-                rgba[3] += weight;
-                if (count[u] > main_count) { main_count = count[u]; main_point = sp; }
+                int slot = pb->points++;
+                pb->count[slot] = count[u];
+                shade_point(f, ts, sx, sy, &pb->point[slot], &pb->light, slot);
             }
+            int p = pb->pixels++;
+            pb->px[p] = px; pb->py[p] = py; pb->covered[p] = covered;
+            pb->first[p + 1] = pb->points;
             shades += n_uniq;
             pixels += covered > 0;
-            double empty = (double)(samples - covered) / samples;
-            for (int k = 0; k < 4; k++) rgba[k] += empty * bg[k];
-
-            int64_t o = (int64_t)(H - 1 - py) * W + px;
-            float *oc = f->out_color + 4 * o;
-            for (int k = 0; k < 4; k++) oc[k] = clamp_color(rgba[k]);
-            if (f->ip[P_PASS_DEPTH]) f->out_depth[o] = main_count ? (float)main_point.depth : INFINITY;
-            if (f->ip[P_PASS_NORMAL])
-                for (int k = 0; k < 3; k++) f->out_normal[3 * o + k] = main_count ? (float)main_point.normal[k] : 0.0f;
-            if (f->ip[P_PASS_UV])
-                for (int k = 0; k < 2; k++) f->out_uv[2 * o + k] = main_count ? (float)main_point.uv[k] : 0.0f;
         }
     }
+    resolve_batch(f, pb);
     stats[S_SHADES] += shades;
     stats[S_PIXELS_SHADED] += pixels;
 }

@@ -73,17 +73,17 @@ static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int 
             sample_e[s][k] = e.a[k] * f->sample_xy[2 * s] + e.b[k] * f->sample_xy[2 * s + 1] + e.bias[k];
 
     /* Each row is walked only over the span of pixels that can hold a covered
-     * sample. An edge function is linear in the pixel index px: with one
-     * sample the condition "E at the pixel centre >= 0" is A px + C >= 0
-     * exactly; with several, E's largest value over the pixel's square [0, ONE]^2
-     * (at one corner) gives a conservative span. Long thin triangles (wires)
+     * sample. An edge function is linear in the pixel index px: "some sample
+     * of the pixel is inside edge k" needs A px + C + reach_k >= 0, reach_k
+     * being the largest of that edge's per-sample offsets (with one sample,
+     * exactly the test at the pixel centre). Long thin triangles (wires)
      * otherwise test every sample of a mostly empty bounding box. The exact
      * per-sample tests below decide coverage either way. */
     int64_t reach[3];
-    for (int k = 0; k < 3; k++)
-        reach[k] = samples == 1
-            ? (e.a[k] + e.b[k]) * (SUBPIXEL_ONE / 2) + e.bias[k]
-            : ((e.a[k] > 0 ? e.a[k] : 0) + (e.b[k] > 0 ? e.b[k] : 0)) * SUBPIXEL_ONE + e.bias[k];
+    for (int k = 0; k < 3; k++) {
+        reach[k] = sample_e[0][k];
+        for (int s = 1; s < samples; s++) reach[k] = sample_e[s][k] > reach[k] ? sample_e[s][k] : reach[k];
+    }
 
     const int tile_w = TILE_SIZE;
     /* A box of a few pixels is cheaper to test whole than to bound row by row
@@ -111,7 +111,10 @@ static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int 
             row[k] = e.a[k] * (lo << SUBPIXEL_BITS) + e.b[k] * ((int64_t)py << SUBPIXEL_BITS) + e.c[k];
         for (int px = (int)lo; px <= hi; px++) {
             int base = ((py - ty0) * tile_w + (px - tx0)) * samples;
-            for (int s = 0; s < samples; s++) {
+            /* without spans, a pixel no sample of which can be inside is passed
+             * over with one test per edge (its largest value over the pixel) */
+            int may_cover = !small || ((row[0] + reach[0]) | (row[1] + reach[1]) | (row[2] + reach[2])) >= 0;
+            for (int s = 0; s < samples && may_cover; s++) {
                 int64_t e0 = row[0] + sample_e[s][0];
                 int64_t e1 = row[1] + sample_e[s][1];
                 int64_t e2 = row[2] + sample_e[s][2];

@@ -133,16 +133,40 @@ typedef struct {
     int pixels, points;
     int px[LIGHT_BATCH], py[LIGHT_BATCH], first[LIGHT_BATCH + 1], covered[LIGHT_BATCH];
     int count[LIGHT_BATCH];             /* samples of each point */
+    int32_t tri[LIGHT_BATCH];
+    double sx[LIGHT_BATCH], sy[LIGHT_BATCH];
     ShadedPoint point[LIGHT_BATCH];
     LightBatch light;
+    TriangleSetup cache[TRIANGLE_CACHE];
 } PixelBatch;
 
-/* Light the batch's points, then resolve its pixels into the frame's outputs. */
+/* Shade the batch's points, light them, then resolve its pixels into the
+ * frame's outputs. On a dense mesh every point has its own triangle, whose
+ * records are far apart in memory: they are all asked for first (prefetch),
+ * so the misses overlap instead of coming one after another. */
 static void resolve_batch(const Frame *f, PixelBatch *pb)
 {
     const int samples = f->ip[P_SAMPLES];
     const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT];
     const float *bg = f->fp + F_BACKGROUND;
+    const Corners *c = &f->corners;
+    for (int i = 0; i < pb->points; i++) {
+        int32_t t = pb->tri[i];
+        __builtin_prefetch(f->tri.screen + 6 * (int64_t)t);
+        __builtin_prefetch(f->tri.inv_w + 3 * (int64_t)t);
+        __builtin_prefetch(f->tri.orig + t);
+    }
+    for (int i = 0; i < pb->points; i++) {
+        int64_t orig = f->tri.orig[pb->tri[i]];
+        __builtin_prefetch(c->position + 9 * orig);
+        __builtin_prefetch(c->normal + 9 * orig);
+        __builtin_prefetch(c->normal + 9 * orig + 8);
+    }
+    for (int i = 0; i < pb->points; i++) {
+        TriangleSetup *ts = &pb->cache[pb->tri[i] & (TRIANGLE_CACHE - 1)];
+        if (ts->t != pb->tri[i]) triangle_setup(f, pb->tri[i], ts);
+        shade_point(f, ts, pb->sx[i], pb->sy[i], &pb->point[i], &pb->light, i);
+    }
     int any = 0;
     for (int i = 0; i < pb->points && !any; i++) any = pb->point[i].batched;
     if (any) {
@@ -186,8 +210,7 @@ static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
 {
     const int samples = f->ip[P_SAMPLES];
     int64_t shades = 0, pixels = 0;
-    TriangleSetup cache[TRIANGLE_CACHE];
-    for (int i = 0; i < TRIANGLE_CACHE; i++) cache[i].t = -1;
+    for (int i = 0; i < TRIANGLE_CACHE; i++) pb->cache[i].t = -1;
     pb->pixels = pb->points = 0;
     pb->first[0] = 0;
     for (int py = ty0; py < ty1; py++) {
@@ -213,11 +236,11 @@ static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
                     sx = px + (double)sum_x[u] / (count[u] * (double)SUBPIXEL_ONE);
                     sy = py + (double)sum_y[u] / (count[u] * (double)SUBPIXEL_ONE);
                 }
-                TriangleSetup *ts = &cache[uniq[u] & (TRIANGLE_CACHE - 1)];
-                if (ts->t != uniq[u]) triangle_setup(f, uniq[u], ts);
                 int slot = pb->points++;
                 pb->count[slot] = count[u];
-                shade_point(f, ts, sx, sy, &pb->point[slot], &pb->light, slot);
+                pb->tri[slot] = uniq[u];
+                pb->sx[slot] = sx;
+                pb->sy[slot] = sy;
             }
             int p = pb->pixels++;
             pb->px[p] = px; pb->py[p] = py; pb->covered[p] = covered;

@@ -59,10 +59,10 @@ class Workspace:
             # Buffers of one size start at the same offset in their pages, so
             # a loop reading row t of several of them hits the same cache sets
             # (measured: the tile kernel 55 % slower). Each buffer starts at its
-            # own multiple of 64 bytes into its first 4 KiB.
+            # own multiple of 64 bytes past a page boundary.
             colour = 64 * (sum(map(ord, tag)) % 64)
-            base = np.empty(colour + 64 + max(nbytes, 1), np.uint8)
-            colour += (-base.ctypes.data) % 64
+            base = np.empty(colour + 4096 + max(nbytes, 1), np.uint8)
+            colour += (-base.ctypes.data) % 4096    # from a page boundary, wherever malloc put it
             entries.append([base, self._render, colour])
             return _view(base, colour, size, shape, dtype)
 

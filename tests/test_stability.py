@@ -188,8 +188,7 @@ def test_triangles_with_huge_bounding_boxes():
     exactly once; a 2-px-wide diagonal band 8e6 px long covers exactly the
     samples inside it, walking each row only over its span; a floor plane
     whose vertices are 1e6 units away (behind the camera too) gets the
-    analytic depth at every pixel, to the precision of float32 barycentrics
-    of its corners (3 x 2^-24 x 1e6 = 0.18 units)."""
+    analytic depth at every pixel, to float32's precision (1e-6 relative)."""
     W, H = 64, 48
     big = 1e7
     quad = [[(-big, -big), (big, -big), (big, big)], [(-big, -big), (big, big), (-big, big)]]
@@ -222,11 +221,11 @@ def test_triangles_with_huge_bounding_boxes():
     ground = np.isfinite(t) & (t > 0)
     expect = axial_depth(cam, o + t[..., None] * d)
     assert np.isfinite(frame.depth[ground]).all() and np.isinf(frame.depth[~ground & ~np.isnan(t)]).all()
-    # Clipped pieces interpolate the original corners through float32 barycentrics: the error
-    # is up to ~3 x 2^-24 of the corners' distance from the camera (1e6: 0.18 units) and
-    # measured ~0.013 at depth 72 here (see docs/stability.md, "float32 barycentrics").
-    err = np.abs(frame.depth[ground] - expect[ground])
-    assert err.max() <= 3 * 2.0 ** -24 * 1e6, err.max()
+    # Clipped pieces interpolate the original corners through float64 barycentrics: the depth
+    # is right to float32's precision at any size (measured 7e-8 relative; with the float32
+    # barycentrics used before, 9e-3 relative for this floor 1e6 across).
+    err = np.abs(frame.depth[ground] - expect[ground]) / expect[ground]
+    assert err.max() <= 1e-6, err.max()
 
 
 def test_sub_pixel_triangles_are_watertight_and_hit_only_their_samples():
@@ -886,9 +885,7 @@ def _index_texture(height, width):
 def test_16384_texels_long_textures_address_every_texel(height, width):
     """16384 x 1 and 1 x 16384 textures (15 levels): nearest reads the texel
     under each pixel exactly, trilinear the level D = log2(16384 / 64) = 8
-    (each texel the mean of 256). (A 16384 x 16384 texture is 4 GiB plus
-    mips; it builds and samples correctly, but takes ~45 s and 11 GiB here,
-    so the square case is tested at 8192 x 8192 below.)"""
+    (each texel the mean of 256). The square case is the next test."""
     tex = _index_texture(height, width)
     assert tex.level_count == 15
     W = H = 64
@@ -904,14 +901,22 @@ def test_16384_texels_long_textures_address_every_texel(height, width):
 
 
 @pytest.mark.slow
-def test_an_8192_square_texture_addresses_every_texel():
-    """8192 x 8192 (1 GiB float32 RGBA + mips, 14 levels, ~6 s to build and
-    pack here): nearest reads the texel under each pixel exactly, trilinear
-    level 7 (each texel the mean of 128 x 128)."""
-    tex = _index_texture(8192, 8192)
-    assert tex.level_count == 14
+def test_a_16384_square_texture_addresses_every_texel():
+    """16384 x 16384 (4 GiB of float32 RGBA, 5.3 GiB with its 15 levels, built
+    in one buffer that the kernel reads as it is): nearest reads the texel
+    under each pixel exactly, trilinear level 8 (each texel the mean of
+    256 x 256), in one render. The image comes in as uint16 (1.5 GiB), converted
+    straight into level 0. About 30 s here, most of it the first touch of 7 GiB."""
+    h = w = 16384
+    img = np.empty((h, w, 3), np.uint16)
+    img[..., 0] = (np.arange(w, dtype=np.uint16) * 4)[None, :]        # column i: 4 i / 65535
+    img[..., 1] = (np.arange(h, dtype=np.uint16) * 4)[::-1, None]     # top row first: bottom row is v = 0
+    img[..., 2] = 32768
+    tex = Texture.from_array(img, colorspace="linear")
+    del img
+    assert tex.level_count == 15 and tex.levels[-1].shape == (1, 1, 4)
     W = H = 64
-    # one render (the texture is packed once): left half nearest, right half trilinear
+    # left half nearest, right half trilinear: one texture, one render
     pos = np.array([(0, 0, 0), (32, 0, 0), (32, 64, 0), (0, 64, 0), (64, 0, 0), (64, 64, 0)], np.float32)
     tris = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]], np.int32)
     uv = (pos[:, :2] / 64)[tris]
@@ -919,13 +924,14 @@ def test_an_8192_square_texture_addresses_every_texel():
     mats = [Material("n", kd=tex, filter="NEAREST"), Material("t", kd=tex, filter="TRILINEAR")]
     c = tessera.render(Scene([mesh], mats, [], pixel_camera(W, H)), RenderSettings(W, H, lighting="UNLIT")).color
     r, col = np.mgrid[0:H, 0:W]
-    k = 128
-    row = H - 1 - r
+    k, row = 256, H - 1 - r
+    code = lambda i: (4 * i / 65535).astype(np.float32)  # noqa: E731  (the uint16 table, exact)
     left, right = col < 32, col >= 32
-    np.testing.assert_array_equal(c[..., 0][left], ((col * k + k // 2) / 8192).astype(np.float32)[left])
-    np.testing.assert_array_equal(c[..., 1][left], ((row * k + k // 2) / 8192).astype(np.float32)[left])
-    np.testing.assert_allclose(c[..., 0][right], ((col * k + (k - 1) / 2) / 8192)[right], atol=1e-6)
-    np.testing.assert_allclose(c[..., 1][right], ((row * k + (k - 1) / 2) / 8192)[right], atol=1e-6)
+    np.testing.assert_array_equal(c[..., 0][left], code(col * k + k // 2)[left])
+    np.testing.assert_array_equal(c[..., 1][left], code(row * k + k // 2)[left])
+    np.testing.assert_allclose(c[..., 0][right], (4 * (col * k + (k - 1) / 2) / 65535)[right], atol=1e-6)
+    np.testing.assert_allclose(c[..., 1][right], (4 * (row * k + (k - 1) / 2) / 65535)[right], atol=1e-6)
+    np.testing.assert_allclose(c[..., 2], 32768 / 65535, atol=1e-6)
 
 
 def test_non_power_of_two_texture():

@@ -21,7 +21,7 @@ kernels = Extension(
     ],
     define_macros=[("Py_LIMITED_API", "0x030B0000")],
     py_limited_api=True,
-    extra_compile_args=["-O3", "-std=c11", "-pthread", "-fno-math-errno", "-Wall", "-Wextra", "-Wno-unused-parameter"],
+    extra_compile_args=["-O3", "-std=c11", "-pthread", "-fno-math-errno", "-fno-trapping-math", "-Wall", "-Wextra", "-Wno-unused-parameter"],
     extra_link_args=["-pthread", "-lm"],
 )
 

@@ -123,7 +123,9 @@ static void *tile_worker(void *arg)
     int32_t *ids = malloc(n * sizeof(int32_t));
     int32_t *coverage = f->ip[P_PASS_COVERAGE] ? malloc(n * sizeof(int32_t)) : NULL;
     PixelBatch *batch = malloc(sizeof(PixelBatch));
-    int64_t *stats = job->stats[w->index];
+    /* counted on this thread's stack and added once at the end: the job's
+     * per-thread rows share cache lines, and every triangle updates them */
+    int64_t stats[STATS_COUNT] = {0};
     if (!depth || !ids || !batch || (f->ip[P_PASS_COVERAGE] && !coverage)) {
         job->failed = 1; free(depth); free(ids); free(coverage); free(batch); return NULL;
     }
@@ -157,6 +159,7 @@ static void *tile_worker(void *arg)
         stats[S_SHADE_NS] += t2 - t1;
         stats[S_TILES]++;
     }
+    for (int i = 0; i < STATS_COUNT; i++) job->stats[w->index][i] = stats[i];
     free(depth);
     free(ids);
     free(coverage);

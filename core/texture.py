@@ -89,7 +89,10 @@ class Texture:
         self._packed = packed
         self.levels = build_mip_pyramid(packed[:height * width].reshape(height, width, 4), packed,
                                         level0_in_place=True)
-        self.level_count = len(self.levels)
+
+    @property
+    def level_count(self) -> int:
+        return len(self.levels)
 
     def __repr__(self):
         return f"Texture({self.name!r}, {self.width}x{self.height}, {self.level_count} levels)"
@@ -102,7 +105,10 @@ class Texture:
         packed, at = self._packed, 0
         for level in self.levels:
             n = level.shape[0] * level.shape[1]
-            if not (level.base is packed and level.ctypes.data == packed[at:].ctypes.data):
+            in_place = (level.base is packed and level.flags.c_contiguous and level.ndim == 3
+                        and level.shape[2] == 4 and at + n <= len(packed)
+                        and level.ctypes.data == packed[at:].ctypes.data)
+            if not in_place:
                 return self._repack()
             at += n
         return packed
@@ -117,7 +123,7 @@ class Texture:
             view[...] = level
             views.append(view)
             at += n
-        self._packed, self.levels, self.level_count = packed, views, len(views)
+        self._packed, self.levels = packed, views
         return packed
 
     @classmethod

@@ -52,8 +52,11 @@ class Workspace:
             entries = self._pool.setdefault(key, [])
             for entry in entries:
                 base = entry[0]
-                # references: the entry list, `base`, getrefcount's argument
-                if base.size >= entry[2] + nbytes and sys.getrefcount(base) == 3:
+                # free: referred to by the entry and this loop alone. A buffer
+                # over twice the size asked for is left to age out, so that
+                # one huge render does not pin its buffers for good.
+                fits = entry[2] + nbytes <= base.size <= 2 * (entry[2] + nbytes) + (1 << 16)
+                if fits and sys.getrefcount(base) == _FREE_REFS:
                     entry[1] = self._render
                     return _view(base, entry[2], size, shape, dtype)
             # Buffers of one size start at the same offset in their pages, so
@@ -78,6 +81,18 @@ class Workspace:
     def clear(self) -> None:
         with self._lock:
             self._pool.clear()
+
+
+def _free_refs() -> int:
+    """sys.getrefcount of a buffer nobody else holds, seen as Workspace.empty
+    sees it (an interpreter may or may not count the call's own argument)."""
+    entries = [[np.empty(1, np.uint8), 0, 0]]
+    for entry in entries:
+        base = entry[0]
+        return sys.getrefcount(base)
+
+
+_FREE_REFS = _free_refs()
 
 
 def _view(base, offset, size, shape, dtype):

@@ -455,3 +455,27 @@ def test_texture_attributes():
     texture = Texture.from_array(np.zeros((6, 10, 3), np.uint8), name="t")
     assert (texture.width, texture.height, texture.level_count) == (10, 6, 4)
     assert texture.name == "t"
+
+
+def test_a_replaced_or_shortened_level_list_is_what_the_kernel_reads():
+    """Texture.levels is public: a shorter list, or levels that are not views of
+    the packed buffer (copies, transposes), are packed again before rendering."""
+    from tessera import Material, Mesh, RenderSettings, Scene, render
+    from helpers import pixel_camera
+    tex = Texture.from_array(np.full((64, 64, 3), 0.5, np.float32), colorspace="linear")
+    tex.levels = tex.levels[:1]
+    assert tex.level_count == 1
+    texels, level_table, texture_table = pack_textures([tex])
+    assert texture_table.tolist() == [[0, 1]] and len(level_table) == 1
+    pos = np.array([(0, 0, 0), (8, 0, 0), (8, 8, 0), (0, 8, 0)], np.float32)
+    tris = np.array([[0, 1, 2], [0, 2, 3]], np.int32)
+    mesh = Mesh(pos, tris, uvs=(pos[:, :2] / 8)[tris])
+    scene = Scene([mesh], [Material("m", kd=tex, filter="TRILINEAR")], [], pixel_camera(8, 8))
+    c = render(scene, RenderSettings(8, 8, lighting="UNLIT")).color
+    np.testing.assert_allclose(c[..., :3], 0.5, atol=1e-6)
+    # a transposed level 0 (same shape, another layout): read as the user sees it
+    ramp = np.linspace(0, 1, 16, dtype=np.float32)
+    tex = Texture.from_array(np.repeat(ramp[None, :, None], 16, axis=0).repeat(3, axis=2), colorspace="linear")
+    tex.levels[0] = tex.levels[0].transpose(1, 0, 2)
+    packed = tex.packed_levels()
+    np.testing.assert_array_equal(packed[:256].reshape(16, 16, 4), tex.levels[0])

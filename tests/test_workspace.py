@@ -44,3 +44,24 @@ def test_a_frame_kept_by_the_caller_is_not_overwritten_by_the_next_render():
     moved = tessera.render(scene, tessera.RenderSettings(64, 48, background=(1, 0, 0, 1)))
     assert np.array_equal(first.color, kept) and not np.array_equal(moved.color, kept)
     assert WORKSPACE.held_bytes() > 0
+
+
+def test_a_buffer_much_larger_than_asked_is_not_pinned_by_small_requests():
+    ws = Workspace()
+    ws.empty("xy", 1 << 25, np.float32)
+    for _ in range(KEEP_RENDERS + 3):
+        ws.next_render()
+        ws.empty("xy", 10, np.float32)
+    assert ws.held_bytes() < 1 << 20
+
+
+def test_the_free_reference_count_is_measured_not_assumed():
+    from tessera import workspace
+    ws = Workspace()
+    a = ws.empty("t", 100, np.uint8)
+    b = ws.empty("t", 100, np.uint8)        # a is held: must not be handed out again
+    assert not np.shares_memory(a, b)
+    del a
+    c = ws.empty("t", 100, np.uint8)        # a's buffer is free now (b is still held)
+    assert not np.shares_memory(b, c)
+    assert workspace._FREE_REFS >= 2

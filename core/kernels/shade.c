@@ -241,15 +241,19 @@ static void light_terms_batch_baseline(const Frame *f, LightBatch *lb)
     light_terms_batch_body(f, lb);
 }
 
+static int lighting_uses_avx2 = 0;
+
+/* Once, when the module loads (before any thread): TESSERA_SIMD=0 forces
+ * the baseline (the tests compare the two). */
+static void choose_lighting_build(void)
+{
+    const char *env = getenv("TESSERA_SIMD");
+    __builtin_cpu_init();
+    lighting_uses_avx2 = !(env && env[0] == '0') && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+}
+
 static void light_terms_batch(const Frame *f, LightBatch *lb)
 {
-    static int avx2 = -1;
-    if (avx2 < 0) {
-        /* TESSERA_SIMD=0 forces the baseline (the tests compare the two) */
-        const char *env = getenv("TESSERA_SIMD");
-        __builtin_cpu_init();
-        avx2 = !(env && env[0] == '0') && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-    }
-    if (avx2) light_terms_batch_avx2(f, lb);
+    if (lighting_uses_avx2) light_terms_batch_avx2(f, lb);
     else light_terms_batch_baseline(f, lb);
 }

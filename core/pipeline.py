@@ -7,6 +7,7 @@ need are left out, and the report says which and why.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -22,6 +23,10 @@ from .scene import Camera, RenderSettings, Scene
 from .shade import light_points, pack_lights, pack_materials
 from .texture import pack_textures
 from .workspace import WORKSPACE
+
+
+# Longest stretch of tile work between two polls of the cancel callback.
+BATCH_SECONDS = 0.03
 
 
 class RenderCancelled(Exception):
@@ -316,14 +321,27 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
             p.materials, p.lights, p.texels, p.level_table, p.texture_table,
             color, depth, normal, uv, coverage, stats]
     ntiles = len(tile_offsets) - 1
-    batch = ntiles if cancel is None and progress is None else max(threads * 2, 1)
     with report.stage("raster+shade") as st:
-        for begin in range(0, ntiles, batch):
-            if cancel is not None and cancel():
-                raise RenderCancelled("render cancelled")
-            _kernels.render_tiles(*args, begin, min(begin + batch, ntiles))
-            if progress is not None:
-                progress(min(begin + batch, ntiles) / ntiles)
+        if cancel is None and progress is None:
+            _kernels.render_tiles(*args, 0, ntiles)
+        else:
+            # Tiles in batches between polls, sized to take about BATCH_SECONDS
+            # each: a few tiles a call starts threads a hundred times a frame
+            # and leaves one idle at every batch's end (the 1M-triangle sphere at
+            # 1080p in batches of 4 tiles: 125 ms, in one call 105); the first
+            # batch measures.
+            begin, batch = 0, max(threads * 2, 1)
+            while begin < ntiles:
+                if cancel is not None and cancel():
+                    raise RenderCancelled("render cancelled")
+                end = min(begin + batch, ntiles)
+                t0 = time.perf_counter()
+                _kernels.render_tiles(*args, begin, end)
+                per_tile = (time.perf_counter() - t0) / (end - begin)
+                batch = int(min(max(BATCH_SECONDS / max(per_tile, 1e-9), threads * 2, 1), 4 * batch))
+                begin = end
+                if progress is not None:
+                    progress(begin / ntiles)
         st.detail = (f"{threads} threads, {settings.samples} sample(s)/pixel, "
                      f"{stats[L.S_SHADES]} shades for {stats[L.S_PIXELS_SHADED]} covered pixels")
     if settings.samples == 1:

@@ -192,3 +192,22 @@ def test_c_triangle_setup_equals_the_numpy_setup(rng):
             for name in ("xy", "screen", "bbox", "depth", "inv_w", "piece", "orig"):
                 assert np.array_equal(getattr(fast, name)[unclipped], getattr(ref, name)[mask]), name
             assert (np.diff(fast.orig) >= 0).all()     # submission order is kept
+
+
+@pytest.mark.parametrize("bad", [-1, 3, 2**31 - 1])
+def test_kernels_refuse_vertex_indices_out_of_range(bad):
+    """The kernels check the indices they are given (one vectorized pass), whatever the caller."""
+    from tessera import _kernels
+    from tessera.raster import setup_screen_triangles
+    clip = np.array([[0, 0, 0, 1], [0.5, 0, 0, 1], [0, 0.5, 0, 1]], np.float64)
+    tris = np.zeros((5000, 3), np.int32)
+    tris[:, 1], tris[:, 2] = 1, 2
+    tris[4321, 1] = bad
+    with pytest.raises(ValueError, match="vertex index out of range"):
+        setup_screen_triangles(clip, tris, 16, 16)
+    world = clip[:, :3].copy()
+    out = [np.empty((5000, 3, 3), np.float32), np.empty((5000, 3), np.float32), np.empty((5000, 3, 3), np.float32)]
+    with pytest.raises(ValueError, match="indices"):
+        _kernels.assemble_mesh(world, tris, out[0], out[1], out[2], True, np.zeros(1, np.float32),
+                               (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0, 1, 2), np.empty(5000, np.float32),
+                               (0.0, 0.0, 5.0), (0.0, 0.0, -1.0), False, 2)

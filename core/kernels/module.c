@@ -59,6 +59,16 @@ static void release_all(Buf *bufs, int n)
         if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
 }
 
+/* Whether any index is outside [0, n): one unsigned compare each and no
+ * early exit, so the loop vectorizes (3M indices: a fraction of a millisecond). */
+static int indices_out_of_range(const int32_t *idx, int64_t count, int64_t n)
+{
+    uint32_t bad = 0;
+    const uint32_t limit = n > 0xffffffffLL ? 0xffffffffu : (uint32_t)n;
+    for (int64_t i = 0; i < count; i++) bad |= (uint32_t)idx[i] >= limit;
+    return bad != 0;
+}
+
 /* ---- parallel loops over triangles --------------------------------------- */
 
 typedef void (*RangeFn)(void *ctx, int thread, int64_t begin, int64_t end);
@@ -431,13 +441,12 @@ static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
         return NULL;
     }
     const int32_t *cv = b[1].view.buf;
-    for (int64_t i = 0; i < 3 * j->triangles; i++)
-        if (cv[i] < 0 || cv[i] >= vertices) {
-            release_all(b, 11);
-            free(j);
-            PyErr_SetString(PyExc_ValueError, "setup_triangles: vertex index out of range");
-            return NULL;
-        }
+    if (indices_out_of_range(cv, 3 * j->triangles, vertices)) {
+        release_all(b, 11);
+        free(j);
+        PyErr_SetString(PyExc_ValueError, "setup_triangles: vertex index out of range");
+        return NULL;
+    }
     j->clip_vertices = b[0].view.buf;
     j->screen_vertices = b[10].view.buf;
     j->vertices = vertices;
@@ -521,7 +530,7 @@ static PyObject *py_assemble_mesh(PyObject *self, PyObject *args)
     int bad = b[2].view.len < triangles * 36 || b[3].view.len < triangles * 12 || b[4].view.len < triangles * 36
               || (!averaged && b[5].view.len < triangles * 36) || b[6].view.len < triangles * 4;
     for (int c = 0; c < 3; c++) bad |= order[c] < 0 || order[c] > 2;
-    for (int64_t i = 0; !bad && i < 3 * triangles; i++) bad = tris[i] < 0 || tris[i] >= vertices;
+    bad |= indices_out_of_range(tris, 3 * triangles, vertices);
     if (bad) {
         release_all(b, 7);
         PyErr_SetString(PyExc_ValueError, "assemble_mesh: inconsistent array sizes or indices");

@@ -103,7 +103,7 @@ def light_points(kernels, ip, fp, lights, positions, normals, shininess) -> np.n
 
 
 def blinn_phong_terms(P, n, v, lights, shininess, origin=np.zeros(3)):
-    """NumPy reference of kernels/shade.c light_terms: (diffuse, specular) sums, each (N, 3).
+    """NumPy reference of kernels/shade.c light_terms_batch: (diffuse, specular) sums, each (N, 3).
 
     P, n, v are (N, 3) (n and v unit); ``lights`` are scene light objects;
     P is relative to ``origin``."""

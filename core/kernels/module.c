@@ -343,8 +343,8 @@ static PyObject *py_bin_triangles(PyObject *self, PyObject *args)
     return PyLong_FromLong(chunks);
 }
 
-/* Light sums at arbitrary points: the same light_terms() the Phong path uses,
- * for Gouraud's vertices and flat shading's face centroids. */
+/* Light sums at arbitrary points: the same light_terms_batch() the Phong path
+ * uses, for Gouraud's vertices and flat shading's face centroids. */
 static PyObject *py_light_points(PyObject *self, PyObject *args)
 {
     PyObject *o[7];
@@ -370,16 +370,29 @@ static PyObject *py_light_points(PyObject *self, PyObject *args)
     }
     const float *pos = b[3].view.buf, *nrm = b[4].view.buf, *shin = b[5].view.buf;
     float *out = b[6].view.buf;
+    LightBatch *lb = malloc(sizeof(LightBatch));
+    if (!lb) { release_all(b, 7); return PyErr_NoMemory(); }
     Py_BEGIN_ALLOW_THREADS
-    for (int64_t i = 0; i < n; i++) {
-        Vec3 P = v3_load(pos + 3 * i), nv = v3_load(nrm + 3 * i);
-        double d[3], s[3];
-        /* a negative shininess marks a point whose material has k_s = 0 */
-        int want_specular = shin[i] >= 0;
-        light_terms(&f, P, nv, viewer_direction(&f, P), want_specular ? shin[i] : 0, want_specular, d, s);
-        for (int k = 0; k < 3; k++) { out[6 * i + k] = clamp_color(d[k]); out[6 * i + 3 + k] = clamp_color(s[k]); }
+    for (int64_t first = 0; first < n; first += LIGHT_BATCH) {
+        lb->n = n - first < LIGHT_BATCH ? (int)(n - first) : LIGHT_BATCH;
+        for (int i = 0; i < lb->n; i++) {
+            const float *p = pos + 3 * (first + i), *q = nrm + 3 * (first + i);
+            lb->px[i] = p[0]; lb->py[i] = p[1]; lb->pz[i] = p[2];
+            lb->nx[i] = q[0]; lb->ny[i] = q[1]; lb->nz[i] = q[2];
+            /* a negative shininess marks a point whose material has k_s = 0 */
+            float s = shin[first + i];
+            lb->shininess[i] = s >= 0 ? s : 0;
+            lb->want_specular[i] = s >= 0 ? 1.0 : 0.0;
+        }
+        light_terms_batch(&f, lb);
+        for (int i = 0; i < lb->n; i++)
+            for (int k = 0; k < 3; k++) {
+                out[6 * (first + i) + k] = clamp_color(lb->diffuse[k][i]);
+                out[6 * (first + i) + 3 + k] = clamp_color(lb->specular[k][i]);
+            }
     }
     Py_END_ALLOW_THREADS
+    free(lb);
     release_all(b, 7);
     Py_RETURN_NONE;
 }

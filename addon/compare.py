@@ -117,6 +117,22 @@ class RenderFailed(Exception):
     """A renderer produced no image (exit 1)."""
 
 
+def run_command(prog: str, run, args, input_errors=()) -> int:
+    """``run(args)`` for the command ``tessera <prog>``, its errors as one line
+    on stderr and an exit code: 2 bad input, 1 a render failed, 130 interrupted."""
+    try:
+        return run(args)
+    except (CompareError, *input_errors) as e:
+        print(f"tessera {prog}: error: {e}", file=sys.stderr)
+        return 2
+    except RenderFailed as e:
+        print(f"tessera {prog}: render failed: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"tessera {prog}: interrupted", file=sys.stderr)
+        return 130
+
+
 @dataclass
 class Render:
     name: str
@@ -627,19 +643,7 @@ def run(args):
 
 
 def main(argv=None):
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except CompareError as e:
-        print(f"tessera compare: error: {e}", file=sys.stderr)
-        return 2
-    except RenderFailed as e:
-        print(f"tessera compare: render failed: {e}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("tessera compare: interrupted", file=sys.stderr)
-        return 130
+    return run_command("compare", run, build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

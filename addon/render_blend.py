@@ -21,7 +21,7 @@ import sys
 
 import bpy
 
-from .compare import AA_MODES, CompareError, ensure_registered, open_blend, set_tessera_aa
+from .compare import AA_MODES, CompareError, ensure_registered, open_blend, run_command, set_tessera_aa
 
 # extension -> (Blender file format, colour mode)
 FORMATS = {
@@ -108,15 +108,7 @@ def run(args):
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
-    try:
-        return run(args)
-    except CompareError as e:
-        print(f"tessera render: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("tessera render: interrupted", file=sys.stderr)
-        return 130
+    return run_command("render", run, build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

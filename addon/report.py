@@ -968,17 +968,7 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     args.argv = argv
-    try:
-        return run(args)
-    except (ReportError, compare.CompareError) as e:
-        print(f"tessera report: error: {e}", file=sys.stderr)
-        return 2
-    except compare.RenderFailed as e:
-        print(f"tessera report: render failed: {e}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("tessera report: interrupted", file=sys.stderr)
-        return 130
+    return compare.run_command("report", run, args, input_errors=(ReportError,))
 
 
 if __name__ == "__main__":

@@ -68,12 +68,6 @@ def _normal_matrix(matrix: np.ndarray) -> np.ndarray:
     return np.ldexp(inverse, 1 - int(np.frexp(np.abs(inverse).max())[1]))
 
 
-def _rows_times(rows: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """rows @ matrix for many short rows. einsum, not @: a (N, 3) by (3, 4)
-    product through BLAS took 190 ms for half a million rows here, einsum 14 ms."""
-    return np.einsum("...i,ij->...j", rows, matrix)
-
-
 def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None, threads: int = 1) -> Corners:
     """Corners of every mesh, positions relative to ``origin``; ``mvp`` maps those to clip space.
 

@@ -241,16 +241,8 @@ def texture_for_image(image, material_name: str, log, cache: LruCache = TEXTURES
                 cache.put(key, tex)
                 return tex, False
             # OpenImageIO cannot read it (a format only Blender reads?): try Blender's buffer.
-            try:
-                tex = _read_pixels(image, cs)
-            except (ValueError, RuntimeError):
-                tex = None
-            if tex is None:
-                log.warn(f"material '{material_name}': image '{image.name}' at '{path}' cannot be read "
-                         f"({reason}) (rendered magenta)")
-                return magenta_texture(), False
-            cache.put(key, tex)
-            return tex, False
+            return _pixels_or_magenta(image, cs, key, cache, log, material_name,
+                                      f"at '{path}' cannot be read ({reason})")
     # Packed, generated, edited or movie images: Blender's own buffer.
     if image.is_dirty:
         key = None  # edited in Blender: the buffer changes without anything we can key on
@@ -262,13 +254,19 @@ def texture_for_image(image, material_name: str, log, cache: LruCache = TEXTURES
     tex = cache.get(key)
     if tex is not None:
         return tex, True
+    return _pixels_or_magenta(image, cs, key, cache, log, material_name,
+                              f"has no pixels ({image.source.lower()})")
+
+
+def _pixels_or_magenta(image, cs, key, cache, log, material_name, problem):
+    """The texture from Blender's own pixel buffer, cached under ``key``; magenta
+    and a warning ("image ... <problem>") if there is none. (texture, from cache?)"""
     try:
         tex = _read_pixels(image, cs)
     except (ValueError, RuntimeError):
         tex = None
     if tex is None:
-        log.warn(f"material '{material_name}': image '{image.name}' has no pixels "
-                 f"({image.source.lower()}) (rendered magenta)")
+        log.warn(f"material '{material_name}': image '{image.name}' {problem} (rendered magenta)")
         return magenta_texture(), False
     cache.put(key, tex)
     return tex, False

@@ -70,9 +70,7 @@ class Texture:
     """
 
     def __init__(self, level0, name="texture"):
-        level0 = np.asarray(level0)
-        if level0.dtype != np.float32:
-            level0 = level0.astype(np.float32)
+        level0 = np.asarray(level0)    # cast to float32 by the copy into the packed buffer below
         if level0.ndim != 3 or level0.shape[2] != 4 or 0 in level0.shape:
             raise ValueError(f"{name}: level 0 must have shape (h, w, 4) with h, w >= 1, "
                              f"got {level0.shape}")
@@ -114,15 +112,11 @@ class Texture:
         return packed
 
     def _repack(self) -> np.ndarray:
-        total = sum(level.shape[0] * level.shape[1] for level in self.levels)
-        packed = np.empty((total, 4), np.float32)
-        views, at = [], 0
-        for level in self.levels:
-            n = level.shape[0] * level.shape[1]
-            view = packed[at:at + n].reshape(level.shape[0], level.shape[1], 4)
+        sizes = [level.shape[:2] for level in self.levels]
+        packed = np.empty((sum(h * w for h, w in sizes), 4), np.float32)
+        views = _level_views(packed, sizes)
+        for view, level in zip(views, self.levels):
             view[...] = level
-            views.append(view)
-            at += n
         self._packed, self.levels = packed, views
         return packed
 
@@ -286,6 +280,15 @@ def mip_sizes(height: int, width: int) -> list:
     return sizes
 
 
+def _level_views(packed: np.ndarray, sizes) -> list:
+    """(h, w, 4) views of ``packed`` ((texels, 4)), one per (h, w), one after the other."""
+    views, at = [], 0
+    for h, w in sizes:
+        views.append(packed[at:at + h * w].reshape(h, w, 4))
+        at += h * w
+    return views
+
+
 def _packed_buffer(height: int, width: int) -> np.ndarray:
     return np.empty((sum(h * w for h, w in mip_sizes(height, width)), 4), np.float32)
 
@@ -303,10 +306,7 @@ def build_mip_pyramid(level0, packed=None, level0_in_place=False):
         for _ in sizes[1:]:
             levels.append(_downsample(levels[-1]))
         return levels
-    levels, at = [], 0
-    for h, w in sizes:
-        levels.append(packed[at:at + h * w].reshape(h, w, level0.shape[2]))
-        at += h * w
+    levels = _level_views(packed, sizes)
     if not level0_in_place:
         levels[0][...] = level0
     for previous, level in zip(levels, levels[1:]):

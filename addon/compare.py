@@ -96,13 +96,13 @@ import bpy
 
 from .export._compat import uses_nodes
 from .export.nodes import linked_source, output_node
+from .properties import AA_COUNTS
 
 GAP = 2            # pixels between panels and rows
 LABEL = 16         # height of the label strip above each row
 # render_aa sample counts used; '32' is left out: it darkens flat colour by 1 % (see docs/compare.md)
 WORKBENCH_COUNTS = (5, 8, 11, 16)
 AA_MODES = ("NONE", "SSAA", "MSAA", "FXAA", "TAA")
-AA_COUNTS = {"MSAA": (1, 2, 4, 8, 16), "SSAA": (4, 9, 16), "TAA": tuple(range(1, 257))}
 SAMPLED_AA = ("MSAA", "SSAA", "TAA")    # Tessera modes with aa_samples samples per pixel
 EEVEE_SAMPLES = 16
 USAGE_PACKAGES = ("comparing needs flip-evaluator and scikit-image beside bpy "

@@ -2,9 +2,16 @@
 
 It only translates: export.export_scene turns Blender's data into a
 tessera.Scene, tessera.render does the work, result.write_frame copies the
-frame into Blender's render result. Errors reach the user through report()
-and error_set(), never as a traceback in the UI.
+frame into Blender's render result. Blender calls render() once per view
+layer, with that layer's depsgraph (its visible collections, holdouts and
+passes); each view of a multi-view (stereo) render is rendered here from the
+camera Blender gives that view, into its own result view.
+
+Errors reach the user once, as an ERROR report, never as a traceback in the
+UI. An interrupt (Ctrl-C in Blender as a Python module, where it arrives as
+KeyboardInterrupt) is a cancel: nothing is written.
 """
+import copy
 import time
 import traceback
 
@@ -12,6 +19,7 @@ import bpy
 
 import tessera
 
+from .properties import samples_for
 from .result import register_passes, write_frame
 
 # TAA history per scene and view layer, kept between the frames of an
@@ -36,16 +44,23 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
     bl_label = "Tessera"
     bl_use_preview = False
     bl_use_postprocess = True
-    # Material and world node trees are Blender's own; the viewport's
-    # "Rendered" mode falls back to Eevee, since Tessera renders frames only.
+    # Material and world node trees are Blender's own; Material Preview
+    # shading in the viewport uses Eevee.
     bl_use_shading_nodes_custom = False
     bl_use_eevee_viewport = True
 
     def render(self, depsgraph):
+        from .export.budget import reworded  # noqa: PLC0415 - keeps registration light
+
+        self._result_bytes = 0
         try:
             self._render(depsgraph)
         except tessera.RenderCancelled:
             pass  # Blender discards the result of a cancelled render
+        except KeyboardInterrupt:
+            self._fail("render interrupted (Ctrl-C): nothing was written")
+        except tessera.MemoryBudgetError as e:
+            self._fail(reworded(e, self._result_bytes))
         except (ValueError, MemoryError) as e:
             self._fail(str(e))
         except Exception as e:  # noqa: BLE001 - the UI must never see a traceback
@@ -53,42 +68,77 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
             self._fail(f"unexpected {type(e).__name__}: {e} (details in the console)")
 
     def _fail(self, message):
+        # An ERROR report alone: Blender prints it once, shows it in the UI, fails
+        # the render operator (RuntimeError in a script) and writes no file.
+        # error_set() would print it a second time and, alone, lets Blender
+        # write the empty result.
         self.report({'ERROR'}, f"Tessera: {message}")
-        self.error_set(f"Tessera: {message}")
+
+    def _views(self, layer_name):
+        """The result views this render fills: ("",) unless multi-view is on."""
+        probe = self.begin_result(0, 0, 1, 1, layer=layer_name)
+        try:
+            return tuple(v.name for v in probe.views) or ("",)
+        finally:
+            self.end_result(probe, cancel=True)
+
+    def _settings(self, props, exported, passes, budget):
+        samples, note = samples_for(props.aa, props.aa_samples)
+        settings = tessera.RenderSettings(
+            width=exported.width, height=exported.height,
+            lighting=props.lighting, shading=props.shading,
+            aa=props.aa, aa_samples=samples,
+            texture_filter=props.texture_filter, backface_culling=props.backface_culling,
+            two_sided=props.two_sided, background=exported.background, passes=passes,
+            threads=props.threads, region=exported.region, memory_budget=budget)
+        return settings, note
 
     def _render(self, depsgraph):
         from .export import export_scene  # noqa: PLC0415 - keeps registration light
+        from .export import budget as _budget  # noqa: PLC0415
+        from .export.camera import view_camera  # noqa: PLC0415
 
         scene = depsgraph.scene
         props = scene.tessera
-        self.update_stats("", "Tessera | exporting scene")
-        start = time.perf_counter()
-        exported = export_scene(depsgraph)
-        if self.test_break():
-            return
         view_layer = depsgraph.view_layer
         passes = tuple(name for name, on in (("depth", view_layer.use_pass_z),
                                              ("normal", view_layer.use_pass_normal),
                                              ("uv", view_layer.use_pass_uv)) if on)
+        views = self._views(view_layer.name)
+        self.update_stats("", f"Tessera | {view_layer.name} | checking the memory budget")
+        probe = _budget.probe_settings(scene, props, passes, samples_for(props.aa, props.aa_samples)[0])
+        budget = _budget.budget_bytes(props)
+        self._result_bytes = _budget.check_before_export(depsgraph, probe, budget, len(views))
+        self.update_stats("", f"Tessera | {view_layer.name} | exporting scene")
+        start = time.perf_counter()
+        exported = export_scene(depsgraph)
+        if self.test_break():
+            return
         exported.scene.ambient = exported.scene.ambient * props.ambient
-        settings = tessera.RenderSettings(
-            width=exported.width, height=exported.height,
-            lighting=props.lighting, shading=props.shading,
-            aa=props.aa, aa_samples=props.aa_samples,
-            texture_filter=props.texture_filter, backface_culling=props.backface_culling,
-            two_sided=props.two_sided, background=exported.background, passes=passes,
-            threads=props.threads, region=exported.region)
-        self.update_stats("", "Tessera | rendering")
-        history = _taa_history(scene, view_layer) if props.aa == "TAA" else None
-        frame = tessera.render(exported.scene, settings, progress=self.update_progress, cancel=self.test_break,
-                               history=history)
-        write_frame(self, frame, exported.region)
-        for warning in exported.warnings + frame.report.warnings:
+        settings, note = self._settings(props, exported, passes, budget - self._result_bytes)
+        warnings = exported.warnings + ([note] if note else [])
+        reports = []
+        for i, view in enumerate(views):
+            scene_for_view = exported.scene
+            if len(views) > 1 or view:
+                self.active_view_set(view)
+                scene_for_view = copy.copy(exported.scene)
+                scene_for_view.camera = view_camera(self, depsgraph, scene, exported.width, exported.height)
+            shown = f" | view {view}" if view else ""
+            self.update_stats("", f"Tessera | {view_layer.name}{shown} | rendering")
+            history = _taa_history(scene, view_layer) if props.aa == "TAA" else None
+            frame = tessera.render(scene_for_view, settings, cancel=self.test_break, history=history,
+                                   progress=lambda f, i=i: self.update_progress((i + f) / len(views)))
+            write_frame(self, frame, exported.region, layer=view_layer.name, view=view)
+            warnings += [w for w in frame.report.warnings if w not in warnings]
+            reports.append(frame.report)
+        for warning in warnings:
             self.report({'WARNING'}, f"Tessera: {warning}")
         total = time.perf_counter() - start
         self.update_stats("", f"Tessera | {total * 1e3:.0f} ms (export {exported.seconds * 1e3:.0f} ms)")
         print(f"Tessera: exported in {exported.seconds * 1e3:.1f} ms; {'; '.join(exported.notes)}")
-        print(frame.report)
+        for report in reports:
+            print(report)
 
     def update_render_passes(self, scene=None, renderlayer=None):
         register_passes(self, scene, renderlayer)

@@ -109,6 +109,7 @@ class TESSERA_PT_performance(TesseraPanel, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         layout.prop(context.scene.tessera, "threads")
+        layout.prop(context.scene.tessera, "memory_budget")
 
 
 class TESSERA_PT_passes(TesseraPanel, bpy.types.Panel):

@@ -1,14 +1,43 @@
 """``scene.tessera``: the render settings. The names are a scripting contract:
-lighting, shading, aa, aa_samples, texture_filter keep their names and values."""
+lighting, shading, aa, aa_samples, texture_filter keep their names and values.
+
+``aa_samples`` is one number for three modes that take different counts
+(MSAA 1, 2, 4, 8, 16; SSAA 4, 9, 16; TAA 1-256). Switching ``aa`` in the UI
+moves it to the nearest count the new mode takes; a script that sets an
+invalid pair renders with the nearest valid count and a warning that says so
+(``samples_for``), never fails at render time.
+"""
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
+
+from tessera.scene import MSAA_COUNTS, SSAA_COUNTS
+
+TAA_MAX_SUBFRAMES = 256
+AA_COUNTS = {"MSAA": MSAA_COUNTS, "SSAA": SSAA_COUNTS, "TAA": tuple(range(1, TAA_MAX_SUBFRAMES + 1))}
+
+
+def samples_for(aa: str, samples: int):
+    """(the count ``aa`` renders with, a warning or None): the nearest count the mode
+    takes, ties to the smaller (cheaper) one."""
+    allowed = AA_COUNTS.get(aa)
+    if allowed is None or samples in allowed:
+        return samples, None
+    nearest = min(allowed, key=lambda n: (abs(n - samples), n))
+    return nearest, (f"{aa} takes {', '.join(map(str, allowed)) if aa != 'TAA' else f'1-{TAA_MAX_SUBFRAMES}'} "
+                     f"samples: aa_samples {samples} rendered as {nearest}")
+
+
+def _snap_samples(props, _context):
+    value, note = samples_for(props.aa, props.aa_samples)
+    if note is not None:
+        props.aa_samples = value
 
 
 class TesseraSceneSettings(bpy.types.PropertyGroup):
     lighting: EnumProperty(
         name="Lighting",
         items=(("BLINN_PHONG", "Blinn-Phong", "Ambient + diffuse + specular with I/r² falloff"),
-               ("UNLIT", "Unlit", "Base colour only (compare with Workbench's Flat lighting)")),
+               ("UNLIT", "Unlit", "Base colour + emission, as under a white ambient light of 1 (compare with Workbench's Flat lighting)")),
         default="BLINN_PHONG")
     shading: EnumProperty(
         name="Shading",
@@ -23,11 +52,11 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
                ("MSAA", "MSAA", "Multisampling: coverage and depth per sample, one shade per pixel per triangle"),
                ("FXAA", "FXAA", "FXAA 3.11 post-process on the finished image"),
                ("TAA", "TAA", "Temporal: jittered sub-frames accumulated into the frame")),
-        default="MSAA")
+        default="MSAA", update=_snap_samples)
     aa_samples: IntProperty(
         name="Samples",
-        description="MSAA: samples per pixel (2, 4, 8, 16); SSAA: k x k (4, 9, 16); TAA: sub-frames",
-        default=4, min=1, max=256)
+        description="MSAA: samples per pixel (1, 2, 4, 8, 16); SSAA: k x k (4, 9, 16); TAA: sub-frames (1-256)",
+        default=4, min=1, max=TAA_MAX_SUBFRAMES)
     texture_filter: EnumProperty(
         name="Texture Filter",
         items=(("NEAREST", "Nearest", "The texel under the pixel centre"),
@@ -39,6 +68,11 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
         name="Ambient", description="Scale of the world colour used as ambient light I_a",
         default=1.0, min=0.0, soft_max=4.0)
     threads: IntProperty(name="Threads", description="Worker threads (0 = all cores)", default=0, min=0, max=64)
+    memory_budget: FloatProperty(
+        name="Memory Budget",
+        description="Most memory a render may take, in GiB, checked before anything is loaded; "
+                    "0 = three quarters of this machine's memory",
+        default=0.0, min=0.0, soft_max=256.0, precision=1)
     backface_culling: BoolProperty(name="Backface Culling", default=False)
     two_sided: BoolProperty(
         name="Two-Sided Lighting", description="Light back faces with the flipped normal, as Eevee does",

@@ -7,6 +7,7 @@ so compositor setups made for Cycles and Eevee keep working.
 import numpy as np
 
 BACKGROUND_DEPTH = 1e10
+BAND_FLOATS = 2**26      # floats of the widest pass written at once (256 MiB)
 
 
 def register_passes(engine, scene, view_layer):
@@ -19,30 +20,37 @@ def register_passes(engine, scene, view_layer):
         engine.register_pass(scene, view_layer, "UV", 3, "UVA", 'VECTOR')
 
 
-def _bottom_up(image, region):
-    if region is not None:
-        x0, y0, x1, y1 = region
-        H = image.shape[0]
-        image = image[H - y1:H - y0, x0:x1]
-    return np.ascontiguousarray(image[::-1], dtype=np.float32)
+def _band_rows(width: int) -> int:
+    # foreach_set counts in a C int; bands also bound the bottom-up copies.
+    return max(1, BAND_FLOATS // (4 * width))
 
 
-def write_frame(engine, frame, region=None):
+def write_frame(engine, frame, region=None, layer="", view=""):
+    """Copy the frame into the result of ``layer`` and ``view``, in bands of rows."""
     H, W = frame.color.shape[:2]
     x0, y0, x1, y1 = region if region is not None else (0, 0, W, H)
-    # With a render border, the result is already placed at the border:
-    # coordinates are relative to it.
-    result = engine.begin_result(0, 0, x1 - x0, y1 - y0)
-    try:
-        passes = result.layers[0].passes
-        passes["Combined"].rect.foreach_set(_bottom_up(frame.color, region).ravel())
-        if frame.depth is not None and passes.find("Depth") >= 0:
-            depth = np.where(np.isfinite(frame.depth), frame.depth, BACKGROUND_DEPTH)
-            passes["Depth"].rect.foreach_set(_bottom_up(depth, region).ravel())
-        if frame.normal is not None and passes.find("Normal") >= 0:
-            passes["Normal"].rect.foreach_set(_bottom_up(frame.normal, region).ravel())
-        if frame.uv is not None and passes.find("UV") >= 0:
-            uva = np.concatenate([frame.uv, frame.color[..., 3:4]], axis=-1)
-            passes["UV"].rect.foreach_set(_bottom_up(uva, region).ravel())
-    finally:
-        engine.end_result(result)
+    w, h = x1 - x0, y1 - y0
+    # Bottom-up rows of the region, in top-row-first arrays: the region's row r
+    # (from the bottom) is row H - 1 - (y0 + r) of the frame.
+    planes = {"Combined": frame.color}
+    if frame.depth is not None:
+        planes["Depth"] = np.where(np.isfinite(frame.depth), frame.depth, BACKGROUND_DEPTH)
+    if frame.normal is not None:
+        planes["Normal"] = frame.normal
+    if frame.uv is not None:
+        planes["UV"] = np.concatenate([frame.uv, frame.color[..., 3:4]], axis=-1)
+    step = _band_rows(w)
+    for r0 in range(0, h, step):
+        r1 = min(h, r0 + step)
+        # With a render border, the result is already placed at the border:
+        # coordinates are relative to it.
+        result = engine.begin_result(0, r0, w, r1 - r0, layer=layer, view=view)
+        try:
+            passes = result.layers[0].passes
+            for name, plane in planes.items():
+                if passes.find(name) < 0:
+                    continue
+                band = plane[H - y0 - r1:H - y0 - r0, x0:x1]
+                passes[name].rect.foreach_set(np.ascontiguousarray(band[::-1], dtype=np.float32).ravel())
+        finally:
+            engine.end_result(result)

@@ -13,17 +13,18 @@ from .limits import check_against as _check_against
 _check_against(_kernels)
 
 from .camera import look_at, orthographic, perspective, viewport_matrix  # noqa: E402
-from .pipeline import Frame, RenderCancelled, estimate_memory, render  # noqa: E402
+from .pipeline import (Frame, MemoryBudgetError, RenderCancelled, check_budget, estimate_memory,  # noqa: E402
+                       frame_memory, render)
 from .report import RenderReport  # noqa: E402
 from .scene import (Camera, Material, Mesh, PointLight, RenderSettings, Scene,  # noqa: E402
-                    SpotLight, SunLight)
+                    SpotLight, SunLight, default_memory_budget)
 from .texture import Texture  # noqa: E402
 from . import aa, post  # noqa: E402,F401  (tessera.aa.TemporalHistory, tessera.post.write_image)
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "Camera", "Frame", "Material", "Mesh", "PointLight", "RenderCancelled", "RenderReport",
-    "RenderSettings", "Scene", "SpotLight", "SunLight", "Texture", "estimate_memory", "look_at",
-    "orthographic", "perspective", "render", "viewport_matrix",
+    "Camera", "Frame", "Material", "MemoryBudgetError", "Mesh", "PointLight", "RenderCancelled", "RenderReport",
+    "RenderSettings", "Scene", "SpotLight", "SunLight", "Texture", "check_budget", "default_memory_budget",
+    "estimate_memory", "frame_memory", "look_at", "orthographic", "perspective", "render", "viewport_matrix",
 ]

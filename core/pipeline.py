@@ -58,21 +58,56 @@ def _bytes(n: float) -> str:
     return f"{int(n)} bytes"
 
 
-def estimate_memory(scene: Scene, settings: RenderSettings) -> int:
-    """Bytes the render will hold at its peak, estimated before anything is allocated."""
+# corners (~260 B), clip coordinates and setup temporaries (~400 B), records (~90 B)
+BYTES_PER_TRIANGLE = 750
+
+
+class MemoryBudgetError(ValueError):
+    """A render refused before allocating: ``need`` and ``budget`` in bytes, and
+    ``parts``, the estimate by what holds it ("frame buffers", "triangles",
+    "textures"), so that a caller can say what dominates."""
+
+    def __init__(self, message: str, need: int, budget: float, parts: dict):
+        super().__init__(message)
+        self.need, self.budget, self.parts = need, budget, dict(parts)
+
+
+def frame_memory(settings: RenderSettings) -> int:
+    """Bytes of the frame's outputs and the tile workers' buffers: known from the
+    settings alone, before a scene is built."""
     pixels = settings.width * settings.height
     passes = settings.passes
     per_pixel = (16 + 4 * ("depth" in passes) + 12 * ("normal" in passes) + 8 * ("uv" in passes)
                  + 4 * settings.samples * ("coverage" in passes))
-    triangles = sum(len(m.triangles) for m in scene.meshes)
-    # corners (~260 B), clip coordinates and setup temporaries (~400 B), records (~90 B)
-    per_triangle = 750
     threads = settings.threads or available_threads()
-    tile_buffers = threads * L.TILE_SIZE ** 2 * settings.samples * 8
+    return pixels * per_pixel + threads * L.TILE_SIZE ** 2 * settings.samples * 8
+
+
+def memory_parts(scene: Scene, settings: RenderSettings) -> dict:
+    """The peak estimate of :func:`estimate_memory`, by what holds it."""
     # the packed copy of every distinct texture's pyramid (a 1 x N pyramid is 2x its level 0, not 4/3)
     distinct = {id(m.texture): m.texture for m in scene.materials if m.texture is not None}
-    textures = sum(level.nbytes for t in distinct.values() for level in t.levels)
-    return pixels * per_pixel + triangles * per_triangle + tile_buffers + textures
+    return {"frame buffers": frame_memory(settings),
+            "triangles": sum(len(m.triangles) for m in scene.meshes) * BYTES_PER_TRIANGLE,
+            "textures": sum(level.nbytes for t in distinct.values() for level in t.levels)}
+
+
+def estimate_memory(scene: Scene, settings: RenderSettings) -> int:
+    """Bytes the render will hold at its peak, estimated before anything is allocated."""
+    return sum(memory_parts(scene, settings).values())
+
+
+def check_budget(parts: dict, budget: float, setting: str = "RenderSettings.memory_budget") -> None:
+    """Raise MemoryBudgetError if ``parts`` (bytes by what holds them) exceed ``budget``;
+    the message names the largest part and ``setting``, where the budget is raised."""
+    need = int(sum(parts.values()))
+    if need <= budget:
+        return
+    top = max(parts, key=parts.get)
+    raise MemoryBudgetError(
+        f"render: needs about {_bytes(need)}, over the memory budget of {_bytes(budget)} ({setting}); "
+        f"most of it is {top} ({_bytes(parts[top])}); reduce the resolution, samples, passes or texture "
+        "sizes, or raise the budget", need, budget, parts)
 
 
 def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, threads):
@@ -154,12 +189,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
         raise ValueError(f"render: expected RenderSettings, got {type(settings).__name__}")
     report = RenderReport()
     WORKSPACE.next_render()
-    need = estimate_memory(scene, settings)
-    if need > settings.memory_budget:
-        raise ValueError(
-            f"render: needs about {_bytes(need)}, over the memory budget of "
-            f"{_bytes(settings.memory_budget)} (RenderSettings.memory_budget); "
-            "reduce the resolution, samples or passes, or raise the budget")
+    check_budget(memory_parts(scene, settings), settings.memory_budget)
     threads = min(settings.threads or available_threads(), L.MAX_THREADS)
     W, H = settings.width, settings.height
     camera = scene.camera if jitter == (0.0, 0.0) else jittered(scene.camera, *jitter, W, H)
@@ -221,7 +251,7 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
     ip[L.P_NEED_UV_DERIVATIVES] = bool(textures) and (bool(filters & mip_filters) or not settings.skip_unused)
 
     if not lit:
-        report.skip("lighting", "UNLIT: base colour only")
+        report.skip("lighting", "UNLIT: base colour + emission only")
     elif not scene.lights:
         report.skip("light loop", "no lights: ambient and emission only")
     if lit and scene.lights:

@@ -163,7 +163,8 @@ def shade_points(p, t, sx, sy):
         n = np.where(length > 0, n / np.where(length > 0, length, 1), face_n)
     n = n * facing
     if settings.lighting == "UNLIT":
-        color = kd
+        emission = np.stack([scene.materials[m].emission for m in mats]) if len(mats) else kd
+        color = kd + emission
     else:
         ks = np.stack([scene.materials[m].ks for m in mats])
         shin = np.array([scene.materials[m].shininess for m in mats])
@@ -234,7 +235,8 @@ def render_reference(scene: Scene, settings: RenderSettings) -> Frame:
         sx = (g_pix % W) + np.where(full, 0.5, ox / (counts * L.SUBPIXEL_ONE))
         sy = (g_pix // W) + np.where(full, 0.5, oy / (counts * L.SUBPIXEL_ONE))
         c, n, uv, d = shade_points(p, g_tri, sx, sy)
-        weight = counts / S
+        opaque = np.array([not m.holdout for m in scene.materials], np.float64)
+        weight = counts / S * opaque[p.corners.material[p.tris.orig[g_tri]]]
         for k in range(3):
             color[:, k] = np.bincount(g_pix, weight * c[:, k], minlength=H * W)
         color[:, 3] = np.bincount(g_pix, weight, minlength=H * W)

@@ -7,6 +7,7 @@ never starts on data it would have to abandon half way.
 from __future__ import annotations
 
 import numbers
+import os
 from dataclasses import dataclass, field
 from typing import Optional, Sequence, Union
 
@@ -159,7 +160,11 @@ class Material:
     """Blinn-Phong coefficients. ``kd`` is an RGB value or a :class:`Texture`.
 
     ``ka`` defaults to ``kd`` (ambient light lit by the surface colour, as in
-    most renderers); ``emission`` is added to the ambient term.
+    most renderers); ``emission`` is added to the ambient term. Under UNLIT
+    lighting a surface shows ``kd + emission``: the Blinn-Phong sum under a
+    white ambient light of 1 and no other light. A ``holdout`` material hides
+    what is behind it like any surface but is written as transparent black
+    (colour and alpha 0), as Blender's holdout collections are.
     """
 
     name: str = "material"
@@ -171,6 +176,7 @@ class Material:
     wrap: str = "REPEAT"
     # Per-material texture filter; None follows RenderSettings.texture_filter.
     filter: Optional[str] = None
+    holdout: bool = False
 
     def __post_init__(self):
         where = f"material '{self.name}'"
@@ -187,6 +193,9 @@ class Material:
         _choice(f"{where}: wrap", self.wrap, WRAP_MODES)
         if self.filter is not None:
             _choice(f"{where}: filter", self.filter, FILTERS)
+        if not isinstance(self.holdout, (bool, np.bool_)):
+            raise ValueError(f"{where}: holdout must be True or False, not {self.holdout!r}")
+        self.holdout = bool(self.holdout)
 
 
 @dataclass
@@ -345,6 +354,21 @@ class Camera:
         return f / np.linalg.norm(f)
 
 
+def physical_memory() -> int:
+    """Bytes of physical memory of this machine (0 if the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return 0
+
+
+def default_memory_budget() -> float:
+    """Three quarters of the physical memory: the rest for the OS and the host
+    application (Blender holds its own copy of the scene); 8 GiB if unknown."""
+    total = physical_memory()
+    return 0.75 * total if total > 0 else 8 * 2**30
+
+
 @dataclass
 class RenderSettings:
     width: int = 640
@@ -362,7 +386,8 @@ class RenderSettings:
     threads: int = 0
     # Skip the stages a scene does not need; False runs everything (for benchmarks).
     skip_unused: bool = True
-    memory_budget: float = 8 * 2**30
+    # None: three quarters of the machine's physical memory (default_memory_budget)
+    memory_budget: Optional[float] = None
     # Render border: pixel bounds (x0, y0, x1, y1), half-open, y up (row 0 at the
     # bottom, as in Blender); only these pixels are computed and written.
     region: Optional[Sequence[int]] = None
@@ -404,6 +429,8 @@ class RenderSettings:
                 raise ValueError(f"render settings: passes[{i}] {name!r} is not one of {PASSES}")
         if not _is_int(self.threads) or self.threads < 0:
             raise ValueError(f"render settings: threads {self.threads!r} must be an integer >= 0 (0 = all cores)")
+        if self.memory_budget is None:
+            self.memory_budget = default_memory_budget()
         self.memory_budget = _scalar("render settings: memory_budget", self.memory_budget)
         try:
             self.lod_bias = float(self.lod_bias)

@@ -56,6 +56,7 @@ def pack_materials(materials, texture_index, default_filter: str, skip_unused: b
         r[L.MAT_WRAP] = L.WRAP_CODES[m.wrap]
         r[L.MAT_FILTER] = L.FILTER_CODES[m.filter or default_filter]
         r[L.MAT_HAS_SPECULAR] = bool((m.ks > 0).any()) or not skip_unused
+        r[L.MAT_HOLDOUT] = m.holdout
     return out
 
 

@@ -125,3 +125,20 @@ def test_render_region_computes_only_its_pixels():
     assert part.report.counters["samples_tested"] < full.report.counters["samples_tested"]
     with pytest.raises(ValueError, match="region"):
         demo_settings(64, 48, region=(10, 5, 70, 30))
+
+
+def test_default_memory_budget_follows_the_machine():
+    """Three quarters of the physical memory, not a fixed figure."""
+    total = tessera.scene.physical_memory()
+    assert total > 2**30
+    assert tessera.RenderSettings().memory_budget == pytest.approx(0.75 * total)
+
+
+def test_budget_error_names_what_dominates():
+    scene = demo_scene(64, 48)
+    settings = tessera.RenderSettings(16384, 16384, memory_budget=2**30)
+    with pytest.raises(tessera.MemoryBudgetError, match=r"most of it is frame buffers \(\d+\.\d\d GiB\)") as e:
+        tessera.render(scene, settings)
+    assert e.value.need > e.value.budget == 2**30
+    assert max(e.value.parts, key=e.value.parts.get) == "frame buffers"
+    assert sum(e.value.parts.values()) == e.value.need

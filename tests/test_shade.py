@@ -219,12 +219,14 @@ def test_phong_orthographic_camera_views_along_its_axis():
     assert np.abs(wrong - expected).max() > 0.01
 
 
-def test_unlit_equals_kd_exactly():
+def test_unlit_equals_kd_plus_emission_exactly():
+    """UNLIT: the surface's own colour, k_d + emission; lights, k_s and ambient play no part."""
     kd = (0.3, 0.55, 0.8)
     lights = LIGHT_SETS["two points, sun, spot"]
     scene = plane_scene(lights, Material("m", kd=kd, ks=(1, 1, 1), emission=(0.5, 0, 0)))
     frame = tessera.render(scene, RenderSettings(W, H, lighting="UNLIT"))
-    np.testing.assert_array_equal(frame.color[..., :3], np.broadcast_to(np.float32(kd), (H, W, 3)))
+    expected = np.float32(kd) + np.float32((0.5, 0, 0))
+    np.testing.assert_array_equal(frame.color[..., :3], np.broadcast_to(expected, (H, W, 3)))
     np.testing.assert_array_equal(frame.color[..., 3], 1.0)
 
 

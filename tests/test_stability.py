@@ -1082,14 +1082,14 @@ def test_very_wide_and_very_tall_frames(W, H):
 
 def test_a_16384_square_frame_is_estimated_before_anything_is_allocated():
     """16384 x 16384: the memory is estimated before any buffer exists. With
-    every pass (~11 GiB) it is refused under the default 8 GiB budget with a
+    every pass (~11 GiB) it is refused under an 8 GiB budget with a
     ValueError that gives both figures, within milliseconds and without
     allocating; colour only (~4.0 GiB) is within it. (A real 16384 x 16384
     render takes ~14 s and 5 GiB here: not part of the suite; 16384 x 64
     above exercises the width.)"""
     scene = _tri_scene(Mesh(TRI, [[0, 1, 2]]))
-    every = RenderSettings(16384, 16384, passes=ALL_PASSES)
-    colour_only = RenderSettings(16384, 16384)
+    every = RenderSettings(16384, 16384, passes=ALL_PASSES, memory_budget=8 * 2**30)
+    colour_only = RenderSettings(16384, 16384, memory_budget=8 * 2**30)
     assert 10 * 2**30 < tessera.estimate_memory(scene, every) < 12 * 2**30
     assert 3.9 * 2**30 < tessera.estimate_memory(scene, colour_only) < 4.2 * 2**30 < colour_only.memory_budget
     tracemalloc.start()

@@ -17,6 +17,17 @@
 * materials (material.py: Principled mapping, textures),
 * missing UVs -> xatlas (uv_unwrap.py).
 
+Holdouts: an instance whose object (or, for an instance, its instancer) is a
+holdout in the view layer (a holdout collection, or Object > Visibility >
+Holdout) is drawn with a holdout material: it hides what is behind it and is
+written as transparent black, as in Cycles and Eevee.
+
+Not rendered, each with one warning naming the objects or the setting: point
+clouds, volumes, hair curves and grease pencil objects; motion blur (the
+frame is one instant); depth of field (camera.py). A vertex that is not a
+finite number drops the triangles that use it (one warning with the count and
+the object), where the rest of the mesh still renders, as Blender's engines do.
+
 Geometry is read with ``foreach_get`` into NumPy with no loop per vertex or
 triangle (mesh.py). Anything that makes a render impossible (no camera, a
 mesh core rejects) raises ``ValueError`` naming the object; anything
@@ -42,6 +53,10 @@ from . import world as _world
 from .uv_unwrap import TESSERA_OT_unwrap_xatlas, unwrap_mesh_with_xatlas
 
 __all__ = ["Export", "export_scene", "unwrap_mesh_with_xatlas", "TESSERA_OT_unwrap_xatlas", "clear_caches"]
+
+# Object types that evaluate to geometry Tessera does not draw (Blender's type -> what to call it).
+UNSUPPORTED_TYPES = {"POINTCLOUD": "point clouds", "VOLUME": "volumes", "CURVES": "hair curves",
+                     "GPENCIL": "grease pencil objects", "GREASEPENCIL": "grease pencil objects"}
 
 
 class Log:
@@ -97,6 +112,15 @@ def _uv_pass_requested(depsgraph) -> bool:
     return bool(getattr(layer, "use_pass_uv", False))
 
 
+def _is_holdout(inst, obj, view_layer) -> bool:
+    """Holdout in this view layer: asked of the original object (or instancer), as Cycles does."""
+    holder = inst.parent if inst.is_instance and inst.parent is not None else obj
+    try:
+        return bool(holder.original.holdout_get(view_layer=view_layer) or obj.original.is_holdout)
+    except (AttributeError, TypeError, RuntimeError):
+        return False
+
+
 def _instance_name(inst, obj) -> str:
     if inst.is_instance and inst.parent is not None and inst.parent.name != obj.name:
         return f"{inst.parent.name}/{obj.name}"
@@ -122,6 +146,9 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
     radiance = _world.world_radiance(scene.world, log)
     background = (0.0, 0.0, 0.0, 0.0) if render.film_transparent else (*(float(c) for c in radiance), 1.0)
     all_uvs = _uv_pass_requested(depsgraph) if uvs is None else bool(uvs)
+    if render.use_motion_blur:
+        log.warn("motion blur is not rendered (Render Properties > Motion Blur is on): the frame shows one instant")
+    view_layer = depsgraph.view_layer
     t = tm.lap("camera, world", t0)
 
     converter = _material.MaterialConverter(log)
@@ -139,11 +166,25 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
             infos.append(info)
         return i
 
+    holdout_index = None
+
+    def holdout_material() -> int:
+        nonlocal holdout_index
+        if holdout_index is None:
+            holdout_index = len(materials)
+            materials.append(tessera.Material("holdout", kd=(0, 0, 0), holdout=True))
+            infos.append(_material.MaterialInfo(materials[-1]))
+        return holdout_index
+
     geometries: dict = {}
     lights: list = []
+    unsupported: dict = {}
     for inst in depsgraph.object_instances:
         obj = inst.object
         kind = obj.type
+        if kind in UNSUPPORTED_TYPES and inst.show_self:
+            unsupported.setdefault(UNSUPPORTED_TYPES[kind], set()).add(_instance_name(inst, obj))
+            continue
         if kind == "LIGHT":
             light = _light.convert_light(obj, np.array(inst.matrix_world, np.float64), log)
             if light is not None:
@@ -162,6 +203,8 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
         matrix = np.array(inst.matrix_world, np.float64)
         name = _instance_name(inst, obj)
         lut = tuple(material_index(m) for m in _mesh.slot_materials(obj, me))
+        if _is_holdout(inst, obj, view_layer):
+            lut = (holdout_material(),) * len(lut)
         key = me.as_pointer()
         g = geometries.get(key)
         if g is None:
@@ -172,6 +215,9 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
                 g.uv_maps.add(infos[i].uv_map)
         g.uses.append((matrix, lut, name))
 
+    for what, names in sorted(unsupported.items()):
+        shown = ", ".join(f"'{n}'" for n in sorted(names)[:5]) + (" ..." if len(names) > 5 else "")
+        log.warn(f"{what} are not rendered: {len(names)} object{'s' if len(names) > 1 else ''} skipped ({shown})")
     t = tm.lap("instances, lights, materials", t)
 
     meshes: list = []
@@ -212,7 +258,7 @@ def _extract(g: _Geometry, all_uvs: bool, log, tm=None):
         log.warn(f"mesh '{g.name}': its materials name different UV maps {sorted(names)}; "
                  "the active render UV map is used for all")
     try:
-        arrays = _mesh.extract(g.mesh, g.name, g.need_uv or all_uvs, uv_name, tm)
+        arrays = _mesh.extract(g.mesh, g.name, g.need_uv or all_uvs, uv_name, tm, warn=log.warn)
     except (RuntimeError, KeyError, TypeError) as e:
         raise ValueError(f"object '{g.name}': its mesh data cannot be read ({e})") from None
     if arrays is not None and g.need_uv and arrays.uvs is None:

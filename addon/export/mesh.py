@@ -105,9 +105,11 @@ def _quad_flips(positions, corner_verts, starts=None) -> np.ndarray:
     i = corner(3)
     cx, cy, cz = np.take(p[0], i) - x0, np.take(p[1], i) - y0, np.take(p[2], i) - z0
     del x0, y0, z0, i
-    dot = (ay * bz - az * by) * (cy * bz - cz * by)
-    dot += (az * bx - ax * bz) * (cz * bx - cx * bz)
-    dot += (ax * by - ay * bx) * (cx * by - cy * bx)
+    # NaN or huge coordinates give NaN or inf here, as in Blender: no split flip.
+    with np.errstate(invalid="ignore", over="ignore"):
+        dot = (ay * bz - az * by) * (cy * bz - cz * by)
+        dot += (az * bx - ax * bz) * (cz * bx - cx * bz)
+        dot += (ax * by - ay * bx) * (cx * by - cy * bx)
     return dot > 0
 
 
@@ -183,9 +185,39 @@ class Timings(dict):
         return t
 
 
+def _drop_non_finite(positions, triangles, loops, tri_face):
+    """Triangles that use a vertex that is not a finite number, removed; such
+    vertices (now unused) set to 0 so that core's validation passes. Returns
+    the kept arrays and the count dropped (0 and the inputs when all are finite)."""
+    finite = np.isfinite(positions).all(axis=1)
+    if finite.all():
+        return positions, triangles, loops, tri_face, 0
+    keep = finite[triangles].all(axis=1)
+    positions = np.where(finite[:, None], positions, np.float32(0))
+    return positions, triangles[keep], loops[keep], tri_face[keep], int(len(keep) - keep.sum())
+
+
+def _repair_normals(normals, positions, triangles):
+    """Corner normals that are not finite (Blender averages them from faces that
+    had a NaN vertex) replaced by their triangle's face normal, or +z."""
+    bad = ~np.isfinite(normals).all(axis=2)
+    rows = np.nonzero(bad.any(axis=1))[0]
+    if not len(rows):
+        return normals
+    p = positions[triangles[rows]].astype(np.float64)
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    n = np.where(length > 1e-30, n / np.where(length > 1e-30, length, 1), (0.0, 0.0, 1.0)).astype(np.float32)
+    fixed = normals[rows]
+    fixed[bad[rows]] = np.repeat(n[:, None], 3, axis=1)[bad[rows]]
+    normals[rows] = fixed
+    return normals
+
+
 def extract(mesh, name: str, need_uv: bool, uv_name: Optional[str] = None,
-            timings: Optional[Timings] = None) -> Optional[MeshArrays]:
-    """Arrays of an evaluated mesh; None when it has no faces."""
+            timings: Optional[Timings] = None, warn=None) -> Optional[MeshArrays]:
+    """Arrays of an evaluated mesh; None when it has no faces (or none left).
+    ``warn(message)`` is told of triangles dropped for non-finite vertices."""
     tm = timings if timings is not None else Timings()
     t = time.perf_counter()
     if not len(mesh.polygons) or not len(mesh.vertices):
@@ -200,8 +232,16 @@ def extract(mesh, name: str, need_uv: bool, uv_name: Optional[str] = None,
     mesh.loop_triangle_polygons.foreach_get("value", tri_face)
     t = tm.lap("read topology", t)
     loops = triangle_corners(mesh, tri_face, corner_verts, positions)
+    triangles = np.take(corner_verts, loops.reshape(-1)).reshape(n_tri, 3)
+    positions, triangles, loops, tri_face, dropped = _drop_non_finite(positions, triangles, loops, tri_face)
+    if dropped:
+        if warn is not None:
+            warn(f"mesh '{name}': {dropped} of {n_tri} triangles use vertices that are not finite numbers "
+                 "(NaN or infinite coordinates) and are not rendered")
+        n_tri = len(triangles)
+        if not n_tri:
+            return None
     flat = loops.reshape(-1)
-    triangles = np.take(corner_verts, flat).reshape(n_tri, 3)
     t = tm.lap("triangulate", t)
 
     n_corner = len(corner_verts)
@@ -209,6 +249,8 @@ def extract(mesh, name: str, need_uv: bool, uv_name: Optional[str] = None,
     mesh.corner_normals.foreach_get("vector", corner_normals)
     t = tm.lap("normals: read", t)
     normals = np.take(corner_normals.reshape(n_corner, 3), flat, axis=0).reshape(n_tri, 3, 3)
+    if dropped:
+        normals = _repair_normals(normals, positions, triangles)
     t = tm.lap("normals: per corner", t)
 
     uvs, layer_name = None, None

@@ -45,6 +45,7 @@ enum {
     MAT_FILTER = 15,     /* FILTER_* */
     MAT_KA_FOLLOWS_KD = 16,
     MAT_HAS_SPECULAR = 17,
+    MAT_HOLDOUT = 18,    /* 1: covers like a surface, writes transparent black */
     MATERIAL_STRIDE = 20
 };
 

@@ -20,6 +20,7 @@ typedef struct {
     double normal[3];
     double uv[2];
     double depth;       /* axial camera depth */
+    double alpha;       /* 0 for a holdout material */
     /* a point lit in a LightBatch: color = base + kd diffuse + ks specular */
     int batched;
     double base[3], kd[3], ks[3];
@@ -88,7 +89,7 @@ static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, doub
 
     out->batched = 0;
     if (!lit) {
-        for (int k = 0; k < 3; k++) out->color[k] = kd[k];
+        for (int k = 0; k < 3; k++) out->color[k] = kd[k] + mat[MAT_EMISSION + k];
     } else {
         double diffuse[3] = {0, 0, 0}, specular[3] = {0, 0, 0};
         const int want_specular = mat[MAT_HAS_SPECULAR] != 0 || !f->ip[P_SKIP_UNUSED];
@@ -121,6 +122,7 @@ static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, doub
     }
     out->normal[0] = n.x; out->normal[1] = n.y; out->normal[2] = n.z;
     out->uv[0] = uv[0]; out->uv[1] = uv[1];
+    out->alpha = mat[MAT_HOLDOUT] != 0 ? 0.0 : 1.0;
     out->depth = 0;
     if (f->ip[P_PASS_DEPTH]) {
         const float *rz = f->fp + F_VIEW_ROW_Z;
@@ -185,6 +187,8 @@ static void resolve_batch(const Frame *f, PixelBatch *pb)
         int main_count = 0;
         for (int i = pb->first[p]; i < pb->first[p + 1]; i++) {
             double weight = (double)pb->count[i] / samples;
+            /* A holdout point's colour and alpha are both zero: premultiplied, it is a hole. */
+            weight *= pb->point[i].alpha;
             for (int k = 0; k < 3; k++) rgba[k] += weight * pb->point[i].color[k];
             rgba[3] += weight;
             if (pb->count[i] > main_count) { main_count = pb->count[i]; main_point = &pb->point[i]; }

@@ -372,11 +372,19 @@ def test_curve_and_text_objects_are_converted(scene):
     assert all(len(m.triangles) > 10 for m in ex.scene.meshes)
 
 
-def test_nan_geometry_raises_naming_the_object(scene):
-    obj = mesh_object(scene, "Broken", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [(0, 1, 2)])
-    obj.data.vertices[1].co = (float("nan"), 0, 0)
-    with pytest.raises(ValueError, match="Broken"):
-        export()
+def test_nan_vertices_drop_their_triangles_with_a_warning(scene):
+    mesh_object(scene, "Broken", [(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0)], [(0, 1, 2), (1, 3, 2)])
+    bpy.data.objects["Broken"].data.vertices[0].co = (float("nan"), 0, 0)
+    ex = export()
+    broken = mesh_named(ex, "Broken")
+    assert broken.triangles.tolist() == [[1, 3, 2]]
+    assert np.isfinite(broken.positions).all() and np.isfinite(broken.normals).all()
+    assert any("mesh 'Broken': 1 of 2 triangles" in w for w in ex.warnings), ex.warnings
+    bpy.data.objects["Broken"].data.vertices[3].co = (0, float("nan"), 0)   # RNA clamps inf to FLT_MAX
+    bpy.data.objects["Broken"].data.update()
+    ex = export()
+    assert not [m for m in ex.scene.meshes if m.name == "Broken"], "nothing left: skipped"
+    assert any("mesh 'Broken': 2 of 2 triangles" in w for w in ex.warnings), ex.warnings
 
 
 def test_no_camera_raises(scene):

@@ -10,6 +10,7 @@ import bpy
 
 from . import panels, properties
 from .engine import TesseraRenderEngine
+from .export import texture_cache
 
 _classes = (
     properties.TesseraSceneSettings,
@@ -32,9 +33,11 @@ def register():
         bpy.utils.register_class(cls)
     bpy.types.Scene.tessera = bpy.props.PointerProperty(type=properties.TesseraSceneSettings)
     panels.add_compat_engine()
+    texture_cache.register_handlers()
 
 
 def unregister():
+    texture_cache.unregister_handlers()
     panels.remove_compat_engine()
     del bpy.types.Scene.tessera
     for cls in reversed(_classes + _operator_classes()):

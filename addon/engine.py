@@ -12,6 +12,7 @@ import bpy
 
 import tessera
 
+from .export.texture_cache import TEXTURES
 from .result import register_passes, write_frame
 
 # TAA history per scene and view layer, kept between the frames of an
@@ -42,8 +43,11 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
     bl_use_eevee_viewport = True
 
     def render(self, depsgraph):
+        textures = TEXTURES.begin()   # what a failed or cancelled render read is not kept
         try:
             self._render(depsgraph)
+            if not self.test_break():
+                textures.commit()
         except tessera.RenderCancelled:
             pass  # Blender discards the result of a cancelled render
         except (ValueError, MemoryError) as e:
@@ -51,6 +55,8 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         except Exception as e:  # noqa: BLE001 - the UI must never see a traceback
             traceback.print_exc()
             self._fail(f"unexpected {type(e).__name__}: {e} (details in the console)")
+        finally:
+            textures.close()
 
     def _fail(self, message):
         self.report({'ERROR'}, f"Tessera: {message}")

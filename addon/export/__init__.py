@@ -37,6 +37,7 @@ from . import camera as _camera
 from . import light as _light
 from . import material as _material
 from . import mesh as _mesh
+from . import texture_cache as _texture_cache
 from . import uv_unwrap as _uv
 from . import world as _world
 from .uv_unwrap import TESSERA_OT_unwrap_xatlas, unwrap_mesh_with_xatlas
@@ -88,7 +89,7 @@ class _Geometry:
 
 def clear_caches():
     """Forget cached textures and xatlas unwraps."""
-    _material.TEXTURES.clear()
+    _texture_cache.TEXTURES.clear()
     _uv.CACHE.clear()
 
 
@@ -124,7 +125,8 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
     all_uvs = _uv_pass_requested(depsgraph) if uvs is None else bool(uvs)
     t = tm.lap("camera, world", t0)
 
-    converter = _material.MaterialConverter(log)
+    _texture_cache.TEXTURES.drop_removed_images()
+    converter = _material.MaterialConverter(log, frame=scene.frame_current)
     materials: list = []
     infos: list = []
     index: dict = {}

@@ -72,24 +72,14 @@ Emission Color x Emission Strength is radiance, added to the ambient term
 
 Textures
 --------
-File images are read with OpenImageIO from ``bpy.path.abspath(filepath,
-library=...)``; packed, generated and edited (dirty) images from
-``image.pixels``. ``image.pixels`` holds byte images as stored (sRGB-encoded
-for sRGB images) and float images already converted to scene linear, so byte
-images are decoded according to ``image.colorspace_settings.name`` and float
-buffers are taken as linear; files read directly are decoded according to the
-same setting ('sRGB' -> sRGB curve, 'Non-Color' / 'Linear ...' / 'Raw' ->
-linear; other colour spaces are taken as linear Rec.709 with a warning).
-The node's interpolation maps to ``Material.filter`` (Closest -> NEAREST,
-Linear -> None = the render setting, Cubic/Smart -> None with a note) and its
-extension to ``Material.wrap``. Textures are cached per image across exports
-(key: image, colour space, file path + mtime + size, or packed size); edited
-images are re-read every time. A missing or unreadable image becomes a 1x1
-magenta texture, with a warning naming the material and the path.
+An Image Texture node linked into a colour input becomes the material's
+texture (textures.py: reading, colour spaces, sequence and movie frames,
+caching). The node's interpolation maps to ``Material.filter`` (Closest ->
+NEAREST, Linear -> None = the render setting, Cubic/Smart -> None with a note)
+and its extension to ``Material.wrap``.
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import Optional
 
@@ -98,17 +88,15 @@ import numpy as np
 import tessera
 
 from ._compat import uses_nodes
-from .cache import LruCache
 from .nodes import linked_source, output_node
+from .texture_cache import TEXTURES, TextureCache
+from .textures import texture_for_image
 
 MIN_ROUGHNESS = 0.1
 DEFAULT_GREY = (0.8, 0.8, 0.8)
-MAGENTA = (1.0, 0.0, 1.0)
 
 _FILTERS = {"Closest": "NEAREST", "Linear": None, "Cubic": None, "Smart": None}
 _WRAPS = ("REPEAT", "EXTEND", "CLIP", "MIRROR")
-_LINEAR_SPACES = ("Non-Color", "Linear Rec.709", "Linear", "Raw", "Linear sRGB", "Working Space",
-                  "Scene Linear", "scene_linear")
 
 
 @dataclass
@@ -125,151 +113,6 @@ def specular_from_principled(roughness: float, f0) -> tuple:
     p = 2.0 / (alpha * alpha) - 2.0
     f0 = np.clip(np.asarray(f0, np.float64), 0.0, None)
     return tuple(float(x) for x in f0 * (p + 2.0) / 8.0), p
-
-
-# ---------------------------------------------------------------- textures
-
-# Textures per image, kept across exports.
-TEXTURES = LruCache(capacity=64)
-_MAGENTA_TEXTURE = None
-
-
-def magenta_texture():
-    global _MAGENTA_TEXTURE
-    if _MAGENTA_TEXTURE is None:
-        _MAGENTA_TEXTURE = tessera.Texture(np.array([[[1.0, 0.0, 1.0, 1.0]]], np.float32), name="missing image")
-    return _MAGENTA_TEXTURE
-
-
-def colorspace_mode(image, log) -> str:
-    name = image.colorspace_settings.name
-    if name == "sRGB" or name.lower() == "srgb":
-        return "sRGB"
-    if name in _LINEAR_SPACES or name.startswith("Linear"):
-        if name.startswith("Linear") and name not in ("Linear Rec.709", "Linear"):
-            log.warn(f"image '{image.name}': colour space '{name}' taken as linear Rec.709 "
-                     "(no gamut conversion)")
-        return "linear"
-    if name.startswith("sRGB"):
-        log.warn(f"image '{image.name}': colour space '{name}' decoded with the sRGB curve, "
-                 "its primaries are not converted")
-        return "sRGB"
-    log.warn(f"image '{image.name}': colour space '{name}' is not supported; taken as linear")
-    return "linear"
-
-
-def _sanitize(pixels: np.ndarray) -> np.ndarray:
-    """Float images may hold negatives or NaN (HDR files); core accepts neither."""
-    if pixels.dtype.kind == "f":
-        bad = ~np.isfinite(pixels) | (pixels < 0)
-        if bad.any():
-            pixels = np.where(bad, 0, pixels).astype(pixels.dtype)
-    return pixels
-
-
-def _read_file(path: str, colorspace: str, name: str) -> tessera.Texture:
-    import OpenImageIO as oiio
-
-    inp = oiio.ImageInput.open(path)
-    if inp is None:
-        raise OSError(oiio.geterror() or "cannot open")
-    try:
-        fmt = str(inp.spec().format)
-        pixels = inp.read_image(format=fmt if fmt in ("uint8", "uint16") else "float")
-        if pixels is None:
-            raise OSError(inp.geterror() or "cannot read")
-    finally:
-        inp.close()
-    return tessera.Texture.from_array(_sanitize(np.asarray(pixels)), colorspace=colorspace,
-                                      origin="top", name=name)
-
-
-def _read_pixels(image, colorspace: str) -> Optional[tessera.Texture]:
-    w, h = image.size[:]
-    if w * h == 0:
-        return None
-    buf = np.empty(w * h * 4, np.float32)
-    image.pixels.foreach_get(buf)
-    # Float buffers are already scene linear; byte buffers are as stored.
-    cs = "linear" if image.is_float else colorspace
-    return tessera.Texture.from_array(_sanitize(buf.reshape(h, w, 4)), colorspace=cs, origin="bottom",
-                                      name=image.name)
-
-
-def image_path(image) -> str:
-    import bpy
-
-    path = bpy.path.abspath(image.filepath, library=image.library)
-    if image.source == "TILED" and "<UDIM>" in path:
-        tile = image.tiles[0].number if len(image.tiles) else 1001
-        path = path.replace("<UDIM>", str(tile))
-    return os.path.normpath(path) if path else path
-
-
-def texture_for_image(image, material_name: str, log, cache: LruCache = TEXTURES):
-    """(Texture, cached?) for a Blender image; magenta with a warning when it cannot be read."""
-    if image is None:
-        log.warn(f"material '{material_name}': Image Texture node has no image (rendered magenta)")
-        return magenta_texture(), False
-    cs = colorspace_mode(image, log)
-    if image.source == "TILED":
-        log.warn(f"image '{image.name}': UDIM tiles are not supported, only the first tile is used")
-    from_file = image.source in ("FILE", "TILED") and image.packed_file is None and not image.is_dirty
-    if from_file:
-        path = image_path(image)
-        try:
-            st = os.stat(path)
-        except (OSError, ValueError):
-            if image.has_data:  # loaded earlier, file gone since: Blender renders the buffer
-                log.note(f"image '{image.name}': file '{path}' is missing, using the loaded pixels")
-                from_file = False
-            else:
-                log.warn(f"material '{material_name}': image '{image.name}' not found at '{path}' "
-                         "(rendered magenta)")
-                return magenta_texture(), False
-        if from_file:
-            key = ("file", image.name_full, path, st.st_mtime_ns, st.st_size, cs)
-            tex = cache.get(key)
-            if tex is not None:
-                return tex, True
-            try:
-                tex = _read_file(path, cs, image.name)
-            except (OSError, ValueError, RuntimeError) as e:
-                tex = None
-                reason = str(e)
-            if tex is not None:
-                cache.put(key, tex)
-                return tex, False
-            # OpenImageIO cannot read it (a format only Blender reads?): try Blender's buffer.
-            return _pixels_or_magenta(image, cs, key, cache, log, material_name,
-                                      f"at '{path}' cannot be read ({reason})")
-    # Packed, generated, edited or movie images: Blender's own buffer.
-    if image.is_dirty:
-        key = None  # edited in Blender: the buffer changes without anything we can key on
-    else:
-        packed = image.packed_file.size if image.packed_file is not None else 0
-        gen = (image.generated_type, tuple(image.generated_color), image.generated_width,
-               image.generated_height, image.use_generated_float) if image.source == "GENERATED" else ()
-        key = ("pixels", image.name_full, image.source, packed, gen, cs)
-    tex = cache.get(key)
-    if tex is not None:
-        return tex, True
-    return _pixels_or_magenta(image, cs, key, cache, log, material_name,
-                              f"has no pixels ({image.source.lower()})")
-
-
-def _pixels_or_magenta(image, cs, key, cache, log, material_name, problem):
-    """The texture from Blender's own pixel buffer, cached under ``key``; magenta
-    and a warning ("image ... <problem>") if there is none. (texture, from cache?)"""
-    try:
-        tex = _read_pixels(image, cs)
-    except (ValueError, RuntimeError):
-        tex = None
-    if tex is None:
-        log.warn(f"material '{material_name}': image '{image.name}' {problem} (rendered magenta)")
-        return magenta_texture(), False
-    cache.put(key, tex)
-    return tex, False
 
 
 # ---------------------------------------------------------------- node graph
@@ -301,9 +144,10 @@ def _value(node, names, default, material_name, log, what=None):
 class MaterialConverter:
     """Turns Blender materials into MaterialInfo, collecting warnings and notes in ``log``."""
 
-    def __init__(self, log, cache: LruCache = TEXTURES):
+    def __init__(self, log, cache: TextureCache = TEXTURES, frame: int = 1):
         self.log = log
         self.cache = cache
+        self.frame = frame            # the scene frame: image sequences and movies show its image
         self.textures_read = 0
         self.textures_cached = 0
 
@@ -365,7 +209,7 @@ class MaterialConverter:
             self.log.warn(f"material '{name}': '{src.name}' linked into {socket.name} is not supported "
                           "(only an Image Texture's Color linked directly); using the input's value")
             return {"kd": value * scale}, info
-        tex, cached = texture_for_image(src.image, name, self.log, self.cache)
+        tex, cached = texture_for_image(src.image, name, self.log, self.cache, src.image_user, self.frame)
         if cached:
             self.textures_cached += 1
         else:

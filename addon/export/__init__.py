@@ -14,7 +14,8 @@
 * lights (light.py: the watt conversion and its derivation),
 * the camera, render size, render border (camera.py),
 * the world -> ambient and background (world.py),
-* materials (material.py: Principled mapping, textures),
+* materials (material.py: Principled mapping; textures.py: images, sequence
+  and movie frames; texture_cache.py: what is kept between renders),
 * missing UVs -> xatlas (uv_unwrap.py).
 
 Geometry is read with ``foreach_get`` into NumPy with no loop per vertex or

@@ -19,6 +19,7 @@ import bpy
 
 import tessera
 
+from .export.texture_cache import TEXTURES
 from .properties import samples_for
 from .result import register_passes, write_frame
 
@@ -53,8 +54,11 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         from .export.budget import reworded  # noqa: PLC0415 - keeps registration light
 
         self._result_bytes = 0
+        textures = TEXTURES.begin()   # what a failed or cancelled render read is not kept
         try:
             self._render(depsgraph)
+            if not self.test_break():
+                textures.commit()
         except tessera.RenderCancelled:
             pass  # Blender discards the result of a cancelled render
         except KeyboardInterrupt:
@@ -66,6 +70,8 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         except Exception as e:  # noqa: BLE001 - the UI must never see a traceback
             traceback.print_exc()
             self._fail(f"unexpected {type(e).__name__}: {e} (details in the console)")
+        finally:
+            textures.close()
 
     def _fail(self, message):
         # An ERROR report alone: Blender prints it once, shows it in the UI, fails

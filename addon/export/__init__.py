@@ -14,7 +14,8 @@
 * lights (light.py: the watt conversion and its derivation),
 * the camera, render size, render border (camera.py),
 * the world -> ambient and background (world.py),
-* materials (material.py: Principled mapping, textures),
+* materials (material.py: Principled mapping; textures.py: images, sequence
+  and movie frames; texture_cache.py: what is kept between renders),
 * missing UVs -> xatlas (uv_unwrap.py).
 
 Holdouts: an instance whose object (or, for an instance, its instancer) is a
@@ -48,6 +49,7 @@ from . import camera as _camera
 from . import light as _light
 from . import material as _material
 from . import mesh as _mesh
+from . import texture_cache as _texture_cache
 from . import uv_unwrap as _uv
 from . import world as _world
 from .uv_unwrap import TESSERA_OT_unwrap_xatlas, unwrap_mesh_with_xatlas
@@ -103,7 +105,7 @@ class _Geometry:
 
 def clear_caches():
     """Forget cached textures and xatlas unwraps."""
-    _material.TEXTURES.clear()
+    _texture_cache.TEXTURES.clear()
     _uv.CACHE.clear()
 
 
@@ -151,7 +153,8 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
     view_layer = depsgraph.view_layer
     t = tm.lap("camera, world", t0)
 
-    converter = _material.MaterialConverter(log)
+    _texture_cache.TEXTURES.drop_removed_images()
+    converter = _material.MaterialConverter(log, frame=scene.frame_current)
     materials: list = []
     infos: list = []
     index: dict = {}

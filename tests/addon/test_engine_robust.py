@@ -77,7 +77,7 @@ def test_each_view_layer_gets_its_own_image(clean_scene, tmp_path):
     assert not any(n.startswith(first_name + ".") and "Depth" in n for n in names)
 
 
-@pytest.mark.parametrize("how", ["collection", "object"])
+@pytest.mark.parametrize("how", ["collection", "object", "shader"])
 def test_holdout_cuts_a_transparent_hole(clean_scene, tmp_path, how):
     add_cube(clean_scene, location=(0, 2, 1), name="Back", color=(0.9, 0.1, 0.1, 1))
     add_light(clean_scene, location=(0, -4, 3))
@@ -86,8 +86,16 @@ def test_holdout_cuts_a_transparent_hole(clean_scene, tmp_path, how):
     if how == "collection":
         new_collection(clean_scene, "Holdout", front)
         bpy.context.view_layer.layer_collection.children["Holdout"].holdout = True
-    else:
+    elif how == "object":
         front.is_holdout = True
+    else:
+        mat = bpy.data.materials.new("Hole")
+        if bpy.app.version < (5, 0, 0):
+            mat.use_nodes = True
+        nt = mat.node_tree
+        nt.nodes.remove(nt.nodes["Principled BSDF"])
+        nt.links.new(nt.nodes.new("ShaderNodeHoldout").outputs[0], nt.nodes["Material Output"].inputs["Surface"])
+        front.data.materials.append(mat)
     clean_scene.render.film_transparent = True
     clean_scene.tessera.aa = "NONE"
     render_to(clean_scene, tmp_path / "h.exr", "OPEN_EXR")

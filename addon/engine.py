@@ -63,7 +63,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         props = scene.tessera
         self.update_stats("", "Tessera | exporting scene")
         start = time.perf_counter()
-        exported = export_scene(depsgraph)
+        exported = export_scene(depsgraph, cancel=self.test_break, status=lambda text: self.update_stats("", text))
         if self.test_break():
             return
         view_layer = depsgraph.view_layer

@@ -98,6 +98,7 @@ class TESSERA_PT_textures(TesseraPanel, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         layout.prop(context.scene.tessera, "texture_filter")
+        layout.prop(context.scene.tessera, "unwrap_time_limit")
         layout.operator("tessera.unwrap_xatlas", icon="UV")
 
 

@@ -39,6 +39,11 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
         name="Ambient", description="Scale of the world colour used as ambient light I_a",
         default=1.0, min=0.0, soft_max=4.0)
     threads: IntProperty(name="Threads", description="Worker threads (0 = all cores)", default=0, min=0, max=64)
+    unwrap_time_limit: FloatProperty(
+        name="Unwrap Time Limit",
+        description="Seconds an xatlas unwrap of a mesh without UVs may take before the render gives up on it "
+                    "and uses a box projection",
+        default=60.0, min=0.1, soft_max=600.0, unit="TIME_ABSOLUTE")
     backface_culling: BoolProperty(name="Backface Culling", default=False)
     two_sided: BoolProperty(
         name="Two-Sided Lighting", description="Light back faces with the flipped normal, as Eevee does",

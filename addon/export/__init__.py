@@ -15,7 +15,8 @@
 * the camera, render size, render border (camera.py),
 * the world -> ambient and background (world.py),
 * materials (material.py: Principled mapping, textures),
-* missing UVs -> xatlas (uv_unwrap.py).
+* missing UVs -> xatlas in a child process, cached; a box projection if it fails
+  (uv_unwrap.py).
 
 Geometry is read with ``foreach_get`` into NumPy with no loop per vertex or
 triangle (mesh.py). Anything that makes a render impossible (no camera, a
@@ -27,7 +28,7 @@ from __future__ import annotations
 import copy
 import time
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -77,10 +78,11 @@ class Export:
 
 
 class _Geometry:
-    __slots__ = ("mesh", "name", "need_uv", "uv_maps", "uses")
+    __slots__ = ("mesh", "name", "rest", "need_uv", "uv_maps", "uses")
 
-    def __init__(self, mesh, name):
+    def __init__(self, mesh, name, rest=None):
         self.mesh, self.name = mesh, name
+        self.rest = rest              # the original Mesh datablock, for a UV unwrap's key
         self.need_uv = False
         self.uv_maps: set = set()
         self.uses: list = []
@@ -103,12 +105,15 @@ def _instance_name(inst, obj) -> str:
     return obj.name
 
 
-def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
+def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Callable[[], bool]] = None,
+                 status: Optional[Callable[[str], None]] = None) -> Export:
     """Translate an evaluated depsgraph into a tessera scene.
 
     ``uvs``: export UV layers for every mesh (True), only for meshes whose
     materials sample an image (False), or also when the view layer's UV pass
-    is enabled (None, the default)."""
+    is enabled (None, the default). ``cancel()`` is polled during an xatlas
+    unwrap (True raises tessera.RenderCancelled), ``status(text)`` hears its
+    progress."""
     t0 = time.perf_counter()
     tm = _mesh.Timings()
     log = Log()
@@ -165,7 +170,7 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
         key = me.as_pointer()
         g = geometries.get(key)
         if g is None:
-            g = geometries[key] = _Geometry(me, name)
+            g = geometries[key] = _Geometry(me, name, _uv.rest_mesh(obj))
         for i in set(lut):
             if infos[i].textured:
                 g.need_uv = True
@@ -176,8 +181,9 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
 
     meshes: list = []
     n_triangles = 0
+    unwrap = {"time_limit": _uv.time_limit_of(depsgraph.scene), "cancel": cancel, "progress": status}
     for g in geometries.values():
-        arrays = _extract(g, all_uvs, log, tm)
+        arrays = _extract(g, all_uvs, log, tm, unwrap)
         t = time.perf_counter()
         if arrays is None:
             continue
@@ -199,7 +205,7 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
                   warnings=log.warnings, notes=log.notes, seconds=time.perf_counter() - t0, timings=dict(tm))
 
 
-def _extract(g: _Geometry, all_uvs: bool, log, tm=None):
+def _extract(g: _Geometry, all_uvs: bool, log, tm=None, unwrap: Optional[dict] = None):
     names = {n for n in g.uv_maps if n}
     uv_name = None
     if len(names) == 1:
@@ -217,16 +223,10 @@ def _extract(g: _Geometry, all_uvs: bool, log, tm=None):
         raise ValueError(f"object '{g.name}': its mesh data cannot be read ({e})") from None
     if arrays is not None and g.need_uv and arrays.uvs is None:
         t = time.perf_counter()
-        try:
-            arrays.uvs, cached = _uv.corner_uvs(g.mesh.name, arrays.positions, arrays.triangles)
-            how = "cached" if cached else f"{time.perf_counter() - t:.2f} s"
-            log.note(f"mesh '{g.name}' had no UVs: unwrapped with xatlas ({how})")
-        except ImportError:
-            log.warn(f"mesh '{g.name}' has an image texture but no UVs, and xatlas is not installed: "
-                     "the texture is sampled at UV (0, 0)")
-        except RuntimeError as e:
-            log.warn(f"mesh '{g.name}' has an image texture but no UVs, and xatlas failed ({e}): "
-                     "the texture is sampled at UV (0, 0)")
+        positions, key_positions, mode = _uv.unwrap_inputs(g.mesh, g.rest, arrays.positions)
+        result = _uv.unwrap(g.name, positions, arrays.triangles, key_positions, mode, **(unwrap or {}))
+        arrays.uvs = result.uvs
+        result.report(g.name, log)
         if tm is not None:
             tm.lap("xatlas", t)
     return arrays

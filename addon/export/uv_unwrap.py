@@ -1,73 +1,235 @@
-"""Missing UVs: xatlas unwraps, cached per mesh content; and the "Unwrap with xatlas" operator.
+"""Missing UVs: an xatlas unwrap in a child process, cached by topology and rest positions; the operator.
 
-At render time (``corner_uvs``) a mesh whose material samples an image but
-which has no UV layer is unwrapped with ``xatlas.parametrize`` on its
-evaluated triangles. xatlas keeps the triangle order and returns, per output
-vertex, the input vertex it came from (``vmapping``) and its UV in [0, 1];
-``uvs[indices]`` is then the per-corner UV of each original triangle. The
+Unwrap
+------
+A mesh whose material samples an image but which has no UV layer is unwrapped
+with ``xatlas.parametrize`` on its evaluated triangles, in a child process
+(``unwrap_process.py``): a crash inside xatlas (it segfaults on some meshes),
+a stall or Esc costs only the unwrap, never Blender. The render polls it: Esc
+cancels the render, the status line shows "unwrapping 'Suzanne' with xatlas
+(12 s)", and past ``scene.tessera.unwrap_time_limit`` seconds (Render
+Properties > Textures > Unwrap Time Limit, default 60) the child is killed.
+xatlas keeps the triangle order and returns per-corner UVs in [0, 1]. The
 user's mesh is never touched: the UVs live only in the exported
-``tessera.Mesh`` and in a cache keyed on the mesh's name, vertex and triangle
-counts and a BLAKE2 hash of its positions and triangles, so an unchanged mesh
-is not unwrapped again (xatlas takes seconds on large meshes) and any edit,
-modifier change or animation frame that moves a vertex gives a new key.
+``tessera.Mesh``.
 
+Fallback: box projection
+------------------------
+When xatlas is missing, crashes, fails or runs out of time, the render goes on
+with a warning and a box projection (``box_projection``): each triangle is
+projected along the axis its normal is closest to, onto the other two axes,
+seen from outside (+X: (y, z); -X: (-y, z); +Y: (-x, z); -Y: (x, z);
++Z: (x, y); -Z: (x, -y)), offset by the bounding box's minimum and divided by
+its largest side, so the UVs lie in [0, 1] with the texture's aspect kept.
+Deterministic: the same mesh always gets the same UVs.
+
+Which positions, which key
+--------------------------
+Deforming a mesh must not change its UVs, so the unwrap and its key follow the
+mesh's rest state, not the frame:
+
+* the key hashes the evaluated triangles (the topology) and the vertex
+  positions of the *original* Mesh datablock (``obj.original.data``; shape
+  keys, armatures and other deformations do not change it), with the xatlas
+  version and ``uv_store.FORMAT``;
+* when the evaluated mesh has the original's vertices and face corners
+  (deform-only modifiers, shape keys), xatlas gets the original positions:
+  the result does not depend on which frame renders first;
+* otherwise (Subdivision and other modifiers that change the topology)
+  xatlas gets the evaluated positions of the first frame unwrapped, and the
+  key keeps that unwrap for the whole animation;
+* meshes with no original Mesh (curves, text, generated geometry) are keyed
+  by their evaluated positions.
+
+Results are kept in memory (``CACHE``, at most ``MEMORY_BYTES``) and on disk
+(``DISK``, at most ``DISK_BYTES``, oldest dropped) in the extension's user
+folder (``bpy.utils.extension_path_user(<add-on>, path="uv_cache")``), or,
+when the add-on does not run as an extension, in
+``$XDG_CACHE_HOME/tessera/uv_cache`` (``~/.cache/tessera/uv_cache``). A
+damaged cache file is ignored with a note and written again. A failed unwrap
+is remembered, with its box projection, for the rest of the session (memory
+only): later frames do not wait for it again; a time-out is retried once the
+limit is raised, a missing xatlas once it is installed.
+
+Operator
+--------
 ``unwrap_mesh_with_xatlas(mesh)`` writes the same unwrap into a UV layer named
 "xatlas" (made active for editing and rendering) only when asked, through the
-operator ``TESSERA_OT_unwrap_xatlas`` (``tessera.unwrap_xatlas``). A UV layer
-is per corner while xatlas cuts charts per triangle: when a chart seam runs
-through a quad or n-gon, that face's corners cannot hold both sides and the
-operator reports how many faces were affected.
+operator ``TESSERA_OT_unwrap_xatlas`` (``tessera.unwrap_xatlas``), also in the
+child process and through the cache. A UV layer is per corner while xatlas
+cuts charts per triangle: when a chart seam runs through a quad or n-gon, that
+face's corners cannot hold both sides and the operator reports how many faces
+were affected.
 """
 from __future__ import annotations
 
 import hashlib
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple, Optional
 
 import bpy
 import numpy as np
 
 from . import mesh as mesh_io
-from .cache import LruCache
+from .unwrap_process import UnwrapFailed, UnwrapTimedOut, XatlasMissing, run_unwrap, xatlas_available, xatlas_version
+from .uv_store import FORMAT, DiskStore, MemoryStore
 
 LAYER_NAME = "xatlas"
+DEFAULT_TIME_LIMIT = 60.0
+MEMORY_BYTES = 256 * 2**20
+DISK_BYTES = 512 * 2**20
+LIMIT_SETTING = "Render Properties > Textures > Unwrap Time Limit"
 
 
-CACHE = LruCache(capacity=16)
+def cache_folder() -> Optional[str]:
+    """The on-disk cache's folder (created), None if it cannot be made."""
+    addon_root = (__package__ or "").rpartition(".addon")[0]     # bl_ext.<repo>.tessera
+    try:
+        return bpy.utils.extension_path_user(addon_root, path="uv_cache", create=True)
+    except (ValueError, AttributeError, OSError):
+        pass
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    folder = os.path.join(base, "tessera", "uv_cache")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return None
+    return folder
 
 
-def content_key(name: str, positions: np.ndarray, triangles: np.ndarray) -> tuple:
-    h = hashlib.blake2b(digest_size=16)
-    h.update(np.ascontiguousarray(positions, np.float32).data)
-    h.update(np.ascontiguousarray(triangles, np.int32).data)
-    return (name, len(positions), len(triangles), h.hexdigest())
+CACHE = MemoryStore(MEMORY_BYTES)
+DISK = DiskStore(cache_folder, DISK_BYTES)
 
 
-def unwrap_triangles(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(T, 3, 2) float32 per-corner UVs in [0, 1] from xatlas, triangle order kept."""
-    import xatlas
+class Failure(NamedTuple):
+    kind: str            # "missing", "timeout" or "failed"
+    reason: str
+    time_limit: float
 
-    pos = np.ascontiguousarray(positions, np.float32)
-    tri = np.ascontiguousarray(triangles, np.uint32)
-    vmapping, indices, uvs = xatlas.parametrize(pos, tri)
-    indices = np.asarray(indices, np.intp).reshape(-1, 3)
-    if indices.shape != tri.shape or not np.array_equal(np.asarray(vmapping)[indices], tri):
-        raise RuntimeError("xatlas returned triangles that do not match the input")
-    out = np.asarray(uvs, np.float32)[indices]
-    np.clip(out, 0.0, 1.0, out=out)
-    return out
+    def worth_retrying(self, time_limit: float) -> bool:
+        return ((self.kind == "timeout" and time_limit > self.time_limit)
+                or (self.kind == "missing" and xatlas_available()))
 
 
-def corner_uvs(name: str, positions: np.ndarray, triangles: np.ndarray, cache: LruCache = CACHE):
-    """(uvs, cached?) for a mesh without UVs."""
-    key = content_key(name, positions, triangles)
-    uvs = cache.get(key)
+@dataclass
+class Unwrapped:
+    uvs: np.ndarray                    # (T, 3, 2) float32 in [0, 1]
+    source: str                        # "memory", "disk", "xatlas" or "fallback"
+    seconds: float = 0.0
+    failure: Optional[str] = None      # why the fallback was used
+    notes: list = field(default_factory=list)
+
+    def report(self, name: str, log) -> None:
+        for note in self.notes:
+            log.note(note)
+        if self.source == "fallback":
+            log.warn(f"mesh '{name}' has an image texture but no UVs, and {self.failure}: "
+                     "it is textured with a box projection instead")
+            return
+        how = {"memory": "cached", "disk": "cached on disk"}.get(self.source, f"{self.seconds:.2f} s")
+        log.note(f"mesh '{name}' had no UVs: unwrapped with xatlas ({how})")
+
+
+def box_projection(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(T, 3, 2) float32 UVs in [0, 1]: each triangle projected along its dominant normal axis."""
+    p = np.nan_to_num(np.asarray(positions, np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    corners = p[np.asarray(triangles, np.intp)]                        # (T, 3, 3)
+    lo = corners.reshape(-1, 3).min(axis=0) if len(corners) else np.zeros(3)
+    span = float(np.ptp(corners.reshape(-1, 3), axis=0).max()) if len(corners) else 0.0
+    q = (corners - lo) / (span if span > 0 else 1.0)                   # in [0, 1] per axis
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    axis = np.abs(normal).argmax(axis=1)
+    positive = normal[np.arange(len(normal)), axis] >= 0
+    x, y, z = q[..., 0], q[..., 1], q[..., 2]
+    u = np.select([axis[:, None] == 0, axis[:, None] == 1], [y, x], x)
+    v = np.where(axis[:, None] == 2, y, z)
+    # seen from outside: mirror u on +Y and -X faces, v on -Z faces
+    flip_u = ((axis == 0) & ~positive) | ((axis == 1) & positive)
+    u = np.where(flip_u[:, None], 1.0 - u, u)
+    v = np.where(((axis == 2) & ~positive)[:, None], 1.0 - v, v)
+    return np.clip(np.stack([u, v], axis=-1), 0.0, 1.0).astype(np.float32)
+
+
+def unwrap_key(triangles: np.ndarray, key_positions: np.ndarray, mode: str) -> str:
+    topology = hashlib.blake2b(np.ascontiguousarray(triangles, np.int32).data, digest_size=16).hexdigest()
+    rest = hashlib.blake2b(np.ascontiguousarray(key_positions, np.float32).data, digest_size=16).hexdigest()
+    h = hashlib.blake2b(digest_size=20)
+    h.update(f"{FORMAT} xatlas {xatlas_version()} {mode} {len(triangles)} {len(key_positions)} "
+             f"{topology} {rest}".encode())
+    return h.hexdigest()
+
+
+def unwrap(name: str, positions: np.ndarray, triangles: np.ndarray, key_positions: np.ndarray,
+           mode: str = "rest", *, time_limit: float = DEFAULT_TIME_LIMIT,
+           cancel: Optional[Callable[[], bool]] = None,
+           progress: Optional[Callable[[str], None]] = None) -> Unwrapped:
+    """UVs for ``triangles``: cached, else from xatlas on ``positions``, else the box projection.
+
+    ``key_positions`` (the rest positions) and ``mode`` ("rest" or
+    "evaluated": which positions xatlas sees) enter the key with the
+    triangles. Raises tessera.RenderCancelled when ``cancel()`` says so."""
+    key = unwrap_key(triangles, key_positions, mode)
+    hit = CACHE.get(key)
+    if hit is not None:
+        uvs, failure = hit
+        if failure is None:
+            return Unwrapped(uvs, "memory")
+        if not failure.worth_retrying(time_limit):
+            return Unwrapped(uvs, "fallback", failure=f"{failure.reason} (earlier in this session)")
+    notes = []
+    uvs, problem = DISK.load(key, len(triangles))
+    if problem:
+        notes.append(problem)
     if uvs is not None:
-        return uvs, True
-    uvs = unwrap_triangles(positions, triangles)
-    cache.put(key, uvs)
-    return uvs, False
+        CACHE.put(key, (uvs, None))
+        return Unwrapped(uvs, "disk", notes=notes)
+    t = time.perf_counter()
+    try:
+        uvs = run_unwrap(positions, triangles, name, time_limit=time_limit, cancel=cancel, progress=progress)
+    except XatlasMissing as e:
+        failure = Failure("missing", "xatlas is not installed" if "not installed" in str(e)
+                          else f"xatlas cannot be loaded ({e})", time_limit)
+    except UnwrapTimedOut:
+        failure = Failure("timeout", f"the xatlas unwrap took longer than the time limit of {time_limit:g} s "
+                                     f"({LIMIT_SETTING})", time_limit)
+    except UnwrapFailed as e:
+        failure = Failure("failed", f"the xatlas unwrap failed: {e}", time_limit)
+    else:
+        CACHE.put(key, (uvs, None))
+        problem = DISK.store(key, uvs)
+        if problem:
+            notes.append(problem)
+        return Unwrapped(uvs, "xatlas", seconds=time.perf_counter() - t, notes=notes)
+    fallback = box_projection(positions, triangles)
+    CACHE.put(key, (fallback, failure))
+    return Unwrapped(fallback, "fallback", failure=failure.reason, notes=notes)
 
 
-def _unwrap(mesh) -> dict:
+def rest_mesh(obj):
+    """The original Mesh datablock behind an evaluated object, if it has one."""
+    original = getattr(obj, "original", None)
+    data = getattr(original, "data", None)
+    return data if isinstance(data, bpy.types.Mesh) else None
+
+
+def unwrap_inputs(mesh, rest, positions: np.ndarray):
+    """(positions for xatlas, positions for the key, mode) of an evaluated mesh and its original."""
+    if rest is None:
+        return positions, positions, "evaluated"
+    rest_positions = mesh_io.read_positions(rest)
+    if (len(rest_positions) == len(positions) and len(rest.loops) == len(mesh.loops)
+            and np.array_equal(mesh_io.read_corner_verts(rest), mesh_io.read_corner_verts(mesh))):
+        return rest_positions, rest_positions, "rest"
+    return positions, rest_positions, "evaluated"
+
+
+def time_limit_of(scene) -> float:
+    return float(getattr(getattr(scene, "tessera", None), "unwrap_time_limit", DEFAULT_TIME_LIMIT))
+
+
+def _unwrap(mesh, time_limit: float = DEFAULT_TIME_LIMIT) -> dict:
     if not len(mesh.polygons):
         raise ValueError(f"mesh '{mesh.name}' has no faces to unwrap")
     mesh.calc_loop_triangles()
@@ -78,7 +240,10 @@ def _unwrap(mesh) -> dict:
     mesh.loop_triangle_polygons.foreach_get("value", tri_face)
     loops = mesh_io.triangle_corners(mesh, tri_face, corner_verts, positions)
     triangles = corner_verts[loops]
-    tri_uv = unwrap_triangles(positions, triangles)
+    result = unwrap(mesh.name, positions, triangles, positions, "rest", time_limit=time_limit)
+    if result.source == "fallback":
+        raise RuntimeError(f"mesh '{mesh.name}': {result.failure}; no UV layer written")
+    tri_uv = result.uvs
     corner_uv = np.zeros((len(corner_verts), 2), np.float32)
     corner_uv[loops.reshape(-1)] = tri_uv.reshape(-1, 2)
     torn = np.abs(corner_uv[loops] - tri_uv).max(axis=(1, 2)) > 1e-6
@@ -92,15 +257,16 @@ def _unwrap(mesh) -> dict:
     mesh.uv_layers.active = layer
     layer.active_render = True
     mesh.update()
-    return {"triangles": n_tri, "torn_faces": torn_faces}
+    return {"triangles": n_tri, "torn_faces": torn_faces, "notes": result.notes}
 
 
-def unwrap_mesh_with_xatlas(mesh) -> None:
+def unwrap_mesh_with_xatlas(mesh, time_limit: float = DEFAULT_TIME_LIMIT) -> None:
     """Unwrap ``mesh`` (a bpy Mesh, original data) with xatlas into a UV layer named "xatlas".
 
     The layer is created (or overwritten) and made the active and the active
-    render UV layer."""
-    _unwrap(mesh)
+    render UV layer. RuntimeError (with the reason) when xatlas is missing,
+    crashes, fails or runs past ``time_limit`` seconds."""
+    _unwrap(mesh, time_limit)
 
 
 class TESSERA_OT_unwrap_xatlas(bpy.types.Operator):
@@ -120,10 +286,7 @@ class TESSERA_OT_unwrap_xatlas(bpy.types.Operator):
         if editing:
             bpy.ops.object.mode_set(mode="OBJECT")
         try:
-            info = _unwrap(obj.data)
-        except ImportError:
-            self.report({"ERROR"}, "xatlas is not installed")
-            return {"CANCELLED"}
+            info = _unwrap(obj.data, time_limit_of(context.scene))
         except (ValueError, RuntimeError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}

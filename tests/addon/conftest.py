@@ -10,6 +10,7 @@ import tempfile
 REPO = pathlib.Path(__file__).resolve().parents[2]
 _USER = tempfile.mkdtemp(prefix="tessera-blender-user-")
 os.environ["BLENDER_USER_RESOURCES"] = _USER   # read when bpy starts: set before importing it
+os.environ["XDG_CACHE_HOME"] = os.path.join(_USER, "cache")   # caches written outside Blender's folders
 
 import bpy  # noqa: E402
 import pytest  # noqa: E402

@@ -671,8 +671,14 @@ def _textured_without_uvs(scene, png, name="Blob"):
     return obj
 
 
-def test_mesh_without_uvs_is_unwrapped_with_xatlas_and_cached(scene, png):
+def _forget_unwraps():
     xuv.CACHE.clear()
+    for path in Path(xuv.DISK.folder()).glob("*.tuv"):
+        path.unlink()
+
+
+def test_mesh_without_uvs_is_unwrapped_with_xatlas_and_cached(scene, png):
+    _forget_unwraps()
     obj = _textured_without_uvs(scene, png)
     ex = export()
     m = mesh_named(ex, "Blob")
@@ -684,25 +690,23 @@ def test_mesh_without_uvs_is_unwrapped_with_xatlas_and_cached(scene, png):
     assert (np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 1e-9).all()
     assert any("Blob" in n and "xatlas" in n and "cached" not in n for n in ex.notes)
     assert len(obj.data.uv_layers) == 0                          # the user's mesh is untouched
-    misses = xuv.CACHE.misses
     ex2 = export()
-    assert xuv.CACHE.misses == misses and xuv.CACHE.hits >= 1
     assert any("Blob" in n and "(cached)" in n for n in ex2.notes)
     assert np.array_equal(mesh_named(ex2, "Blob").uvs, m.uvs)
     obj.data.vertices[0].co.z += 0.3                             # an edit: a new key
     obj.data.update()
     ex3 = export()
-    assert xuv.CACHE.misses == misses + 1
     assert any("Blob" in n and "xatlas" in n and "cached" not in n for n in ex3.notes)
+    assert len(xuv.CACHE) == 2
 
 
 def test_untextured_mesh_without_uvs_is_not_unwrapped(scene):
-    xuv.CACHE.clear()
+    _forget_unwraps()
     obj = cube(scene)
     obj.data.uv_layers.remove(obj.data.uv_layers[0])
     ex = export()
     assert mesh_named(ex, "Cube").uvs is None
-    assert xuv.CACHE.misses == 0
+    assert len(xuv.CACHE) == 0 and not any("xatlas" in n for n in ex.notes)
 
 
 def test_unwrap_operator_writes_a_uv_layer(scene):

@@ -108,6 +108,10 @@ class Failure(NamedTuple):
     reason: str
     time_limit: float
 
+    @property
+    def hint(self) -> str:
+        return f" ({LIMIT_SETTING} gives xatlas longer)" if self.kind == "timeout" else ""
+
     def worth_retrying(self, time_limit: float) -> bool:
         return ((self.kind == "timeout" and time_limit > self.time_limit)
                 or (self.kind == "missing" and xatlas_available()))
@@ -118,15 +122,17 @@ class Unwrapped:
     uvs: np.ndarray                    # (T, 3, 2) float32 in [0, 1]
     source: str                        # "memory", "disk", "xatlas" or "fallback"
     seconds: float = 0.0
-    failure: Optional[str] = None      # why the fallback was used
+    failure: Optional[Failure] = None  # why the fallback was used
+    earlier: bool = False              # the failure is remembered from an earlier render
     notes: list = field(default_factory=list)
 
     def report(self, name: str, log) -> None:
         for note in self.notes:
             log.note(note)
         if self.source == "fallback":
-            log.warn(f"mesh '{name}' has an image texture but no UVs, and {self.failure}: "
-                     "it is textured with a box projection instead")
+            when = "earlier in this session " if self.earlier else ""
+            log.warn(f"mesh '{name}' has an image texture but no UVs, and {when}{self.failure.reason}: "
+                     f"it is textured with a box projection instead{self.failure.hint}")
             return
         how = {"memory": "cached", "disk": "cached on disk"}.get(self.source, f"{self.seconds:.2f} s")
         log.note(f"mesh '{name}' had no UVs: unwrapped with xatlas ({how})")
@@ -177,7 +183,7 @@ def unwrap(name: str, positions: np.ndarray, triangles: np.ndarray, key_position
         if failure is None:
             return Unwrapped(uvs, "memory")
         if not failure.worth_retrying(time_limit):
-            return Unwrapped(uvs, "fallback", failure=f"{failure.reason} (earlier in this session)")
+            return Unwrapped(uvs, "fallback", failure=failure, earlier=True)
     notes = []
     uvs, problem = DISK.load(key, len(triangles))
     if problem:
@@ -192,8 +198,8 @@ def unwrap(name: str, positions: np.ndarray, triangles: np.ndarray, key_position
         failure = Failure("missing", "xatlas is not installed" if "not installed" in str(e)
                           else f"xatlas cannot be loaded ({e})", time_limit)
     except UnwrapTimedOut:
-        failure = Failure("timeout", f"the xatlas unwrap took longer than the time limit of {time_limit:g} s "
-                                     f"({LIMIT_SETTING})", time_limit)
+        failure = Failure("timeout", f"the xatlas unwrap took longer than the time limit of {time_limit:g} s",
+                          time_limit)
     except UnwrapFailed as e:
         failure = Failure("failed", f"the xatlas unwrap failed: {e}", time_limit)
     else:
@@ -204,7 +210,7 @@ def unwrap(name: str, positions: np.ndarray, triangles: np.ndarray, key_position
         return Unwrapped(uvs, "xatlas", seconds=time.perf_counter() - t, notes=notes)
     fallback = box_projection(positions, triangles)
     CACHE.put(key, (fallback, failure))
-    return Unwrapped(fallback, "fallback", failure=failure.reason, notes=notes)
+    return Unwrapped(fallback, "fallback", failure=failure, notes=notes)
 
 
 def rest_mesh(obj):
@@ -242,7 +248,7 @@ def _unwrap(mesh, time_limit: float = DEFAULT_TIME_LIMIT) -> dict:
     triangles = corner_verts[loops]
     result = unwrap(mesh.name, positions, triangles, positions, "rest", time_limit=time_limit)
     if result.source == "fallback":
-        raise RuntimeError(f"mesh '{mesh.name}': {result.failure}; no UV layer written")
+        raise RuntimeError(f"mesh '{mesh.name}': {result.failure.reason}; no UV layer written{result.failure.hint}")
     tri_uv = result.uvs
     corner_uv = np.zeros((len(corner_verts), 2), np.float32)
     corner_uv[loops.reshape(-1)] = tri_uv.reshape(-1, 2)

@@ -85,6 +85,9 @@ def _child_environment() -> dict:
             raise XatlasMissing("xatlas is not installed")
         if folder is not None and folder not in folders:
             folders.append(folder)
+    # in the parent's sys.path order, so the child resolves both modules as the parent does
+    order = {os.path.abspath(p or os.curdir): i for i, p in reversed(list(enumerate(sys.path)))}
+    folders.sort(key=lambda f: order.get(f, len(order)))
     env = dict(os.environ)
     env["TESSERA_UNWRAP_PATH"] = os.pathsep.join(folders)
     env["TESSERA_UNWRAP_PARENT"] = str(os.getpid())

@@ -117,7 +117,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         self._result_bytes = _budget.check_before_export(depsgraph, probe, budget, len(views))
         self.update_stats("", f"Tessera | {view_layer.name} | exporting scene")
         start = time.perf_counter()
-        exported = export_scene(depsgraph)
+        exported = export_scene(depsgraph, cancel=self.test_break, status=lambda text: self.update_stats("", text))
         if self.test_break():
             return
         exported.scene.ambient = exported.scene.ambient * props.ambient

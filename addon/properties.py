@@ -73,6 +73,11 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
         description="Most memory a render may take, in GiB, checked before anything is loaded; "
                     "0 = three quarters of this machine's memory",
         default=0.0, min=0.0, soft_max=256.0, precision=1)
+    unwrap_time_limit: FloatProperty(
+        name="Unwrap Time Limit",
+        description="Seconds an xatlas unwrap of a mesh without UVs may take before the render gives up on it "
+                    "and uses a box projection",
+        default=60.0, min=0.1, soft_max=600.0, unit="TIME_ABSOLUTE")
     backface_culling: BoolProperty(name="Backface Culling", default=False)
     two_sided: BoolProperty(
         name="Two-Sided Lighting", description="Light back faces with the flipped normal, as Eevee does",

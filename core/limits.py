@@ -36,8 +36,11 @@ SHADING_CODES = {"FLAT": 0, "GOURAUD": 1, "PHONG": 2}
  P_LIGHTING, P_SHADING, P_N_LIGHTS, P_N_MATERIALS, P_THREADS,
  P_HAS_TEXTURES, P_NEED_UV_DERIVATIVES, P_HAS_COLORS, P_TWO_SIDED, P_ORTHOGRAPHIC,
  P_PASS_DEPTH, P_PASS_NORMAL, P_PASS_UV, P_SKIP_UNUSED, P_PASS_COVERAGE,
- P_REGION_X0, P_REGION_Y0, P_REGION_X1, P_REGION_Y1) = range(24)
-INT_PARAMS = 24
+ P_REGION_X0, P_REGION_Y0, P_REGION_X1, P_REGION_Y1,
+ P_PASS_MESH_INDEX) = range(25)
+INT_PARAMS = 25
+# the mesh_index pass where no triangle covers a pixel
+MESH_NONE = -1
 
 # float frame parameters
 F_AMBIENT, F_EYE, F_FORWARD, F_BACKGROUND, F_VIEW_ROW_Z, F_LOD_BIAS = 0, 3, 6, 9, 13, 17
@@ -53,7 +56,7 @@ def check_against(kernels) -> None:
     """Raise ImportError if the compiled kernels disagree with these values."""
     for name in ("SUBPIXEL_BITS", "GUARD_BAND", "TILE_SIZE", "MAX_SAMPLES", "MAX_THREADS",
                  "MATERIAL_STRIDE", "LIGHT_STRIDE", "INT_PARAMS", "FLOAT_PARAMS", "STATS_COUNT", "MAX_ANISOTROPY",
-                 "PIECE_WHOLE", "PIECE_SWAPPED"):
+                 "PIECE_WHOLE", "PIECE_SWAPPED", "P_PASS_MESH_INDEX", "MESH_NONE"):
         if getattr(kernels, name) != globals()[name]:
             raise ImportError(f"tessera: compiled kernels disagree on {name} "
                               f"({getattr(kernels, name)} != {globals()[name]}); rebuild the package")

@@ -42,6 +42,8 @@ class Frame:
     report: RenderReport
     # (H, W, samples) int32: triangles covering each sample before the depth test
     coverage: Optional[np.ndarray] = None
+    # (H, W) int32: the internal mesh_index pass (scene.INTERNAL_PASSES)
+    mesh_index: Optional[np.ndarray] = None
 
 
 def available_threads() -> int:
@@ -63,7 +65,7 @@ def estimate_memory(scene: Scene, settings: RenderSettings) -> int:
     pixels = settings.width * settings.height
     passes = settings.passes
     per_pixel = (16 + 4 * ("depth" in passes) + 12 * ("normal" in passes) + 8 * ("uv" in passes)
-                 + 4 * settings.samples * ("coverage" in passes))
+                 + 4 * settings.samples * ("coverage" in passes) + 4 * ("mesh_index" in passes))
     triangles = sum(len(m.triangles) for m in scene.meshes)
     # corners (~260 B), clip coordinates and setup temporaries (~400 B), records (~90 B)
     per_triangle = 750
@@ -91,6 +93,7 @@ def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, t
     ip[L.P_PASS_NORMAL] = "normal" in settings.passes
     ip[L.P_PASS_UV] = "uv" in settings.passes
     ip[L.P_PASS_COVERAGE] = "coverage" in settings.passes
+    ip[L.P_PASS_MESH_INDEX] = "mesh_index" in settings.passes
     ip[L.P_SKIP_UNUSED] = settings.skip_unused
     ip[L.P_REGION_X0:L.P_REGION_Y1 + 1] = settings.region or (0, 0, settings.width, settings.height)
     fp[L.F_AMBIENT:L.F_AMBIENT + 3] = scene.ambient
@@ -304,6 +307,11 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     normal = output("normal", (H, W, 3), np.float32, 0)
     uv = output("uv", (H, W, 2), np.float32, 0)
     coverage = output("coverage", (H, W, settings.samples), np.int32, 0)
+    mesh_index = output("mesh_index", (H, W), np.int32, L.MESH_NONE)
+    # each triangle's mesh, in the order assemble_corners lays the meshes out
+    mesh_of_triangle = (np.repeat(np.arange(len(scene.meshes), dtype=np.int32),
+                                  [len(m.triangles) for m in scene.meshes])
+                        if "mesh_index" in passes and len(corners) else np.zeros(1, np.int32))
     stats = np.zeros(L.STATS_COUNT, np.int64)
     dummy = np.zeros(1, np.float32)
     args = [p.ip, p.fp, sample_offsets(settings.samples),
@@ -317,9 +325,9 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
             p.corner_light, p.face_light,
             corners.face_normal if len(corners) else np.zeros(3, np.float32),
             corners.material if len(corners) else np.zeros(1, np.int32),
-            p.facing if len(corners) else dummy,
+            p.facing if len(corners) else dummy, mesh_of_triangle,
             p.materials, p.lights, p.texels, p.level_table, p.texture_table,
-            color, depth, normal, uv, coverage, stats]
+            color, depth, normal, uv, coverage, mesh_index, stats]
     ntiles = len(tile_offsets) - 1
     with report.stage("raster+shade") as st:
         if cancel is None and progress is None:
@@ -359,4 +367,5 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
                  normal=normal if "normal" in settings.passes else None,
                  uv=uv if "uv" in settings.passes else None,
                  report=report,
-                 coverage=coverage if "coverage" in settings.passes else None)
+                 coverage=coverage if "coverage" in settings.passes else None,
+                 mesh_index=mesh_index if "mesh_index" in settings.passes else None)

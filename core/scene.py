@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numbers
 from dataclasses import dataclass, field
+from collections.abc import Hashable
 from typing import Optional, Sequence, Union
 
 import numpy as np
@@ -21,6 +22,10 @@ MSAA_COUNTS = (1, 2, 4, 8, 16)
 # SSAA k x k: aa_samples counts the samples per pixel, k^2
 SSAA_COUNTS = (4, 9, 16)
 PASSES = ("depth", "normal", "uv", "coverage")
+# Per-pixel data the core computes for itself (TAA's reprojection), never
+# written to files: "mesh_index" is the index in Scene.meshes of the triangle
+# that gives the pixel's depth (one sample, not blended), -1 for background.
+INTERNAL_PASSES = ("mesh_index",)
 # Everything reaches the kernels as float32: a larger finite value would arrive as inf.
 _F32_MAX = float(np.finfo(np.float32).max)
 
@@ -196,6 +201,9 @@ class Mesh:
     ``normals``, ``uvs`` and ``colors`` are per corner: shape (T, 3, k) for T
     triangles, matching ``triangles``. Without normals, vertex normals are the
     normalized average of the surrounding face normals (see shade.vertex_normals).
+    ``key`` identifies the instance from one frame of an animation to the next
+    (TAA's history follows each instance's ``matrix`` by it); None stands for
+    its name. Meshes sharing a key get no history.
     """
 
     positions: np.ndarray
@@ -206,9 +214,14 @@ class Mesh:
     colors: Optional[np.ndarray] = None
     material_indices: Optional[np.ndarray] = None
     matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
+    key: Optional[Hashable] = None
 
     def __post_init__(self):
         where = f"mesh '{self.name}'"
+        try:
+            hash(self.key)
+        except TypeError:
+            raise ValueError(f"{where}: key {self.key!r} must be hashable (a string, number or tuple)") from None
         self.positions = _as_array(f"{where}: positions", self.positions, np.float32, (3,))
         _check_finite(f"{where}: positions", self.positions)
         self.triangles = _as_array(f"{where}: triangles", self.triangles, np.int32, (3,))
@@ -400,7 +413,7 @@ class RenderSettings:
                              "('depth',)")
         self.passes = tuple(self.passes)
         for i, name in enumerate(self.passes):
-            if not isinstance(name, str) or name not in PASSES:
+            if not isinstance(name, str) or name not in PASSES + INTERNAL_PASSES:
                 raise ValueError(f"render settings: passes[{i}] {name!r} is not one of {PASSES}")
         if not _is_int(self.threads) or self.threads < 0:
             raise ValueError(f"render settings: threads {self.threads!r} must be an integer >= 0 (0 = all cores)")

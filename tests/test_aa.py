@@ -175,26 +175,159 @@ def test_msaa_shades_a_fully_covered_pixel_at_its_centre(samples):
     assert np.abs(msaa.color[full] - plain[full]).max() < 1e-6
 
 
+def _recorded(scene, settings):
+    """A TemporalHistory holding ``scene`` rendered with ``settings`` (which must ask for mesh_index)."""
+    from tessera.temporal import SINGLE, TemporalHistory
+    frame = tessera.render(scene, settings)
+    history = TemporalHistory()
+    history.record(scene, frame.color, frame.mesh_index, np.full_like(frame.mesh_index, SINGLE), settings.width,
+                   settings.height, 1)
+    return history
+
+
 def test_taa_history_is_reprojected_for_camera_motion():
-    from tessera.aa import TemporalHistory, reproject
+    from tessera.aa import reproject
     from tessera.demo import demo_scene, demo_settings
     W, H = 96, 64
     scene = demo_scene(W, H)
-    settings = demo_settings(W, H, passes=("depth",))
-    first = tessera.render(scene, settings)
-    history = TemporalHistory()
-    history.color, history.size = first.color, (W, H)
-    history.view_projection = scene.camera.projection @ scene.camera.view
+    settings = demo_settings(W, H, passes=("depth", "mesh_index"))
+    history = _recorded(scene, settings)
     # move the camera sideways: the reprojected previous frame must match the new frame
     moved = tessera.look_at((0.25, -6.0, 2.6), (0.45, 0.0, 0.7))
     scene.camera = tessera.Camera(moved, scene.camera.projection)
     second = tessera.render(scene, settings)
-    sampled, motion, valid = reproject(history, scene.camera, second.depth)
-    assert valid.mean() > 0.5 and motion[valid].max() > 1.0
+    r = reproject(history, scene, second.depth, second.mesh_index)
+    assert r.valid.mean() > 0.5 and r.motion[r.valid].max() > 1.0
     # away from edges (where a pixel's neighbours differ) the reprojection is exact up to filtering
-    smooth = valid & (motion > 0)
-    err = np.abs(sampled[..., :3] - second.color[..., :3]).max(axis=-1)
+    smooth = r.valid & (r.motion > 0)
+    err = np.abs(r.color[..., :3] - second.color[..., :3]).max(axis=-1)
     assert np.median(err[smooth]) < 0.02
+
+
+FOCAL = 40.0   # pixels
+
+
+def _card_scene(W, H, card_offset=(0.0, 0.0, 0.0), card_key=None, wall_key=None):
+    """A wall 20 units in front of a camera at the origin (looking down -z) and
+    a 2 x 2 card at z = -5, moved by ``card_offset``; UNLIT, flat colours."""
+    camera = tessera.Camera(np.eye(4), tessera.perspective(2 * np.arctan(H / 2 / FOCAL), W / H, 0.1, 100))
+
+    def quad(z, half, name, offset, key, material):
+        p = np.array([(-half, -half, 0), (half, -half, 0), (half, half, 0), (-half, half, 0)], float)
+        m = np.eye(4)
+        m[:3, 3] = (offset[0], offset[1], z + offset[2])
+        return tessera.Mesh(p, [[0, 1, 2], [0, 2, 3]], name=name, matrix=m, key=key, material_indices=[material] * 2)
+
+    mats = [tessera.Material("wall", kd=(0.2, 0.3, 0.4)), tessera.Material("card", kd=(0.9, 0.6, 0.1))]
+    return tessera.Scene([quad(-20, 100, "wall", (0, 0, 0), wall_key, 0),
+                          quad(-5, 1.0, "card", card_offset, card_key, 1)], mats, [], camera)
+
+
+@pytest.mark.parametrize("jitter", [(0.0, 0.0), (0.3, -0.2)])
+def test_taa_reprojection_follows_a_moving_object_exactly(jitter):
+    """The card moves by (0.3, -0.2, 0.5) between frames (towards the camera), the
+    wall stays: per pixel, the motion back to the previous frame is the card's
+    analytic perspective motion on the card, zero on the wall, and the wall the
+    card uncovered has no history."""
+    from tessera.aa import reproject
+    W, H = 64, 48
+    settings = tessera.RenderSettings(W, H, lighting="UNLIT", passes=("depth", "mesh_index"))
+    before = _card_scene(W, H)
+    history = _recorded(before, settings)
+    after = _card_scene(W, H, card_offset=(0.3, -0.2, 0.5))
+    frame = pipeline.render_pass(after, settings, jitter=jitter)
+    r = reproject(history, after, frame.depth, frame.mesh_index, jitter)
+    # the point each pixel samples, on the unjittered screen, relative to the image centre (y up)
+    rows, cols = np.mgrid[0:H, 0:W]
+    u = cols + 0.5 - W / 2 - jitter[0]
+    v = (H - 1 - rows) + 0.5 - H / 2 - jitter[1]
+    card = frame.mesh_index == 1
+    assert card.sum() > 200
+    # on the card (now at depth 4.5) the point is X = u 4.5 / f; it was at X - 0.3, depth 5
+    expected_u = (u * 4.5 / FOCAL - 0.3) * FOCAL / 5.0 - u
+    expected_v = (v * 4.5 / FOCAL + 0.2) * FOCAL / 5.0 - v
+    assert r.valid[card].all()
+    assert np.abs(r.offset[..., 0] - expected_u)[card].max() < 1e-6
+    assert np.abs(r.offset[..., 1] - expected_v)[card].max() < 1e-6
+    assert np.abs(r.offset[card]).max() > 1.0          # it did move, by more than a pixel
+    wall = frame.mesh_index == 0
+    assert np.abs(r.offset[wall]).max() < 1e-9
+    # the wall the card covered before and no longer covers has no history; the rest has
+    was_card = history.pixel_mesh == 1
+    uncovered = wall & was_card
+    assert uncovered.sum() > 10 and not r.valid[uncovered].any()
+    assert r.valid[wall & ~was_card].all()
+    # where it is valid, the history sampled there is the colour of the same surface
+    assert np.allclose(r.color[wall & r.valid][:, :3], (0.2, 0.3, 0.4), atol=1e-6)
+
+
+def test_taa_reprojection_gives_new_or_ambiguous_instances_no_history():
+    from tessera.aa import reproject
+    W, H = 64, 48
+    settings = tessera.RenderSettings(W, H, lighting="UNLIT", passes=("depth", "mesh_index"))
+    history = _recorded(_card_scene(W, H, card_key="card A"), settings)
+    for scene in (_card_scene(W, H, card_key="card B"),                       # another instance
+                  _card_scene(W, H, card_key="same", wall_key="same")):       # keys that tell nothing apart
+        frame = tessera.render(scene, settings)
+        r = reproject(history, scene, frame.depth, frame.mesh_index)
+        assert not r.valid[frame.mesh_index == 1].any()
+    with pytest.raises(ValueError, match="key .* must be hashable"):
+        tessera.Mesh(np.zeros((3, 3)), [[0, 1, 2]], key=["unhashable"])
+
+
+def test_mesh_index_pass_names_the_mesh_of_each_pixel_unblended():
+    W, H = 64, 48
+    scene = _card_scene(W, H)
+    left = scene.meshes[0] = _card_scene(W, H, card_offset=(-2.2, 0.0, 0.0)).meshes[1]   # no wall: two cards
+    left.material_indices = np.zeros(2, np.int32)                                       # in the wall's colour
+    for settings in (tessera.RenderSettings(W, H, lighting="UNLIT", passes=("depth", "mesh_index")),
+                     tessera.RenderSettings(W, H, lighting="UNLIT", aa="MSAA", aa_samples=8,
+                                            passes=("depth", "mesh_index"), region=(8, 4, 60, 40))):
+        frame = tessera.render(scene, settings)
+        index = frame.mesh_index
+        assert index.dtype == np.int32 and set(np.unique(index)) == {-1, 0, 1}
+        # the same sample as depth: background exactly where depth is
+        assert np.array_equal(index == -1, np.isinf(frame.depth))
+        # pixels a card covers whole are its own; partly covered ones one card's, never a blend
+        red = frame.color[..., 0]
+        assert (index[np.abs(red - 0.9) < 1e-6] == 1).all() and (index[np.abs(red - 0.2) < 1e-6] == 0).all()
+        assert (np.abs(red - 0.9) < 1e-6).sum() > 100 and (np.abs(red - 0.2) < 1e-6).sum() > 100
+    # internal: not a file pass, but asked for by name
+    assert "mesh_index" not in tessera.scene.PASSES and "mesh_index" in tessera.scene.INTERNAL_PASSES
+
+
+def test_taa_without_a_fitting_history_is_the_frame_alone():
+    """A first frame, a history of another size, or none: the same image."""
+    from tessera.aa import TemporalHistory
+    scene = _card_scene(64, 48, card_offset=(0.2, 0.1, 0.0))
+    settings = tessera.RenderSettings(64, 48, aa="TAA", aa_samples=4)
+    alone = tessera.render(scene, settings).color
+    assert np.array_equal(tessera.render(scene, settings, history=TemporalHistory()).color, alone)
+    other = TemporalHistory()
+    tessera.render(scene, tessera.RenderSettings(32, 24, aa="TAA", aa_samples=4), history=other)
+    assert np.array_equal(tessera.render(scene, settings, history=other).color, alone)
+
+
+def test_taa_history_follows_a_moving_object_without_smearing_it():
+    """A card sliding 1.7 px a frame across a wall, 12 frames with a carried
+    history: close to 16x16 supersampling, as a frame rendered alone is. Reprojected
+    for the camera alone (the card's history taken from where the card is now,
+    which showed the wall), its leading edge smears."""
+    from tessera.aa import TemporalHistory, render_ground_truth
+    W, H = 64, 48
+    settings = tessera.RenderSettings(W, H, lighting="UNLIT", aa="TAA", aa_samples=4)
+    history, keyless = TemporalHistory(), TemporalHistory()
+    for f in range(12):
+        scene = _card_scene(W, H, card_offset=(-1.0 + 0.2 * f, 0.0, 0.0))
+        carried = tessera.render(scene, settings, history=history).color
+        # every frame a new key: the card's motion is unknown, as with camera-only reprojection
+        fresh = _card_scene(W, H, card_offset=(-1.0 + 0.2 * f, 0.0, 0.0), card_key=f)
+        unknown = tessera.render(fresh, settings, history=keyless).color
+    truth = render_ground_truth(scene, tessera.RenderSettings(W, H, lighting="UNLIT")).color
+    alone = tessera.render(scene, settings).color
+    assert psnr(carried, truth) > min(psnr(alone, truth) - 1.0, 40.0), (psnr(carried, truth), psnr(alone, truth))
+    assert psnr(carried, truth) > psnr(unknown, truth) - 1.0
+    assert "history reprojected per object" in str(tessera.render(scene, settings, history=history).report)
 
 
 def test_taa_across_frames_uses_history_and_stays_finite():
@@ -209,5 +342,6 @@ def test_taa_across_frames_uses_history_and_stays_finite():
                                       scene.camera.projection)
         frames.append(tessera.render(scene, demo_settings(W, H, aa="TAA", aa_samples=2), history=history))
     assert history.valid_for(demo_settings(W, H)) and all(np.isfinite(f.color).all() for f in frames)
-    assert "reprojected history" in str(frames[-1].report) and "weight 1/n" in str(frames[0].report)
-    assert frames[-1].depth is None   # depth was only used internally
+    assert "history reprojected per object" in str(frames[-1].report)
+    assert "the frame alone" in str(frames[0].report)
+    assert frames[-1].depth is None and frames[-1].mesh_index is None   # only used internally

@@ -77,8 +77,14 @@ enum {
     P_PASS_DEPTH, P_PASS_NORMAL, P_PASS_UV, P_SKIP_UNUSED,
     P_PASS_COVERAGE,
     P_REGION_X0, P_REGION_Y0, P_REGION_X1, P_REGION_Y1,
+    P_PASS_MESH_INDEX,
     INT_PARAMS
 };
+
+/* The mesh_index pass: per pixel, the index in the scene's meshes of the
+ * triangle that also gives the pixel's depth, normal and uv (the one covering
+ * most of its samples), never blended; MESH_NONE where no triangle covers it. */
+#define MESH_NONE (-1)
 
 /* Float parameters of a frame. */
 enum {
@@ -128,6 +134,7 @@ typedef struct {
     const float *face_normal; /* 3 */
     const int32_t *material;
     const float *facing;    /* +1 front, -1 back (two-sided lighting flips back faces) */
+    const int32_t *mesh;    /* index of the triangle's mesh in the scene (read for P_PASS_MESH_INDEX only) */
 } Corners;
 
 typedef struct {
@@ -152,6 +159,7 @@ typedef struct {
     float *out_normal;          /* H x W x 3 */
     float *out_uv;              /* H x W x 2 */
     int32_t *out_coverage;      /* H x W x samples: triangles covering each sample, before the depth test */
+    int32_t *out_mesh_index;    /* H x W: see MESH_NONE */
 } Frame;
 
 #endif

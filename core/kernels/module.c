@@ -182,15 +182,17 @@ static void *tile_worker(void *arg)
 enum {
     A_IP, A_FP, A_SAMPLE_XY, A_TRI_XY, A_TRI_SCREEN, A_TRI_BBOX, A_TRI_DEPTH, A_TRI_INV_W, A_TRI_PIECE, A_TRI_PIECE_BARY, A_TRI_ORIG,
     A_TILE_OFFSETS, A_TILE_TRIANGLES, A_C_POSITION, A_C_NORMAL, A_C_UV, A_C_COLOR, A_C_LIGHT,
-    A_F_LIGHT, A_F_NORMAL, A_MATERIAL, A_FACING, A_MATERIALS, A_LIGHTS, A_TEXELS, A_LEVEL_TABLE,
-    A_TEXTURE_TABLE, A_OUT_COLOR, A_OUT_DEPTH, A_OUT_NORMAL, A_OUT_UV, A_OUT_COVERAGE, A_STATS, RENDER_ARGS
+    A_F_LIGHT, A_F_NORMAL, A_MATERIAL, A_FACING, A_MESH, A_MATERIALS, A_LIGHTS, A_TEXELS, A_LEVEL_TABLE,
+    A_TEXTURE_TABLE, A_OUT_COLOR, A_OUT_DEPTH, A_OUT_NORMAL, A_OUT_UV, A_OUT_COVERAGE, A_OUT_MESH_INDEX, A_STATS,
+    RENDER_ARGS
 };
 
 static const char *render_arg_names[RENDER_ARGS] = {
     "ip", "fp", "sample_xy", "tri_xy", "tri_screen", "tri_bbox", "tri_depth", "tri_inv_w", "tri_piece", "tri_piece_bary", "tri_orig",
     "tile_offsets", "tile_triangles", "corner_position", "corner_normal", "corner_uv", "corner_color",
-    "corner_light", "face_light", "face_normal", "material", "facing", "materials", "lights", "texels",
-    "level_table", "texture_table", "out_color", "out_depth", "out_normal", "out_uv", "out_coverage", "stats"
+    "corner_light", "face_light", "face_normal", "material", "facing", "mesh", "materials", "lights", "texels",
+    "level_table", "texture_table", "out_color", "out_depth", "out_normal", "out_uv", "out_coverage",
+    "out_mesh_index", "stats"
 };
 
 static PyObject *py_render_tiles(PyObject *self, PyObject *args)
@@ -240,6 +242,7 @@ static PyObject *py_render_tiles(PyObject *self, PyObject *args)
     f.corners.face_normal = BUF(A_F_NORMAL, const float);
     f.corners.material = BUF(A_MATERIAL, const int32_t);
     f.corners.facing = BUF(A_FACING, const float);
+    f.corners.mesh = BUF(A_MESH, const int32_t);
     f.materials = BUF(A_MATERIALS, const float);
     f.lights = BUF(A_LIGHTS, const float);
     f.textures.texels = BUF(A_TEXELS, const float);
@@ -250,6 +253,7 @@ static PyObject *py_render_tiles(PyObject *self, PyObject *args)
     f.out_normal = BUF(A_OUT_NORMAL, float);
     f.out_uv = BUF(A_OUT_UV, float);
     f.out_coverage = BUF(A_OUT_COVERAGE, int32_t);
+    f.out_mesh_index = BUF(A_OUT_MESH_INDEX, int32_t);
 #undef BUF
     int64_t *stats_out = (int64_t *)b[A_STATS].view.buf;
 
@@ -257,7 +261,8 @@ static PyObject *py_render_tiles(PyObject *self, PyObject *args)
     const int ntiles = f.ip[P_TILES_X] * f.ip[P_TILES_Y];
     if (samples < 1 || samples > MAX_SAMPLES || tile_begin < 0 || tile_end > ntiles
         || b[A_TILE_OFFSETS].view.len < (Py_ssize_t)(ntiles + 1) * 4
-        || b[A_OUT_COLOR].view.len < (Py_ssize_t)f.ip[P_WIDTH] * f.ip[P_HEIGHT] * 16) {
+        || b[A_OUT_COLOR].view.len < (Py_ssize_t)f.ip[P_WIDTH] * f.ip[P_HEIGHT] * 16
+        || (f.ip[P_PASS_MESH_INDEX] && b[A_OUT_MESH_INDEX].view.len < (Py_ssize_t)f.ip[P_WIDTH] * f.ip[P_HEIGHT] * 4)) {
         release_all(b, RENDER_ARGS);
         PyErr_SetString(PyExc_ValueError, "tessera kernel: inconsistent frame parameters");
         return NULL;
@@ -594,7 +599,7 @@ PyMODINIT_FUNC PyInit__kernels(void)
 #define CONST(name) PyModule_AddIntConstant(m, #name, name)
     CONST(SUBPIXEL_BITS); CONST(GUARD_BAND); CONST(TILE_SIZE); CONST(MAX_SAMPLES); CONST(MAX_THREADS);
     CONST(MATERIAL_STRIDE); CONST(LIGHT_STRIDE); CONST(INT_PARAMS); CONST(FLOAT_PARAMS); CONST(STATS_COUNT);
-    CONST(MAX_ANISOTROPY); CONST(PIECE_WHOLE); CONST(PIECE_SWAPPED);
+    CONST(MAX_ANISOTROPY); CONST(PIECE_WHOLE); CONST(PIECE_SWAPPED); CONST(P_PASS_MESH_INDEX); CONST(MESH_NONE);
     PyModule_AddIntConstant(m, "SCREEN_VERTEX_BYTES", (long)sizeof(ScreenVertex));
 #undef CONST
     PyModule_AddObject(m, "LIGHT_MIN_DISTANCE", PyFloat_FromDouble(LIGHT_MIN_DISTANCE));

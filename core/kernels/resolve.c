@@ -182,12 +182,12 @@ static void resolve_batch(const Frame *f, PixelBatch *pb)
     for (int p = 0; p < pb->pixels; p++) {
         double rgba[4] = {0, 0, 0, 0};
         const ShadedPoint *main_point = NULL;
-        int main_count = 0;
+        int main_count = 0, main_index = -1;
         for (int i = pb->first[p]; i < pb->first[p + 1]; i++) {
             double weight = (double)pb->count[i] / samples;
             for (int k = 0; k < 3; k++) rgba[k] += weight * pb->point[i].color[k];
             rgba[3] += weight;
-            if (pb->count[i] > main_count) { main_count = pb->count[i]; main_point = &pb->point[i]; }
+            if (pb->count[i] > main_count) { main_count = pb->count[i]; main_point = &pb->point[i]; main_index = i; }
         }
         double empty = (double)(samples - pb->covered[p]) / samples;
         for (int k = 0; k < 4; k++) rgba[k] += empty * bg[k];
@@ -199,6 +199,8 @@ static void resolve_batch(const Frame *f, PixelBatch *pb)
             for (int k = 0; k < 3; k++) f->out_normal[3 * o + k] = main_point ? (float)main_point->normal[k] : 0.0f;
         if (f->ip[P_PASS_UV])
             for (int k = 0; k < 2; k++) f->out_uv[2 * o + k] = main_point ? (float)main_point->uv[k] : 0.0f;
+        if (f->ip[P_PASS_MESH_INDEX])
+            f->out_mesh_index[o] = main_point ? c->mesh[f->tri.orig[pb->tri[main_index]]] : MESH_NONE;
     }
     pb->pixels = pb->points = 0;
     pb->first[0] = 0;

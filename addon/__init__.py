@@ -8,7 +8,7 @@ Nothing in tessera imports from here.
 """
 import bpy
 
-from . import panels, properties
+from . import panels, properties, taa_history
 from .engine import TesseraRenderEngine
 
 _classes = (
@@ -32,9 +32,13 @@ def register():
         bpy.utils.register_class(cls)
     bpy.types.Scene.tessera = bpy.props.PointerProperty(type=properties.TesseraSceneSettings)
     panels.add_compat_engine()
+    if taa_history.forget_on_load not in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.append(taa_history.forget_on_load)
 
 
 def unregister():
+    if taa_history.forget_on_load in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.remove(taa_history.forget_on_load)
     panels.remove_compat_engine()
     del bpy.types.Scene.tessera
     for cls in reversed(_classes + _operator_classes()):

@@ -12,23 +12,12 @@ import bpy
 
 import tessera
 
+from . import taa_history
 from .result import register_passes, write_frame
 
-# TAA history per scene and view layer, kept between the frames of an
-# animation (Blender may make a new engine for every frame): (frame, history).
-_taa_histories = {}
-
-
-def _taa_history(scene, view_layer):
-    """The history to continue from, reset unless this frame follows the last one."""
-    key = (scene.name, view_layer.name)
-    last_frame, history = _taa_histories.get(key, (None, None))
-    if history is None:
-        history = tessera.aa.TemporalHistory()
-    if last_frame is None or scene.frame_current != last_frame + 1:
-        history.reset()
-    _taa_histories[key] = (scene.frame_current, history)
-    return history
+# TAA histories carried between frames (scene.tessera.taa_carry_history), by
+# scene datablock and view layer: see taa_history.
+_taa_histories = taa_history.HISTORIES
 
 
 class TesseraRenderEngine(bpy.types.RenderEngine):
@@ -79,9 +68,9 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
             two_sided=props.two_sided, background=exported.background, passes=passes,
             threads=props.threads, region=exported.region)
         self.update_stats("", "Tessera | rendering")
-        history = _taa_history(scene, view_layer) if props.aa == "TAA" else None
-        frame = tessera.render(exported.scene, settings, progress=self.update_progress, cancel=self.test_break,
-                               history=history)
+        with taa_history.carried(scene, view_layer, settings, props) as history:
+            frame = tessera.render(exported.scene, settings, progress=self.update_progress, cancel=self.test_break,
+                                   history=history)
         write_frame(self, frame, exported.region)
         for warning in exported.warnings + frame.report.warnings:
             self.report({'WARNING'}, f"Tessera: {warning}")

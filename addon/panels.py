@@ -89,6 +89,9 @@ class TESSERA_PT_sampling(TesseraPanel, bpy.types.Panel):
         row = layout.row()
         row.active = props.aa in ("SSAA", "MSAA", "TAA")
         row.prop(props, "aa_samples")
+        row = layout.row()
+        row.active = props.aa == "TAA"
+        row.prop(props, "taa_carry_history")
 
 
 class TESSERA_PT_textures(TesseraPanel, bpy.types.Panel):

@@ -28,6 +28,12 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
         name="Samples",
         description="MSAA: samples per pixel (2, 4, 8, 16); SSAA: k x k (4, 9, 16); TAA: sub-frames",
         default=4, min=1, max=256)
+    taa_carry_history: BoolProperty(
+        name="Carry History",
+        description="TAA in an animation: blend each frame's reprojected predecessor into it, following camera "
+                    "and object motion (smoother; restarts at jumps, cuts and setting changes). Off: every frame "
+                    "is the same image whether rendered alone or in sequence",
+        default=False)
     texture_filter: EnumProperty(
         name="Texture Filter",
         items=(("NEAREST", "Nearest", "The texel under the pixel centre"),

@@ -103,6 +103,14 @@ def _instance_name(inst, obj) -> str:
     return obj.name
 
 
+def _instance_key(inst, obj) -> tuple:
+    """The instance's identity from one frame to the next (tessera.Mesh.key, which
+    TAA's history follows): instancer, object and persistent id, as Cycles
+    matches instances for motion blur."""
+    parent = inst.parent.name if inst.is_instance and inst.parent is not None else ""
+    return (parent, obj.name, tuple(inst.persistent_id))
+
+
 def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
     """Translate an evaluated depsgraph into a tessera scene.
 
@@ -170,7 +178,7 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None) -> Export:
             if infos[i].textured:
                 g.need_uv = True
                 g.uv_maps.add(infos[i].uv_map)
-        g.uses.append((matrix, lut, name))
+        g.uses.append((matrix, lut, name, _instance_key(inst, obj)))
 
     t = tm.lap("instances, lights, materials", t)
 
@@ -238,7 +246,7 @@ def _instances(g: _Geometry, arrays, log) -> list:
     base = None
     by_lut: dict = {}
     n_tri = len(arrays.triangles)
-    for matrix, lut, name in g.uses:
+    for matrix, lut, name, key in g.uses:
         if not np.isfinite(matrix).all() or abs(np.linalg.det(matrix[:3, :3])) < 1e-300:
             log.note(f"object '{name}' has a degenerate transform (zero scale): skipped")
             continue
@@ -252,12 +260,12 @@ def _instances(g: _Geometry, arrays, log) -> list:
         if base is None:
             try:
                 base = tessera.Mesh(arrays.positions, arrays.triangles, name=name, normals=arrays.normals,
-                                    uvs=arrays.uvs, material_indices=mi, matrix=matrix)
+                                    uvs=arrays.uvs, material_indices=mi, matrix=matrix, key=key)
             except ValueError as e:
                 raise ValueError(f"object '{name}': {e}") from None
             out.append(base)
             continue
         m = copy.copy(base)   # no second validation of the shared arrays
-        m.name, m.matrix, m.material_indices = name, matrix, mi
+        m.name, m.matrix, m.material_indices, m.key = name, matrix, mi, key
         out.append(m)
     return out

@@ -172,6 +172,7 @@ def test_taa_animation_carries_history_between_frames(clean_scene, tmp_path):
     add_light(clean_scene)
     clean_scene.tessera.aa = "TAA"
     clean_scene.tessera.aa_samples = 2
+    clean_scene.tessera.taa_carry_history = True
     clean_scene.frame_start, clean_scene.frame_end = 1, 3
     cam = clean_scene.camera
     for frame, x in ((1, 0.0), (3, 0.3)):

@@ -1,0 +1,92 @@
+"""TAA histories carried from one frame of an animation to the next.
+
+Off by default (``scene.tessera.taa_carry_history``): every frame is then the
+same image whether it is rendered alone or in sequence, as rendering an
+animation's frames on many machines needs, and nothing is kept. On, the
+history of the last frame is continued only if this frame follows it
+(frame_current = last + frame_step) in the same file, the same scene datablock
+and view layer, with the same camera object and every setting that shapes the
+image unchanged; anything else starts afresh.
+
+Blender may make a new RenderEngine for every frame, so the histories live
+here, at module level: at most one per scene datablock and view layer in use.
+Each render drops those whose scene or view layer is gone, and loading a file
+drops them all.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+
+import bpy
+import numpy as np
+
+import tessera
+
+# (load generation, scene session uid, view layer name) -> Carried
+HISTORIES: dict = {}
+_generation = 0
+
+
+@dataclasses.dataclass
+class Carried:
+    frame: int
+    state: tuple
+    history: tessera.aa.TemporalHistory
+
+
+@bpy.app.handlers.persistent
+def forget_on_load(*_args):
+    """load_pre handler: another file's scenes are other scenes, even under the same names."""
+    global _generation
+    _generation += 1
+    HISTORIES.clear()
+
+
+def _scene_uid(scene) -> int:
+    # session_uid names the datablock (not its name) for the whole session; the
+    # pointer stands in where a Blender lacks it
+    scene = getattr(scene, "original", None) or scene
+    uid = getattr(scene, "session_uid", None)
+    return scene.as_pointer() if uid is None else uid
+
+
+def prune() -> None:
+    """Drop the histories of scenes or view layers that no longer exist."""
+    alive = {(_scene_uid(s), layer.name) for s in bpy.data.scenes for layer in s.view_layers}
+    for key in list(HISTORIES):
+        if key[0] != _generation or key[1:] not in alive:
+            del HISTORIES[key]
+
+
+def _plain(value):
+    return tuple(np.asarray(value).ravel().tolist()) if isinstance(value, np.ndarray) else value
+
+
+def image_state(scene, settings: tessera.RenderSettings, ambient: float) -> tuple:
+    """Everything a history must share with the frame it continues into: the
+    camera object (another one is a cut) and every render setting but the
+    thread count (size, border, lighting, shading, filter, background...)."""
+    camera = scene.camera
+    fields = tuple((f.name, _plain(getattr(settings, f.name)))
+                   for f in dataclasses.fields(settings) if f.name != "threads")
+    return (None if camera is None else _scene_uid(camera), float(ambient), fields)
+
+
+@contextlib.contextmanager
+def carried(scene, view_layer, settings: tessera.RenderSettings, props):
+    """The history this render continues (None when it carries nothing), kept
+    for the next frame only if the render completes."""
+    prune()
+    key = (_generation, _scene_uid(scene), view_layer.name)
+    if settings.aa != "TAA" or not props.taa_carry_history:
+        HISTORIES.pop(key, None)
+        yield None
+        return
+    state = image_state(scene, settings, props.ambient)
+    last = HISTORIES.pop(key, None)
+    follows = (last is not None and last.state == state
+               and scene.frame_current == last.frame + scene.frame_step)
+    history = last.history if follows else tessera.aa.TemporalHistory()
+    yield history   # an exception (cancel, error) leaves nothing behind
+    HISTORIES[key] = Carried(scene.frame_current, state, history)

@@ -26,11 +26,18 @@ _FROM_YCOCG = np.linalg.inv(_TO_YCOCG)
 
 
 def _neighbourhood_box(ycocg: np.ndarray):
-    """Per-pixel min and max over the 3x3 neighbourhood (edges repeated)."""
-    padded = np.pad(ycocg, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    """Per-pixel min and max over the 3x3 neighbourhood (edges repeated),
+    separably: over the row's three, then the column's three."""
     H, W = ycocg.shape[:2]
-    shifts = [padded[dy:dy + H, dx:dx + W] for dy in range(3) for dx in range(3)]
-    return np.minimum.reduce(shifts), np.maximum.reduce(shifts)
+
+    def over3(op, a, axis):
+        padded = np.pad(a, [(1, 1) if i == axis else (0, 0) for i in range(a.ndim)], mode="edge")
+        n = a.shape[axis]
+        part = lambda k: padded[k:k + n] if axis == 0 else padded[:, k:k + n]  # noqa: E731
+        return op(op(part(0), part(1)), part(2))
+
+    return (over3(np.minimum, over3(np.minimum, ycocg, 1), 0),
+            over3(np.maximum, over3(np.maximum, ycocg, 1), 0))
 
 
 def clip_to_box(history: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -238,12 +245,13 @@ def _bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     fx, fy = x - 0.5, (H - y) - 0.5
     x0, y0 = np.floor(fx), np.floor(fy)
     ax, ay = (fx - x0)[..., None], (fy - y0)[..., None]
-    x0 = np.clip(x0.astype(int), 0, W - 1)
-    y0 = np.clip(y0.astype(int), 0, H - 1)
-    x1, y1 = np.clip(x0 + 1, 0, W - 1), np.clip(y0 + 1, 0, H - 1)
-    c = image.astype(np.float64)
-    return ((1 - ax) * (1 - ay) * c[y0, x0] + ax * (1 - ay) * c[y0, x1]
-            + (1 - ax) * ay * c[y1, x0] + ax * ay * c[y1, x1])
+    x0 = np.clip(x0.astype(np.intp), 0, W - 1)
+    y0 = np.clip(y0.astype(np.intp), 0, H - 1)
+    x1, y1 = np.minimum(x0 + 1, W - 1), np.minimum(y0 + 1, H - 1)
+    flat = image.reshape(H * W, -1)
+    tap = lambda yy, xx: np.take(flat, yy * W + xx, axis=0)  # noqa: E731  (one gather of whole texels)
+    return ((1 - ax) * (1 - ay) * tap(y0, x0) + ax * (1 - ay) * tap(y0, x1)
+            + (1 - ax) * ay * tap(y1, x0) + ax * ay * tap(y1, x1))
 
 
 def history_samples(r: Reprojection) -> np.ndarray:

@@ -174,3 +174,17 @@ def test_histories_are_kept_only_when_asked_and_dropped_with_their_scene(clean_s
     clean_scene.tessera.taa_carry_history = False
     assert bpy.ops.render.render(scene=clean_scene.name) == {"FINISHED"}
     assert len(histories) == 0
+
+
+def test_a_failed_render_keeps_no_history(clean_scene):
+    setup(clean_scene, 64, 48)
+    bpy.ops.mesh.primitive_cube_add(location=(0, 0, 1))
+    clean_scene.tessera.taa_carry_history = True
+    assert bpy.ops.render.render() == {"FINISHED"}
+    histories = engine_state()._taa_histories
+    assert len(histories) == 1
+    clean_scene.render.resolution_x = clean_scene.render.resolution_y = 40000   # over the memory budget
+    clean_scene.frame_set(clean_scene.frame_current + 1)
+    with pytest.raises(RuntimeError, match="memory budget"):
+        bpy.ops.render.render()
+    assert len(histories) == 0

@@ -4,7 +4,7 @@ The pipeline follows the rasterization and shading notes stage by stage:
 camera/viewport (camera.py), clipping (clip.py), rasterization (raster.py,
 kernels/raster.c), the depth buffer (depth.py), perspective-correct
 interpolation (interpolate.py), Blinn-Phong shading (shade.py), texture
-mapping with mipmaps (texture.py), anti-aliasing (aa.py) and output (post.py).
+mapping with mipmaps (texture.py), anti-aliasing (aa.py; TAA in temporal.py) and output (post.py).
 This package never imports bpy; the Blender add-on lives in addon/.
 """
 from . import _kernels

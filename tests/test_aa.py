@@ -308,26 +308,45 @@ def test_taa_without_a_fitting_history_is_the_frame_alone():
     assert np.array_equal(tessera.render(scene, settings, history=other).color, alone)
 
 
-def test_taa_history_follows_a_moving_object_without_smearing_it():
-    """A card sliding 1.7 px a frame across a wall, 12 frames with a carried
-    history: close to 16x16 supersampling, as a frame rendered alone is. Reprojected
-    for the camera alone (the card's history taken from where the card is now,
-    which showed the wall), its leading edge smears."""
+def test_taa_history_follows_a_moving_object_without_a_ghost():
+    """A card sliding 1.6 px a frame across a wall, 12 frames with a carried
+    history: the wall it left behind is the wall's colour again (no trail, as
+    where the history mixed the card's edge into the wall), the card is the
+    card's, and the frame is close to 16x16 supersampling."""
     from tessera.aa import TemporalHistory, render_ground_truth
     W, H = 64, 48
     settings = tessera.RenderSettings(W, H, lighting="UNLIT", aa="TAA", aa_samples=4)
-    history, keyless = TemporalHistory(), TemporalHistory()
+    history = TemporalHistory()
     for f in range(12):
         scene = _card_scene(W, H, card_offset=(-1.0 + 0.2 * f, 0.0, 0.0))
-        carried = tessera.render(scene, settings, history=history).color
-        # every frame a new key: the card's motion is unknown, as with camera-only reprojection
-        fresh = _card_scene(W, H, card_offset=(-1.0 + 0.2 * f, 0.0, 0.0), card_key=f)
-        unknown = tessera.render(fresh, settings, history=keyless).color
+        frame = tessera.render(scene, settings, history=history)
+    assert "history reprojected per object" in str(frame.report)
     truth = render_ground_truth(scene, tessera.RenderSettings(W, H, lighting="UNLIT")).color
+    # pixels whose 5x5 neighbourhood is all wall (or all card) in the truth
+    for colour in ((0.2, 0.3, 0.4), (0.9, 0.6, 0.1)):
+        pure = (np.abs(truth[..., :3] - colour) < 1e-6).all(axis=-1)
+        inner = np.ones_like(pure)
+        for dy in range(-2, 3):
+            for dx in range(-2, 3):
+                inner &= np.roll(pure, (dy, dx), axis=(0, 1))
+        assert inner.sum() > 100
+        assert np.abs(frame.color[inner][:, :3] - colour).max() < 1e-5, colour
+    assert psnr(frame.color, truth) > 40.0
+
+
+def test_taa_history_refines_a_still_frame_by_frame():
+    """Still wires thinner than a pixel: each frame adds new Halton points, so
+    the carried frame is closer to 16x16 supersampling than a frame alone."""
+    from tessera.aa import TemporalHistory, render_ground_truth
+    W, H = 72, 40
+    scene = wires_scene(W, H)
+    settings = tessera.RenderSettings(W, H, lighting="UNLIT", aa="TAA", aa_samples=4)
+    truth = render_ground_truth(scene, tessera.RenderSettings(W, H, lighting="UNLIT")).color
+    history = TemporalHistory()
+    for _ in range(6):
+        carried = tessera.render(scene, settings, history=history).color
     alone = tessera.render(scene, settings).color
-    assert psnr(carried, truth) > min(psnr(alone, truth) - 1.0, 40.0), (psnr(carried, truth), psnr(alone, truth))
-    assert psnr(carried, truth) > psnr(unknown, truth) - 1.0
-    assert "history reprojected per object" in str(tessera.render(scene, settings, history=history).report)
+    assert psnr(carried, truth) > psnr(alone, truth) + 2.0, (psnr(carried, truth), psnr(alone, truth))
 
 
 def test_taa_across_frames_uses_history_and_stays_finite():

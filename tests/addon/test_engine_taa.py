@@ -188,3 +188,18 @@ def test_a_failed_render_keeps_no_history(clean_scene):
     with pytest.raises(RuntimeError, match="memory budget"):
         bpy.ops.render.render()
     assert len(histories) == 0
+
+
+def test_another_scene_datablock_of_the_same_name_starts_afresh(clean_scene, tmp_path):
+    setup(clean_scene)
+    sliding_cube(clean_scene)
+    images = []
+    for frame, carry in ((1, True), (2, True), (2, False)):
+        shot = clean_scene.copy()
+        shot.name = "Shot"                  # the same name every time, another datablock
+        shot.tessera.taa_carry_history = carry
+        clean_scene.frame_set(frame)      # Blender renders another scene at the window scene's frame
+        images.append(render(shot, tmp_path / f"shot{len(images)}.exr"))
+        bpy.data.scenes.remove(shot)
+    after_the_other, alone = images[1:]
+    assert alone[..., 3].sum() > 100 and np.array_equal(after_the_other, alone)

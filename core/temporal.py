@@ -5,8 +5,8 @@ Within a frame the sub-frames count equally. Across frames, the caller passes
 the same TemporalHistory to consecutive renders; the previous frame is then
 reprojected per pixel with the motion of the mesh instance the pixel shows
 (each instance's matrix of the previous frame against this one's, found by
-Mesh.key) and of the camera, checked for disocclusion, and clipped to the
-current sub-frame's colour neighbourhood where it moved.
+Mesh.key) and of the camera, checked for disocclusion and moving edges, and
+colour-box clipped to the frame's 3x3 neighbourhood where it moved.
 """
 from __future__ import annotations
 

@@ -19,25 +19,14 @@ import bpy
 
 import tessera
 
+from . import taa_history
 from .export.texture_cache import TEXTURES
 from .properties import samples_for
 from .result import register_passes, write_frame
 
-# TAA history per scene and view layer, kept between the frames of an
-# animation (Blender may make a new engine for every frame): (frame, history).
-_taa_histories = {}
-
-
-def _taa_history(scene, view_layer):
-    """The history to continue from, reset unless this frame follows the last one."""
-    key = (scene.name, view_layer.name)
-    last_frame, history = _taa_histories.get(key, (None, None))
-    if history is None:
-        history = tessera.aa.TemporalHistory()
-    if last_frame is None or scene.frame_current != last_frame + 1:
-        history.reset()
-    _taa_histories[key] = (scene.frame_current, history)
-    return history
+# TAA histories carried between frames (scene.tessera.taa_carry_history), by
+# scene datablock and view layer: see taa_history.
+_taa_histories = taa_history.HISTORIES
 
 
 class TesseraRenderEngine(bpy.types.RenderEngine):
@@ -132,9 +121,9 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
                 scene_for_view.camera = view_camera(self, depsgraph, scene, exported.width, exported.height)
             shown = f" | view {view}" if view else ""
             self.update_stats("", f"Tessera | {view_layer.name}{shown} | rendering")
-            history = _taa_history(scene, view_layer) if props.aa == "TAA" else None
-            frame = tessera.render(scene_for_view, settings, cancel=self.test_break, history=history,
-                                   progress=lambda f, i=i: self.update_progress((i + f) / len(views)))
+            with taa_history.carried(scene, view_layer, settings, props, view) as history:
+                frame = tessera.render(scene_for_view, settings, cancel=self.test_break, history=history,
+                                       progress=lambda f, i=i: self.update_progress((i + f) / len(views)))
             write_frame(self, frame, exported.region, layer=view_layer.name, view=view)
             warnings += [w for w in frame.report.warnings if w not in warnings]
             reports.append(frame.report)

@@ -44,9 +44,11 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
 
         self._result_bytes = 0
         textures = TEXTURES.begin()   # what a failed or cancelled render read is not kept
+        finished = False
         try:
             self._render(depsgraph)
-            if not self.test_break():
+            finished = not self.test_break()
+            if finished:
                 textures.commit()
         except tessera.RenderCancelled:
             pass  # Blender discards the result of a cancelled render
@@ -61,6 +63,8 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
             self._fail(f"unexpected {type(e).__name__}: {e} (details in the console)")
         finally:
             textures.close()
+            if not finished:   # a failed or cancelled frame breaks the sequence
+                taa_history.forget(depsgraph.scene, depsgraph.view_layer)
 
     def _fail(self, message):
         # An ERROR report alone: Blender prints it once, shows it in the UI, fails

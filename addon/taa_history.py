@@ -73,6 +73,13 @@ def image_state(scene, settings: tessera.RenderSettings, ambient: float) -> tupl
     return (None if camera is None else _scene_uid(camera), float(ambient), fields)
 
 
+def forget(scene, view_layer) -> None:
+    """Drop the histories of a scene's view layer (every view): its last frame failed."""
+    uid = _scene_uid(scene)
+    for key in [k for k in HISTORIES if k[1] == uid and k[2] == view_layer.name]:
+        del HISTORIES[key]
+
+
 @contextlib.contextmanager
 def carried(scene, view_layer, settings: tessera.RenderSettings, props, view: str = ""):
     """The history this render of ``view`` (a stereo eye; "" without multi-view)

@@ -1,5 +1,5 @@
 """Tessera against Mesa's llvmpipe (through moderngl) and against Blender's
-Workbench, on the same work, in one run (issue 5, items 1, 2 and 5).
+Workbench, on the same work, in one run.
 
     .venv/bin/python bench/llvmpipe.py [--quick] [--out docs/perf] [--runs N] [--no-blender]
 
@@ -87,7 +87,7 @@ SPHERE_MATERIAL = dict(kd=(0.8, 0.3, 0.2), ks=(0.5, 0.5, 0.5), shininess=60.0)
 FOV_Y, NEAR, FAR = 0.8, 0.1, 100.0
 SPHERE_EYE = (0.0, -3.2, 1.0)
 PSNR_MIN = 35.0
-# Issue 5's targets
+# The targets
 TARGET_RATIO = {"a": 0.5, "b": 0.3, "c4": 0.3}
 TARGET_EXPONENT = 1.0
 TARGET_THREAD_SPEEDUP = 1.8

@@ -8,10 +8,12 @@ different 1024x1024 image texture each (the texture cache must let them go);
 two view layers with a holdout collection; a TAA animation of a moving cube;
 point clouds, volumes and hair (warned, not rendered); stereo; a mesh with NaN
 vertices; and a render interrupted by Ctrl-C. The resident memory (RSS) is
-read after every frame. It prints the frames, failures, time and RSS at the
-start, the middle and the end, and exits 1 if a frame crashed or failed when
-it should not have, or if RSS grew by more than --max-growth-mb from the
-first quarter of the run to the last (the median of each quarter).
+read after every render. The files are rendered in rounds, each file once a
+round; the first round warms up (Blender's and Python's own first-use
+allocations), so the growth is measured from the median RSS of the second
+round to that of the last round. It prints the frames, failures, time and
+those figures, and exits 1 if a frame crashed or failed when it should not
+have, or if RSS grew by more than --max-growth-mb.
 """
 from __future__ import annotations
 
@@ -179,11 +181,13 @@ def main(argv=None):
     bpy.ops.extensions.package_install_files(filepath=args.zip, repo="user_default", enable_on_install=True)
     work = pathlib.Path(tempfile.mkdtemp(prefix="tessera-soak-"))
     files = build_files(work)
-    rss, failures, frames, interrupts = [], [], 0, 0
+    rounds, failures, frames, interrupts = [], [], 0, 0
     start = time.perf_counter()
     i = 0
-    while frames < args.frames:
+    while frames < args.frames or len(rounds) < 3 or len(rounds[-1]) < len(files):
         name, path, how = files[i % len(files)]
+        if i % len(files) == 0:
+            rounds.append([])
         i += 1
         try:
             n, interrupted = render(path, how, work)
@@ -194,17 +198,17 @@ def main(argv=None):
         except RuntimeError as e:
             frames += 1
             failures.append(f"{name}: {str(e).strip()}")
-        rss.append(rss_mb())
+        rounds[-1].append(rss_mb())
     seconds = time.perf_counter() - start
-    q = max(1, len(rss) // 4)
-    first, last = statistics.median(rss[:q]), statistics.median(rss[-q:])
-    print(f"soak: {frames} frames from {i} renders of {len(files)} files in {seconds:.0f} s; "
+    second, last = statistics.median(rounds[1]), statistics.median(rounds[-1])
+    print(f"soak: {frames} frames from {i} renders ({len(rounds)} rounds of {len(files)} files) in {seconds:.0f} s; "
           f"{interrupts} interrupted by Ctrl-C as planned; {len(failures)} unexpected failures")
-    print(f"soak: RSS (MB) first render {rss[0]:.0f}, median of the first quarter {first:.0f}, "
-          f"of the last quarter {last:.0f} (growth {last - first:+.0f}), max {max(rss):.0f}")
+    print(f"soak: RSS (MB) first render {rounds[0][0]:.0f}, median of round 1 {statistics.median(rounds[0]):.0f}, "
+          f"round 2 {second:.0f}, last round {last:.0f} (growth from round 2 {last - second:+.0f}), "
+          f"max {max(max(r) for r in rounds):.0f}")
     for f in failures[:10]:
         print("  failed:", f)
-    ok = not failures and last - first <= args.max_growth_mb
+    ok = not failures and last - second <= args.max_growth_mb
     print("soak:", "PASS" if ok else "FAIL")
     return 0 if ok else 1
 

@@ -13,8 +13,9 @@ from .limits import check_against as _check_against
 _check_against(_kernels)
 
 from .camera import look_at, orthographic, perspective, viewport_matrix  # noqa: E402
-from .pipeline import (Frame, MemoryBudgetError, RenderCancelled, check_budget, estimate_memory,  # noqa: E402
-                       frame_memory, render)
+from .frame import Frame, RenderCancelled  # noqa: E402
+from .pipeline import MemoryBudgetError, check_budget, estimate_memory, frame_memory  # noqa: E402
+from .renderer import render  # noqa: E402
 from .report import RenderReport  # noqa: E402
 from .scene import (Camera, Material, Mesh, PointLight, RenderSettings, Scene,  # noqa: E402
                     SpotLight, SunLight, default_memory_budget)

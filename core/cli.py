@@ -18,7 +18,7 @@ from typing import Optional, Sequence
 
 from . import __version__, post
 from .demo import demo_scene, demo_settings
-from .pipeline import render
+from .renderer import render
 from .scene import AA_MODES, LIGHTING_MODES, PASSES, SHADING_MODES
 from .texture import FILTERS
 

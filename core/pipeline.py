@@ -15,10 +15,11 @@ import numpy as np
 
 from . import _kernels
 from . import limits as L
-from .aa import sample_offsets
-from .interpolate import assemble_corners
+from .frame import Frame, RenderCancelled  # noqa: F401  (tessera.pipeline.Frame)
+from .transform import assemble_corners
 from .raster import bin_triangles, setup_screen_triangles, tile_grid
 from .report import RenderReport
+from .samples import sample_offsets
 from .scene import Camera, RenderSettings, Scene
 from .shade import light_points, pack_lights, pack_materials
 from .texture import pack_textures
@@ -27,23 +28,6 @@ from .workspace import WORKSPACE
 
 # Longest stretch of tile work between two polls of the cancel callback.
 BATCH_SECONDS = 0.03
-
-
-class RenderCancelled(Exception):
-    """Raised when the ``cancel`` callback asked to stop; no frame is returned."""
-
-
-@dataclass
-class Frame:
-    color: np.ndarray                 # (H, W, 4) float32 linear, premultiplied alpha, top row first
-    depth: Optional[np.ndarray]       # (H, W) float32 axial camera depth, +inf for background
-    normal: Optional[np.ndarray]      # (H, W, 3) float32 world-space shading normal
-    uv: Optional[np.ndarray]          # (H, W, 2) float32
-    report: RenderReport
-    # (H, W, samples) int32: triangles covering each sample before the depth test
-    coverage: Optional[np.ndarray] = None
-    # (H, W) int32: the internal mesh_index pass (scene.INTERNAL_PASSES)
-    mesh_index: Optional[np.ndarray] = None
 
 
 def available_threads() -> int:
@@ -288,24 +272,6 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
                     textures, texture_index, materials, lights, ip, fp, facing, corner_light, face_light,
                     texels, level_table, texture_table)
 
-
-def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
-           progress: Optional[Callable[[float], None]] = None,
-           cancel: Optional[Callable[[], bool]] = None,
-           history=None) -> Frame:
-    """Render ``scene`` with the anti-aliasing its settings ask for.
-
-    ``progress(fraction)`` is called as tiles finish; ``cancel()`` is polled
-    between stages and tile batches and raises RenderCancelled (no frame).
-    ``history`` (a tessera.aa.TemporalHistory) carries TAA's history from one
-    frame of an animation to the next."""
-    settings = settings or RenderSettings()
-    if not isinstance(settings, RenderSettings):
-        raise ValueError(f"render: expected RenderSettings, got {type(settings).__name__}")
-    if settings.aa in ("NONE", "MSAA"):
-        return render_pass(scene, settings, progress=progress, cancel=cancel)
-    from . import aa  # noqa: PLC0415 - aa builds on render_pass
-    return aa.render_anti_aliased(scene, settings, progress=progress, cancel=cancel, history=history)
 
 
 def render_pass(scene: Scene, settings: RenderSettings, *,

@@ -11,9 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 from . import limits as L
-from .aa import sample_offsets
 from .interpolate import perspective_weights
-from .pipeline import Frame, prepare
+from .frame import Frame
+from .pipeline import prepare
+from .samples import sample_offsets
 from .scene import RenderSettings, Scene
 from .shade import blinn_phong_terms
 from .texture import mip_level, sample, sample_anisotropic

@@ -16,7 +16,7 @@ from dataclasses import replace as _replace
 import numpy as np
 
 from . import pipeline
-from .aa import halton_jitter
+from .samples import halton_jitter
 from .limits import MESH_NONE
 
 # YCoCg: luma and two chroma axes, where a box around the neighbourhood hugs

@@ -1,6 +1,6 @@
 """Build Tessera's sample .blend files from nothing.
 
-    /tmp/bpy53/bin/python sample_blends/build_samples.py [--out sample_blends] [--only NAME ...]
+    .venv/bin/python sample_blends/build_samples.py [--out sample_blends] [--only NAME ...]
     blender -b --factory-startup -P sample_blends/build_samples.py -- --out sample_blends
 
 Every scene starts from an empty file and is made with bpy.data, bmesh and NumPy

@@ -80,7 +80,7 @@ def test_msaa_and_ssaa_reduce_error_against_ground_truth():
     assert err["msaa16"] > err["msaa4"] + 2
     assert err["ssaa16"] > err["msaa4"]
     # 16 Halton sub-frames accumulate like 16 samples; how close they come to a
-    # 4x4 grid depends on the pattern's fit to the edges (issue 4's report measures it)
+    # 4x4 grid depends on the pattern's fit to the edges (the AA study measures it)
     assert err["taa16"] > err["msaa4"] + 5 and err["taa16"] > err["ssaa16"] - 3, err
 
 

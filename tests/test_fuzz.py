@@ -1,4 +1,4 @@
-"""Property-based fuzzing of random scenes with hypothesis (issue 6, item 2).
+"""Property-based fuzzing of random scenes with hypothesis.
 
 Three properties, each over random scenes:
 
@@ -165,6 +165,7 @@ def check_closed_coverage(frame, scene, settings, counts_ok, what):
 FOLDS = {"outside": 0, "inside": 0}
 
 
+@pytest.mark.slow
 def test_closed_convex_meshes_seen_from_outside():
     @fuzz_settings("outside")
     @given(data=st.data())
@@ -236,6 +237,7 @@ def test_closed_convex_meshes_seen_from_outside():
     run_counted("outside", prop)
 
 
+@pytest.mark.slow
 def test_closed_convex_meshes_seen_from_inside():
     @fuzz_settings("inside")
     @given(data=st.data())
@@ -273,6 +275,7 @@ def test_closed_convex_meshes_seen_from_inside():
     run_counted("inside", prop)
 
 
+@pytest.mark.slow
 def test_random_triangle_soups():
     @fuzz_settings("soup")
     @given(data=st.data())

@@ -1,4 +1,6 @@
 """The pipeline as a whole: the report, leaving out unused stages, cancelling."""
+import re
+
 import numpy as np
 import pytest
 
@@ -18,11 +20,14 @@ def _sphere_scene(lights=True, ks=0.0, textured=False):
 
 def test_report_lists_every_stage_with_its_time():
     frame = tessera.render(demo_scene(64, 48), demo_settings(64, 48))
-    for stage in ("transform", "clip", "setup", "bin", "texture", "raster+shade"):
-        assert frame.report.ran(stage), stage
-        assert frame.report.seconds(stage) >= 0
     text = str(frame.report)
-    assert "Tessera render report" in text and "raster+shade" in text and "total" in text
+    assert frame.report.ran("clip")     # timed within setup
+    for stage in ("transform", "setup", "bin", "texture", "raster+shade"):
+        assert frame.report.ran(stage), stage
+        assert frame.report.seconds(stage) > 0, stage      # measured, not left at zero
+        shown = re.search(rf"^  {re.escape(stage)} +ran +([0-9.]+)", text, flags=re.M)
+        assert shown and float(shown.group(1)) == pytest.approx(frame.report.seconds(stage) * 1e3, abs=0.006)
+    assert "Tessera render report" in text and "total" in text
 
 
 def test_untextured_scene_skips_texture_sampling_and_derivatives():

@@ -1,4 +1,4 @@
-"""Numerical stability on stiff and extreme inputs (issue 6).
+"""Numerical stability on stiff and extreme inputs.
 
 One test per case. Each docstring states the behaviour the renderer commits
 to; docs/stability.md lists the same cases in a table with their results.

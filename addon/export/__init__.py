@@ -1,4 +1,4 @@
-"""Scene export: a Blender depsgraph -> ``tessera.Scene`` (issue 3, items 3 and 4).
+"""Scene export: a Blender depsgraph -> ``tessera.Scene``.
 
 ``export_scene(depsgraph)`` walks ``depsgraph.object_instances`` once:
 

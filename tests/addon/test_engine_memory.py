@@ -80,6 +80,7 @@ def render(scene, path):
     return bpy.ops.render.render(write_still=True)
 
 
+@pytest.mark.slow
 def test_rendering_many_files_keeps_memory_flat(tessera_addon, tmp_path):
     """Ten files of three textures each, opened and rendered (two frames) one after the other:
     the textures of a file are dropped when the next one loads (before: +65 MB a file)."""

@@ -1,4 +1,4 @@
-"""Never crash, never silently wrong (issue 10, items 2 and 6-8): view layers,
+"""Never crash, never silently wrong: view layers,
 holdouts, stereo, what is not rendered, emission under UNLIT, the memory
 budget, sample counts, Ctrl-C, non-finite vertices. The same on Blender 4.2."""
 import importlib

@@ -1,7 +1,7 @@
 """TAA across the frames of an animation in headless Blender: a frame is the
 same image alone or in sequence unless scene.tessera.taa_carry_history asks
 for history; carried history follows moving objects, restarts at every
-discontinuity, and is kept only for the scenes in use (issue 10, items 3 and 4)."""
+discontinuity, and is kept only for the scenes in use."""
 import importlib
 
 import bpy

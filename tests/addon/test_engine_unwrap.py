@@ -1,4 +1,4 @@
-"""Missing UVs (issue 10, item 1): xatlas runs in a child process, so a crash, a stall or Esc costs only
+"""Missing UVs: xatlas runs in a child process, so a crash, a stall or Esc costs only
 the unwrap; a box projection stands in when it fails; unwraps are cached in memory and on disk by the
 mesh's topology and rest positions, so a deforming mesh keeps one unwrap for the whole animation."""
 import glob

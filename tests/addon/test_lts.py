@@ -5,10 +5,13 @@ there: a test file named so states that its behaviour is the same on 4.2."""
 import pathlib
 import subprocess
 
+import pytest
+
 REPO = pathlib.Path(__file__).resolve().parents[2]
 LTS_PYTHON = REPO / ".venv311" / "bin" / "python"
 
 
+@pytest.mark.slow
 def test_engine_tests_pass_on_blender_4_2_lts():
     assert LTS_PYTHON.exists(), f"{LTS_PYTHON} missing: run scripts/setup.sh"
     version = subprocess.run([str(LTS_PYTHON), "-c", "import bpy; print('BPY', bpy.app.version_string)"],

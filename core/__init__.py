@@ -7,10 +7,7 @@ interpolation (interpolate.py), Blinn-Phong shading (shade.py), texture
 mapping with mipmaps (texture.py), anti-aliasing (aa.py; TAA in temporal.py) and output (post.py).
 This package never imports bpy; the Blender add-on lives in addon/.
 """
-from . import _kernels
-from .limits import check_against as _check_against
-
-_check_against(_kernels)
+from . import _kernels  # noqa: F401 - the compiled kernels, loaded first
 
 from .camera import look_at, orthographic, perspective, viewport_matrix  # noqa: E402
 from .pipeline import (Frame, MemoryBudgetError, RenderCancelled, check_budget, estimate_memory,  # noqa: E402

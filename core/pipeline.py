@@ -289,6 +289,33 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
                     texels, level_table, texture_table)
 
 
+def kernel_buffers(p: Prepared, sample_xy: np.ndarray, mesh_of_triangle: np.ndarray, outputs: dict) -> dict:
+    """render_tiles' buffers by name, the names of kernels/render_buffers.h, whose
+    element types, sizes and writability the kernel checks. An empty scene
+    passes one-element stand-ins the kernel never reads."""
+    tris, corners = p.tris, p.corners
+    some = len(corners) > 0
+
+    def per_corner(array, size, dtype=np.float32):
+        return array if some else np.zeros(size, dtype)
+
+    return dict(
+        ip=p.ip, fp=p.fp, sample_xy=sample_xy,
+        tri_xy=tris.xy, tri_screen=tris.screen, tri_bbox=tris.bbox, tri_depth=tris.depth,
+        tri_inv_w=tris.inv_w, tri_piece=tris.piece,
+        tri_piece_bary=tris.piece_bary if len(tris.piece_bary) else np.zeros(9), tri_orig=tris.orig,
+        tile_offsets=p.tile_offsets, tile_triangles=p.tile_triangles,
+        corner_position=per_corner(corners.position, 9), corner_normal=per_corner(corners.normal, 9),
+        corner_uv=per_corner(corners.uv, 6),
+        corner_color=corners.color if corners.has_colors else np.zeros(1, np.float32),
+        corner_light=p.corner_light, face_light=p.face_light,
+        face_normal=per_corner(corners.face_normal, 3), material=per_corner(corners.material, 1, np.int32),
+        facing=per_corner(p.facing, 1), mesh=mesh_of_triangle,
+        materials=p.materials, lights=p.lights,
+        texels=p.texels, level_table=p.level_table, texture_table=p.texture_table,
+        **outputs)
+
+
 def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
            progress: Optional[Callable[[float], None]] = None,
            cancel: Optional[Callable[[], bool]] = None,
@@ -343,25 +370,13 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
                                   [len(m.triangles) for m in scene.meshes])
                         if "mesh_index" in passes and len(corners) else np.zeros(1, np.int32))
     stats = np.zeros(L.STATS_COUNT, np.int64)
-    dummy = np.zeros(1, np.float32)
-    args = [p.ip, p.fp, sample_offsets(settings.samples),
-            tris.xy, tris.screen, tris.bbox, tris.depth, tris.inv_w, tris.piece,
-            tris.piece_bary if len(tris.piece_bary) else np.zeros(9), tris.orig,
-            tile_offsets, tile_triangles,
-            corners.position if len(corners) else np.zeros(9, np.float32),
-            corners.normal if len(corners) else np.zeros(9, np.float32),
-            corners.uv if len(corners) else np.zeros(6, np.float32),
-            corners.color if corners.has_colors else dummy,
-            p.corner_light, p.face_light,
-            corners.face_normal if len(corners) else np.zeros(3, np.float32),
-            corners.material if len(corners) else np.zeros(1, np.int32),
-            p.facing if len(corners) else dummy, mesh_of_triangle,
-            p.materials, p.lights, p.texels, p.level_table, p.texture_table,
-            color, depth, normal, uv, coverage, mesh_index, stats]
+    buffers = kernel_buffers(p, sample_offsets(settings.samples), mesh_of_triangle,
+                             dict(out_color=color, out_depth=depth, out_normal=normal, out_uv=uv,
+                                  out_coverage=coverage, out_mesh_index=mesh_index, stats=stats))
     ntiles = len(tile_offsets) - 1
     with report.stage("raster+shade") as st:
         if cancel is None and progress is None:
-            _kernels.render_tiles(*args, 0, ntiles)
+            _kernels.render_tiles(buffers, 0, ntiles)
         else:
             # Tiles in batches between polls, sized to take about BATCH_SECONDS
             # each: a few tiles a call starts threads a hundred times a frame
@@ -374,7 +389,7 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
                     raise RenderCancelled("render cancelled")
                 end = min(begin + batch, ntiles)
                 t0 = time.perf_counter()
-                _kernels.render_tiles(*args, begin, end)
+                _kernels.render_tiles(buffers, begin, end)
                 per_tile = (time.perf_counter() - t0) / (end - begin)
                 batch = int(min(max(BATCH_SECONDS / max(per_tile, 1e-9), threads * 2, 1), 4 * batch))
                 begin = end

@@ -192,10 +192,7 @@ def shade_points(p, t, sx, sy):
         color = ka * scene.ambient + emission + kd * diffuse + ks * specular
     row = scene.camera.view[2]
     depth = -(P @ row[:3] + row[3] + row[:3] @ p.origin)
-    return np.clip(np.nan_to_num(color), 0, L_COLOR_MAX), n, uv, depth
-
-
-L_COLOR_MAX = 3.0e38
+    return np.clip(np.nan_to_num(color), 0, L.COLOR_MAX), n, uv, depth
 
 
 def _viewer(p, at):

@@ -14,10 +14,11 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
+from .limits import LIGHTING_CODES, SHADING_CODES
 from .texture import FILTERS, WRAP_MODES, Texture
 
-LIGHTING_MODES = ("BLINN_PHONG", "UNLIT")
-SHADING_MODES = ("FLAT", "GOURAUD", "PHONG")
+LIGHTING_MODES = tuple(LIGHTING_CODES)   # in code order (kernels/records.h)
+SHADING_MODES = tuple(SHADING_CODES)
 AA_MODES = ("NONE", "SSAA", "MSAA", "FXAA", "TAA")
 MSAA_COUNTS = (1, 2, 4, 8, 16)
 # SSAA k x k: aa_samples counts the samples per pixel, k^2

@@ -12,9 +12,11 @@ import os
 
 import numpy as np
 
-WRAP_MODES = ("REPEAT", "EXTEND", "CLIP", "MIRROR")
-FILTERS = ("NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC")
-MAX_ANISOTROPY = 16  # kernels/limits.h (checked at import, core/limits.py)
+from .limits import FILTER_CODES, MAX_ANISOTROPY, WRAP_CODES
+
+# the modes the kernels know, in code order (kernels/records.h)
+WRAP_MODES = tuple(WRAP_CODES)
+FILTERS = tuple(FILTER_CODES)
 COLORSPACES = ("sRGB", "linear")
 
 # Work on slabs of about this many texels so that a 16384x16384 image never

@@ -6,6 +6,7 @@ import tessera
 from tessera import pipeline
 from tessera.aa import (clip_to_box, halton, halton_jitter, render_ground_truth, sample_offsets,
                         stratified_jitter)
+from tessera.limits import SUBPIXEL_ONE
 from tessera.post import fxaa
 from tessera.shapes import checker, grid_plane
 
@@ -33,7 +34,7 @@ def wires_scene(W, H):
 
 def test_msaa_4x_uses_the_standard_positions():
     # D3D/Vulkan 4x in 1/16 pixel from the centre, y down: (-2,-6), (6,-2), (-6,2), (2,6)
-    offsets = sample_offsets(4) / 256.0
+    offsets = sample_offsets(4) / SUBPIXEL_ONE
     d3d = np.stack([offsets[:, 0] - 0.5, 0.5 - offsets[:, 1]], axis=1) * 16
     assert np.array_equal(d3d, [[-2, -6], [6, -2], [-6, 2], [2, 6]])
     for n in (2, 8, 16):

@@ -37,6 +37,7 @@ from hypothesis import strategies as st
 import tessera
 from tessera import (Camera, Material, Mesh, PointLight, RenderSettings, Scene, SpotLight, SunLight,
                      Texture, look_at, orthographic, perspective)
+from tessera.limits import SUBPIXEL_ONE
 from tessera.shapes import uv_sphere
 
 from analytic import rays
@@ -217,7 +218,8 @@ def test_closed_convex_meshes_seen_from_outside():
             sure = inside[..., 0]
             sx, sy = sample_screen_points(W, H, 1)
             entry, leave = [], []
-            for dx, dy in ((0, 0), (1 / 256, 0), (-1 / 256, 0), (0, 1 / 256), (0, -1 / 256)):
+            step = 1 / SUBPIXEL_ONE
+            for dx, dy in ((0, 0), (step, 0), (-step, 0), (0, step), (0, -step)):
                 o, d = rays(cam, W, H, sx + dx, sy + dy)
                 t_in, t_out = ray_convex(o, d, normals, offsets)
                 axial = lambda t: -((o + t[..., None] * d) @ view[2, :3] + view[2, 3])[..., 0]  # noqa: E731

@@ -21,12 +21,12 @@ import pytest
 import tessera
 from tessera import (Camera, Material, Mesh, PointLight, RenderSettings, Scene, SpotLight,
                      SunLight, look_at, orthographic, perspective)
+from tessera.limits import LIGHT_MIN_DISTANCE
 from tessera.shade import face_normals, vertex_normals
 from tessera.shapes import grid_plane, uv_sphere
 
 from analytic import normalize, pixel_centres, ray_plane, rays
 
-LIGHT_MIN_DISTANCE = 1e-4
 W = H = 64
 
 

@@ -20,7 +20,7 @@ import pytest
 import tessera
 from tessera import (Camera, Material, Mesh, PointLight, RenderSettings, Scene, SpotLight, SunLight,
                      Texture, look_at, orthographic, perspective)
-from tessera.limits import LIGHT_MIN_DISTANCE
+from tessera.limits import COLOR_MAX, LIGHT_MIN_DISTANCE
 from tessera.shapes import checker, cube, grid_plane, uv_sphere
 
 from analytic import rays
@@ -30,7 +30,6 @@ from stability_tools import (camera_clip_range, check_passes, classify_samples, 
 
 pytestmark = pytest.mark.stability
 
-COLOR_MAX = np.float32(3.0e38)         # kernels/limits.h
 ALL_PASSES = ("depth", "normal", "uv", "coverage")
 WHITE = [Material("white", kd=(1, 1, 1))]
 

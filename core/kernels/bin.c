@@ -3,6 +3,7 @@
  * test's tie-break (first submitted wins) does not depend on threads.
  * Two passes over the bounding boxes (count, then fill into offsets computed
  * by the caller) so no list ever grows, each on all threads. */
+#include "bin.h"
 #include "limits.h"
 
 static void bin_tile_range(const int32_t *bbox, int tiles_x, int tiles_y,
@@ -15,15 +16,6 @@ static void bin_tile_range(const int32_t *bbox, int tiles_x, int tiles_y,
     if (*tx1 > tiles_x) *tx1 = tiles_x;
     if (*ty1 > tiles_y) *ty1 = tiles_y;
 }
-
-/* The triangles are split into the same chunks for counting and filling;
- * chunk c's triangles go into each tile after those of chunks before it. */
-typedef struct {
-    const int32_t *bbox; int tiles_x, tiles_y;
-    int32_t *chunk_counts;      /* chunks x tiles */
-    int32_t *cursors;           /* chunks x tiles: where chunk c writes next in each tile */
-    int32_t *tile_triangles;
-} BinJob;
 
 static void bin_count_range(void *ctx, int chunk, int64_t begin, int64_t end)
 {

@@ -8,12 +8,7 @@
  * triangle, so the weights are finally mapped back to the original corners,
  * whose attributes are what gets interpolated. */
 #include <math.h>
-#include "limits.h"
-
-typedef struct {
-    double w[3];            /* weights of the original triangle's corners */
-    double dwdx[3], dwdy[3];/* their screen derivatives (per pixel) */
-} Barycentrics;
+#include "interpolate.h"
 
 /* Affine screen barycentrics of (x, y): edge k (opposite vertex k) has
  * E_k = ea_k (x - x_a) + eb_k (y - y_a), from its first vertex a. */
@@ -26,18 +21,7 @@ static inline void screen_barycentrics(const double *xy, const double *ea, const
     }
 }
 
-/* What the weights of every point of one screen triangle share: its edge
- * coefficients and the screen derivatives of lambda_k / w_k, which are
- * constant over the triangle. A pixel's neighbours mostly show the same
- * triangle, so resolve.c keeps a few of these. */
-typedef struct {
-    int32_t t;              /* -1: empty */
-    int32_t piece;
-    double xy[6], ea[3], eb[3], inv_area2;
-    double inv_w[3], dsx[3], dsy[3], den_x, den_y;
-} TriangleSetup;
-
-static void triangle_setup(const Frame *f, int32_t t, TriangleSetup *ts)
+static void triangle_setup(const KernelFrame *f, int32_t t, TriangleSetup *ts)
 {
     const double *xy = f->tri.screen + 6 * (int64_t)t;
     const float *inv_w = f->tri.inv_w + 3 * (int64_t)t;
@@ -70,7 +54,7 @@ static void triangle_setup(const Frame *f, int32_t t, TriangleSetup *ts)
 
 /* Weights at screen point (sx, sy) in pixels. Derivatives only when asked:
  * they are needed for mip selection alone. */
-static void perspective_barycentrics(const Frame *f, const TriangleSetup *ts, double sx, double sy,
+static void perspective_barycentrics(const KernelFrame *f, const TriangleSetup *ts, double sx, double sy,
                                      int want_derivatives, Barycentrics *out)
 {
     const double *xy = ts->xy, *ea = ts->ea, *eb = ts->eb, inv_area2 = ts->inv_area2;
@@ -131,10 +115,4 @@ static void perspective_barycentrics(const Frame *f, const TriangleSetup *ts, do
             out->dwdy[j] = lpy[0] * bary[j] + lpy[1] * bary[3 + j] + lpy[2] * bary[6 + j];
         }
     }
-}
-
-static inline void interpolate(const float *corner, int stride, const double *w, int n, double *out)
-{
-    for (int c = 0; c < n; c++)
-        out[c] = w[0] * corner[c] + w[1] * corner[stride + c] + w[2] * corner[2 * stride + c];
 }

@@ -1,20 +1,34 @@
-/* Python binding and the tile scheduler.
+/* The Python module tessera._kernels: its entry points and constants.
  *
  * Built with the stable ABI (Py_LIMITED_API 3.11) so one binary serves every
  * Blender from 4.2 to 5.3; arrays arrive through the buffer protocol, which
- * the limited API has had since 3.11, so NumPy's C API is not needed.
- * The per-stage files are included here as one translation unit so the
- * compiler can inline sampling and shading into the tile loops. */
+ * the limited API has had since 3.11, so NumPy's C API is not needed. Every
+ * buffer's element type, size and (for outputs) writability is checked
+ * (buffers.h; render_tiles takes its buffers as a dict by name,
+ * render_buffers.h), so a wrong array raises TypeError or ValueError naming
+ * the argument instead of being read as garbage.
+ *
+ * One translation unit: this file includes every other .c file, so the
+ * compiler can inline sampling and shading into the tile loops; setup.py
+ * compiles this file alone. Each file says what it offers the others in its
+ * header (raster.h, interpolate.h, texture.h, shade.h, resolve.h, ...) and
+ * includes the headers of what it uses, so each compiles on its own
+ * (gcc -fsyntax-only) and the order of the includes below does not matter.
+ * Limits are in limits.h, record layouts and codes in records.h, the
+ * per-frame buffers in kernel_frame.h; exports.c exports all of them under
+ * their C names (core/limits.py reads them from this module). */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
-#include <math.h>
-#include <pthread.h>
-#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "limits.h"
+#include "records.h"
+#include "kernel_frame.h"
+#include "buffers.h"
+#include "schedule.h"
+#include "render_buffers.h"
+#include "exports.h"
 #include "bin.c"
 #include "setup.c"
 #include "transform.c"
@@ -24,279 +38,33 @@
 #include "shade.c"
 #include "resolve.c"
 #include "post.c"
-
-static int64_t now_ns(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
-}
-
-/* ---- buffers ------------------------------------------------------------ */
-
-typedef struct { Py_buffer view; int held; } Buf;
-
-static int get_buffer(PyObject *obj, Buf *b, int writable, Py_ssize_t min_bytes, const char *name)
-{
-    b->held = 0;
-    if (PyObject_GetBuffer(obj, &b->view, (writable ? PyBUF_WRITABLE : 0) | PyBUF_C_CONTIGUOUS) < 0) {
-        PyErr_Format(PyExc_TypeError, "tessera kernel: argument '%s' must be a C-contiguous%s buffer",
-                     name, writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    if (b->view.len < min_bytes) {
-        PyErr_Format(PyExc_ValueError, "tessera kernel: argument '%s' holds %zd bytes, needs %zd",
-                     name, b->view.len, min_bytes);
-        return -1;
-    }
-    return 0;
-}
-
-static void release_all(Buf *bufs, int n)
-{
-    for (int i = 0; i < n; i++)
-        if (bufs[i].held) PyBuffer_Release(&bufs[i].view);
-}
-
-/* Whether any index is outside [0, n): one unsigned compare each and no
- * early exit, so the loop vectorizes (3M indices: a fraction of a millisecond). */
-static int indices_out_of_range(const int32_t *idx, int64_t count, int64_t n)
-{
-    uint32_t bad = 0;
-    const uint32_t limit = n > 0xffffffffLL ? 0xffffffffu : (uint32_t)n;
-    for (int64_t i = 0; i < count; i++) bad |= (uint32_t)idx[i] >= limit;
-    return bad != 0;
-}
-
-/* ---- parallel loops over triangles --------------------------------------- */
-
-typedef void (*RangeFn)(void *ctx, int thread, int64_t begin, int64_t end);
-typedef struct { RangeFn fn; void *ctx; int thread; int64_t begin, end; } RangeTask;
-
-static void *range_worker(void *arg)
-{
-    RangeTask *r = arg;
-    r->fn(r->ctx, r->thread, r->begin, r->end);
-    return NULL;
-}
-
-/* How many chunks parallel_for splits n items into. */
-static int parallel_chunks(int threads, int64_t n)
-{
-    if (threads > MAX_THREADS) threads = MAX_THREADS;
-    if (threads < 1 || n < 4096) threads = 1;
-    return threads;
-}
-
-/* fn over [0, n) in `threads` contiguous chunks, the last on the calling
- * thread; a thread that cannot be started leaves its chunk to the caller.
- * Small jobs stay on one thread (a spawn costs tens of microseconds). */
-static void parallel_for(int threads, int64_t n, RangeFn fn, void *ctx)
-{
-    threads = parallel_chunks(threads, n);
-    RangeTask tasks[MAX_THREADS];
-    pthread_t handles[MAX_THREADS];
-    int started[MAX_THREADS] = {0};
-    for (int i = 0; i < threads; i++) {
-        tasks[i] = (RangeTask){fn, ctx, i, n * i / threads, n * (i + 1) / threads};
-        if (i < threads - 1) started[i] = pthread_create(&handles[i], NULL, range_worker, &tasks[i]) == 0;
-    }
-    range_worker(&tasks[threads - 1]);
-    for (int i = 0; i < threads - 1; i++) {
-        if (started[i]) pthread_join(handles[i], NULL);
-        else range_worker(&tasks[i]);
-    }
-}
-
-/* ---- tile workers ------------------------------------------------------- */
-
-typedef struct {
-    const Frame *frame;
-    atomic_int next_tile;
-    int tile_end;
-    int64_t stats[MAX_THREADS][STATS_COUNT];
-    int failed;
-} TileJob;
-
-typedef struct { TileJob *job; int index; } Worker;
-
-static void *tile_worker(void *arg)
-{
-    Worker *w = (Worker *)arg;
-    TileJob *job = w->job;
-    const Frame *f = job->frame;
-    const int samples = f->ip[P_SAMPLES];
-    const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT], tiles_x = f->ip[P_TILES_X];
-    const size_t n = (size_t)TILE_SIZE * TILE_SIZE * samples;
-    float *depth = malloc(n * sizeof(float));
-    int32_t *ids = malloc(n * sizeof(int32_t));
-    int32_t *coverage = f->ip[P_PASS_COVERAGE] ? malloc(n * sizeof(int32_t)) : NULL;
-    PixelBatch *batch = malloc(sizeof(PixelBatch));
-    /* counted on this thread's stack and added once at the end: the job's
-     * per-thread rows share cache lines, and every triangle updates them */
-    int64_t stats[STATS_COUNT] = {0};
-    if (!depth || !ids || !batch || (f->ip[P_PASS_COVERAGE] && !coverage)) {
-        job->failed = 1; free(depth); free(ids); free(coverage); free(batch); return NULL;
-    }
-    for (;;) {
-        int tile = atomic_fetch_add(&job->next_tile, 1);
-        if (tile >= job->tile_end) break;
-        int tx0 = (tile % tiles_x) * TILE_SIZE, ty0 = (tile / tiles_x) * TILE_SIZE;
-        int tx1 = tx0 + TILE_SIZE < W ? tx0 + TILE_SIZE : W;
-        int ty1 = ty0 + TILE_SIZE < H ? ty0 + TILE_SIZE : H;
-        /* render region: only its pixels are computed and written */
-        if (tx0 < f->ip[P_REGION_X0]) tx0 = f->ip[P_REGION_X0];
-        if (ty0 < f->ip[P_REGION_Y0]) ty0 = f->ip[P_REGION_Y0];
-        if (tx1 > f->ip[P_REGION_X1]) tx1 = f->ip[P_REGION_X1];
-        if (ty1 > f->ip[P_REGION_Y1]) ty1 = f->ip[P_REGION_Y1];
-        if (tx0 >= tx1 || ty0 >= ty1) continue;
-        int64_t t0 = now_ns();
-        for (size_t i = 0; i < n; i++) { depth[i] = -INFINITY; ids[i] = -1; }
-        if (coverage) memset(coverage, 0, n * sizeof(int32_t));
-        for (int32_t i = f->tile_offsets[tile]; i < f->tile_offsets[tile + 1]; i++)
-            rasterize_triangle(f, f->tile_triangles[i], tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
-        if (coverage)
-            for (int py = ty0; py < ty1; py++)
-                memcpy(f->out_coverage + ((int64_t)(H - 1 - py) * W + tx0) * samples,
-                       coverage + (size_t)(py - ty0) * TILE_SIZE * samples,
-                       (size_t)(tx1 - tx0) * samples * sizeof(int32_t));
-        int64_t t1 = now_ns();
-        shade_tile(f, tx0, ty0, tx1, ty1, ids, stats, batch);
-        int64_t t2 = now_ns();
-        stats[S_TRIANGLES_BINNED] += f->tile_offsets[tile + 1] - f->tile_offsets[tile];
-        stats[S_RASTER_NS] += t1 - t0;
-        stats[S_SHADE_NS] += t2 - t1;
-        stats[S_TILES]++;
-    }
-    for (int i = 0; i < STATS_COUNT; i++) job->stats[w->index][i] = stats[i];
-    free(depth);
-    free(ids);
-    free(coverage);
-    free(batch);
-    return NULL;
-}
+#include "schedule.c"
+#include "render_buffers.c"
+#include "exports.c"
 
 /* ---- Python entry points ------------------------------------------------ */
 
-enum {
-    A_IP, A_FP, A_SAMPLE_XY, A_TRI_XY, A_TRI_SCREEN, A_TRI_BBOX, A_TRI_DEPTH, A_TRI_INV_W, A_TRI_PIECE, A_TRI_PIECE_BARY, A_TRI_ORIG,
-    A_TILE_OFFSETS, A_TILE_TRIANGLES, A_C_POSITION, A_C_NORMAL, A_C_UV, A_C_COLOR, A_C_LIGHT,
-    A_F_LIGHT, A_F_NORMAL, A_MATERIAL, A_FACING, A_MESH, A_MATERIALS, A_LIGHTS, A_TEXELS, A_LEVEL_TABLE,
-    A_TEXTURE_TABLE, A_OUT_COLOR, A_OUT_DEPTH, A_OUT_NORMAL, A_OUT_UV, A_OUT_COVERAGE, A_OUT_MESH_INDEX, A_STATS,
-    RENDER_ARGS
-};
-
-static const char *render_arg_names[RENDER_ARGS] = {
-    "ip", "fp", "sample_xy", "tri_xy", "tri_screen", "tri_bbox", "tri_depth", "tri_inv_w", "tri_piece", "tri_piece_bary", "tri_orig",
-    "tile_offsets", "tile_triangles", "corner_position", "corner_normal", "corner_uv", "corner_color",
-    "corner_light", "face_light", "face_normal", "material", "facing", "mesh", "materials", "lights", "texels",
-    "level_table", "texture_table", "out_color", "out_depth", "out_normal", "out_uv", "out_coverage",
-    "out_mesh_index", "stats"
-};
-
 static PyObject *py_render_tiles(PyObject *self, PyObject *args)
 {
-    if (!PyTuple_Check(args) || PyTuple_Size(args) != RENDER_ARGS + 2) {
-        PyErr_Format(PyExc_TypeError, "render_tiles takes %d arguments", RENDER_ARGS + 2);
-        return NULL;
-    }
+    PyObject *dict;
+    long tile_begin, tile_end;
+    if (!PyArg_ParseTuple(args, "O!ll", &PyDict_Type, &dict, &tile_begin, &tile_end)) return NULL;
     Buf b[RENDER_ARGS];
     memset(b, 0, sizeof b);
-    for (int i = 0; i < RENDER_ARGS; i++) {
-        int writable = i >= A_OUT_COLOR;
-        Py_ssize_t min_bytes = 0;
-        if (i == A_IP) min_bytes = INT_PARAMS * 4;
-        if (i == A_FP) min_bytes = FLOAT_PARAMS * 4;
-        if (i == A_STATS) min_bytes = STATS_COUNT * 8;
-        if (get_buffer(PyTuple_GetItem(args, i), &b[i], writable, min_bytes, render_arg_names[i]) < 0) {
-            release_all(b, RENDER_ARGS);
-            return NULL;
-        }
-    }
-    long tile_begin = PyLong_AsLong(PyTuple_GetItem(args, RENDER_ARGS));
-    long tile_end = PyLong_AsLong(PyTuple_GetItem(args, RENDER_ARGS + 1));
-    if (PyErr_Occurred()) { release_all(b, RENDER_ARGS); return NULL; }
-
-    Frame f;
-#define BUF(i, T) ((T *)b[i].view.buf)
-    f.ip = BUF(A_IP, const int32_t);
-    f.fp = BUF(A_FP, const float);
-    f.sample_xy = BUF(A_SAMPLE_XY, const int32_t);
-    f.tri.xy = BUF(A_TRI_XY, const int32_t);
-    f.tri.screen = BUF(A_TRI_SCREEN, const double);
-    f.tri.bbox = BUF(A_TRI_BBOX, const int32_t);
-    f.tri.depth = BUF(A_TRI_DEPTH, const float);
-    f.tri.inv_w = BUF(A_TRI_INV_W, const float);
-    f.tri.piece = BUF(A_TRI_PIECE, const int32_t);
-    f.tri.piece_bary = BUF(A_TRI_PIECE_BARY, const double);
-    f.tri.orig = BUF(A_TRI_ORIG, const int32_t);
-    f.tile_offsets = BUF(A_TILE_OFFSETS, const int32_t);
-    f.tile_triangles = BUF(A_TILE_TRIANGLES, const int32_t);
-    f.corners.position = BUF(A_C_POSITION, const float);
-    f.corners.normal = BUF(A_C_NORMAL, const float);
-    f.corners.uv = BUF(A_C_UV, const float);
-    f.corners.color = BUF(A_C_COLOR, const float);
-    f.corners.light = BUF(A_C_LIGHT, const float);
-    f.corners.face_light = BUF(A_F_LIGHT, const float);
-    f.corners.face_normal = BUF(A_F_NORMAL, const float);
-    f.corners.material = BUF(A_MATERIAL, const int32_t);
-    f.corners.facing = BUF(A_FACING, const float);
-    f.corners.mesh = BUF(A_MESH, const int32_t);
-    f.materials = BUF(A_MATERIALS, const float);
-    f.lights = BUF(A_LIGHTS, const float);
-    f.textures.texels = BUF(A_TEXELS, const float);
-    f.textures.level_table = BUF(A_LEVEL_TABLE, const int32_t);
-    f.textures.texture_table = BUF(A_TEXTURE_TABLE, const int32_t);
-    f.out_color = BUF(A_OUT_COLOR, float);
-    f.out_depth = BUF(A_OUT_DEPTH, float);
-    f.out_normal = BUF(A_OUT_NORMAL, float);
-    f.out_uv = BUF(A_OUT_UV, float);
-    f.out_coverage = BUF(A_OUT_COVERAGE, int32_t);
-    f.out_mesh_index = BUF(A_OUT_MESH_INDEX, int32_t);
-#undef BUF
-    int64_t *stats_out = (int64_t *)b[A_STATS].view.buf;
-
-    const int samples = f.ip[P_SAMPLES];
-    const int ntiles = f.ip[P_TILES_X] * f.ip[P_TILES_Y];
-    if (samples < 1 || samples > MAX_SAMPLES || tile_begin < 0 || tile_end > ntiles
-        || b[A_TILE_OFFSETS].view.len < (Py_ssize_t)(ntiles + 1) * 4
-        || b[A_OUT_COLOR].view.len < (Py_ssize_t)f.ip[P_WIDTH] * f.ip[P_HEIGHT] * 16
-        || (f.ip[P_PASS_MESH_INDEX] && b[A_OUT_MESH_INDEX].view.len < (Py_ssize_t)f.ip[P_WIDTH] * f.ip[P_HEIGHT] * 4)) {
+    if (get_render_buffers(dict, b) < 0 || check_render_sizes(b, tile_begin, tile_end) < 0) {
         release_all(b, RENDER_ARGS);
-        PyErr_SetString(PyExc_ValueError, "tessera kernel: inconsistent frame parameters");
         return NULL;
     }
 
-    int threads = f.ip[P_THREADS];
-    if (threads < 1) threads = 1;
-    if (threads > MAX_THREADS) threads = MAX_THREADS;
-    TileJob *job = calloc(1, sizeof(TileJob));
-    Worker workers[MAX_THREADS];
-    pthread_t handles[MAX_THREADS];
-    if (!job) { release_all(b, RENDER_ARGS); return PyErr_NoMemory(); }
-    job->frame = &f;
-    atomic_init(&job->next_tile, (int)tile_begin);
-    job->tile_end = (int)tile_end;
+    KernelFrame f;
+#define POINT_AT(name, type, writable, field) f.field = b[A_##name].view.buf;
+    TESSERA_RENDER_BUFFERS(POINT_AT)
+#undef POINT_AT
 
+    int failed;
     Py_BEGIN_ALLOW_THREADS
-    int started = 0;
-    for (int i = 0; i < threads; i++) {
-        workers[i].job = job;
-        workers[i].index = i;
-        if (i == threads - 1 || pthread_create(&handles[i], NULL, tile_worker, &workers[i]) != 0) {
-            tile_worker(&workers[i]);  /* last worker (or a failed spawn) runs on this thread */
-            break;
-        }
-        started++;
-    }
-    for (int i = 0; i < started; i++) pthread_join(handles[i], NULL);
+    failed = run_tiles(&f, (int)tile_begin, (int)tile_end);
     Py_END_ALLOW_THREADS
-
-    for (int i = 0; i < threads; i++)
-        for (int s = 0; s < STATS_COUNT; s++) stats_out[s] += job->stats[i][s];
-    int failed = job->failed;
-    free(job);
     release_all(b, RENDER_ARGS);
     if (failed) return PyErr_NoMemory();
     Py_RETURN_NONE;
@@ -311,12 +79,13 @@ static PyObject *py_bin_triangles(PyObject *self, PyObject *args)
     Buf b[4];
     memset(b, 0, sizeof b);
     int64_t ntiles = (int64_t)tiles_x * tiles_y;
-    if (get_buffer(o[0], &b[0], 0, 0, "bbox") < 0) { release_all(b, 4); return NULL; }
-    int64_t n = b[0].view.len / 16;
+    static const char *fn = "bin_triangles";
+    if (get_buffer(o[0], &b[0], INT32, 0, 0, fn, "bbox") < 0) { release_all(b, 4); return NULL; }
+    int64_t n = buf_count(&b[0]) / 4;
     int chunks = parallel_chunks(threads, n);
-    if (get_buffer(o[1], &b[1], !fill, (Py_ssize_t)(chunks * ntiles * 4), "chunk_counts") < 0
-        || get_buffer(o[2], &b[2], 0, fill ? (Py_ssize_t)(ntiles + 1) * 4 : 0, "offsets") < 0
-        || get_buffer(o[3], &b[3], 1, 0, "tile_triangles") < 0) {
+    if (get_buffer(o[1], &b[1], INT32, !fill, (Py_ssize_t)(chunks * ntiles), fn, "chunk_counts") < 0
+        || get_buffer(o[2], &b[2], INT32, 0, fill ? (Py_ssize_t)(ntiles + 1) : 0, fn, "offsets") < 0
+        || get_buffer(o[3], &b[3], INT32, 1, 0, fn, "tile_triangles") < 0) {
         release_all(b, 4);
         return NULL;
     }
@@ -357,20 +126,24 @@ static PyObject *py_light_points(PyObject *self, PyObject *args)
     static const char *names[7] = {"ip", "fp", "lights", "positions", "normals", "shininess", "out"};
     Buf b[7];
     memset(b, 0, sizeof b);
+    static const char *fn = "light_points";
     for (int i = 0; i < 7; i++)
-        if (get_buffer(o[i], &b[i], i == 6, i == 0 ? INT_PARAMS * 4 : (i == 1 ? FLOAT_PARAMS * 4 : 0), names[i]) < 0) {
+        if (get_buffer(o[i], &b[i], i == 0 ? INT32 : FLOAT32, i == 6, i == 0 ? INT_PARAMS : (i == 1 ? FLOAT_PARAMS : 0),
+                       fn, names[i]) < 0) {
             release_all(b, 7);
             return NULL;
         }
-    Frame f;
+    KernelFrame f;
     memset(&f, 0, sizeof f);
     f.ip = (const int32_t *)b[0].view.buf;
     f.fp = (const float *)b[1].view.buf;
     f.lights = (const float *)b[2].view.buf;
-    int64_t n = b[3].view.len / 12;
-    if (b[4].view.len < n * 12 || b[5].view.len < n * 4 || b[6].view.len < n * 24) {
+    int64_t n = buf_count(&b[3]) / 3;
+    if (f.ip[P_N_LIGHTS] < 0 || need_count(&b[2], (Py_ssize_t)LIGHT_STRIDE * f.ip[P_N_LIGHTS], fn, names[2]) < 0
+        || need_count(&b[4], 3 * n, fn, names[4]) < 0 || need_count(&b[5], n, fn, names[5]) < 0
+        || need_count(&b[6], 6 * n, fn, names[6]) < 0) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "light_points: negative light count");
         release_all(b, 7);
-        PyErr_SetString(PyExc_ValueError, "light_points: inconsistent array sizes");
         return NULL;
     }
     const float *pos = b[3].view.buf, *nrm = b[4].view.buf, *shin = b[5].view.buf;
@@ -410,9 +183,9 @@ static PyObject *py_fxaa(PyObject *self, PyObject *args)
     Buf b[3];
     memset(b, 0, sizeof b);
     Py_ssize_t pixels = (Py_ssize_t)w * h;
-    if (w < 1 || h < 1 || get_buffer(o_in, &b[0], 0, pixels * 16, "image") < 0
-        || get_buffer(o_out, &b[1], 1, pixels * 16, "out") < 0
-        || get_buffer(o_changed, &b[2], 1, pixels, "changed") < 0) {
+    if (w < 1 || h < 1 || get_buffer(o_in, &b[0], FLOAT32, 0, pixels * 4, "fxaa", "image") < 0
+        || get_buffer(o_out, &b[1], FLOAT32, 1, pixels * 4, "fxaa", "out") < 0
+        || get_buffer(o_changed, &b[2], UINT8, 1, pixels, "fxaa", "changed") < 0) {
         release_all(b, 3);
         if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "fxaa: bad image size");
         return NULL;
@@ -437,26 +210,26 @@ static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
                                     "piece", "orig", "needs_clip", "vertex_scratch"};
     Buf b[11];
     memset(b, 0, sizeof b);
+    static const ElementType types[11] = {FLOAT64, INT32, INT32, FLOAT64, INT32, FLOAT32, FLOAT32, INT32, INT32,
+                                          UINT8, UINT8};
     for (int i = 0; i < 11; i++)
-        if (get_buffer(o[i], &b[i], i >= 2, 0, names[i]) < 0) { release_all(b, 11); return NULL; }
-    SetupJob *j = calloc(1, sizeof(SetupJob));
-    if (!j) { release_all(b, 11); return PyErr_NoMemory(); }
-    j->triangles = b[1].view.len / 12;
-    int64_t vertices = b[0].view.len / 32;
-    /* every output must hold a row per triangle, and every index must be a vertex */
-    const Py_ssize_t row_bytes[8] = {24, 48, 16, 12, 12, 4, 4, 1};
-    for (int i = 0; i < 8; i++)
-        if (b[2 + i].view.len < row_bytes[i] * j->triangles) {
+        if (get_buffer(o[i], &b[i], types[i], i >= 2, 0, "setup_triangles", names[i]) < 0) {
             release_all(b, 11);
-            free(j);
-            PyErr_Format(PyExc_ValueError, "setup_triangles: '%s' is too small", names[2 + i]);
             return NULL;
         }
-    if (b[10].view.len < (Py_ssize_t)(vertices * sizeof(ScreenVertex))) {
-        release_all(b, 11);
-        free(j);
-        PyErr_SetString(PyExc_ValueError, "setup_triangles: 'vertex_scratch' is too small");
-        return NULL;
+    SetupJob *j = calloc(1, sizeof(SetupJob));
+    if (!j) { release_all(b, 11); return PyErr_NoMemory(); }
+    j->triangles = buf_count(&b[1]) / 3;
+    int64_t vertices = buf_count(&b[0]) / 4;
+    /* every output must hold a row per triangle, and every index must be a vertex */
+    const Py_ssize_t row_counts[8] = {6, 6, 4, 3, 3, 1, 1, 1};
+    for (int i = 0; i < 9; i++) {
+        Py_ssize_t need = i < 8 ? row_counts[i] * j->triangles : (Py_ssize_t)(vertices * sizeof(ScreenVertex));
+        if (need_count(&b[2 + i], need, "setup_triangles", names[2 + i]) < 0) {
+            release_all(b, 11);
+            free(j);
+            return NULL;
+        }
     }
     const int32_t *cv = b[1].view.buf;
     if (indices_out_of_range(cv, 3 * j->triangles, vertices)) {
@@ -507,12 +280,15 @@ static PyObject *py_transform_vertices(PyObject *self, PyObject *args)
     static const char *names[3] = {"positions", "world", "clip"};
     Buf b[3];
     memset(b, 0, sizeof b);
+    static const char *fn = "transform_vertices";
     for (int i = 0; i < 3; i++)
-        if (get_buffer(o[i], &b[i], i > 0, 0, names[i]) < 0) { release_all(b, 3); return NULL; }
-    int64_t n = b[0].view.len / 12;
-    if (b[1].view.len < n * 24 || b[2].view.len < n * 32) {
+        if (get_buffer(o[i], &b[i], i == 0 ? FLOAT32 : FLOAT64, i > 0, 0, fn, names[i]) < 0) {
+            release_all(b, 3);
+            return NULL;
+        }
+    int64_t n = buf_count(&b[0]) / 3;
+    if (need_count(&b[1], 3 * n, fn, names[1]) < 0 || need_count(&b[2], 4 * n, fn, names[2]) < 0) {
         release_all(b, 3);
-        PyErr_SetString(PyExc_ValueError, "transform_vertices: output arrays too small");
         return NULL;
     }
     j.positions = b[0].view.buf; j.world = b[1].view.buf; j.clip = b[2].view.buf;
@@ -541,17 +317,26 @@ static PyObject *py_assemble_mesh(PyObject *self, PyObject *args)
                                    "given_normals", "facing"};
     Buf b[7];
     memset(b, 0, sizeof b);
+    static const char *fn = "assemble_mesh";
     for (int i = 0; i < 7; i++)
-        if (get_buffer(o[i], &b[i], i >= 2 && i != 5, 0, names[i]) < 0) { release_all(b, 7); return NULL; }
-    int64_t vertices = b[0].view.len / 24, triangles = b[1].view.len / 12;
+        if (get_buffer(o[i], &b[i], i == 0 ? FLOAT64 : i == 1 ? INT32 : FLOAT32, i >= 2 && i != 5, 0, fn, names[i]) < 0) {
+            release_all(b, 7);
+            return NULL;
+        }
+    int64_t vertices = buf_count(&b[0]) / 3, triangles = buf_count(&b[1]) / 3;
     const int32_t *tris = b[1].view.buf;
-    int bad = b[2].view.len < triangles * 36 || b[3].view.len < triangles * 12 || b[4].view.len < triangles * 36
-              || (!averaged && b[5].view.len < triangles * 36) || b[6].view.len < triangles * 4;
+    const Py_ssize_t per_triangle[5] = {9, 3, 9, 9, 1};
+    for (int i = 0; i < 5; i++)
+        if ((i != 3 || !averaged) && need_count(&b[2 + i], per_triangle[i] * triangles, fn, names[2 + i]) < 0) {
+            release_all(b, 7);
+            return NULL;
+        }
+    int bad = 0;
     for (int c = 0; c < 3; c++) bad |= order[c] < 0 || order[c] > 2;
     bad |= indices_out_of_range(tris, 3 * triangles, vertices);
     if (bad) {
         release_all(b, 7);
-        PyErr_SetString(PyExc_ValueError, "assemble_mesh: inconsistent array sizes or indices");
+        PyErr_SetString(PyExc_ValueError, "assemble_mesh: corner order or vertex indices out of range");
         return NULL;
     }
     AssembleJob a = {b[0].view.buf, tris, b[2].view.buf, b[3].view.buf, b[6].view.buf,
@@ -596,12 +381,6 @@ PyMODINIT_FUNC PyInit__kernels(void)
     PyObject *m = PyModule_Create(&module);
     if (!m) return NULL;
     choose_lighting_build();
-#define CONST(name) PyModule_AddIntConstant(m, #name, name)
-    CONST(SUBPIXEL_BITS); CONST(GUARD_BAND); CONST(TILE_SIZE); CONST(MAX_SAMPLES); CONST(MAX_THREADS);
-    CONST(MATERIAL_STRIDE); CONST(LIGHT_STRIDE); CONST(INT_PARAMS); CONST(FLOAT_PARAMS); CONST(STATS_COUNT);
-    CONST(MAX_ANISOTROPY); CONST(PIECE_WHOLE); CONST(PIECE_SWAPPED); CONST(P_PASS_MESH_INDEX); CONST(MESH_NONE);
-    PyModule_AddIntConstant(m, "SCREEN_VERTEX_BYTES", (long)sizeof(ScreenVertex));
-#undef CONST
-    PyModule_AddObject(m, "LIGHT_MIN_DISTANCE", PyFloat_FromDouble(LIGHT_MIN_DISTANCE));
+    if (add_constants(m) < 0 || add_layouts(m) < 0) { Py_DECREF(m); return NULL; }
     return m;
 }

@@ -5,7 +5,7 @@
  * It runs on the display-referred (sRGB-encoded) image, where luma differences
  * are perceptual; the caller decodes the result back to linear. */
 #include <math.h>
-#include "limits.h"
+#include "post.h"
 
 #define FXAA_EDGE_THRESHOLD 0.166f
 #define FXAA_EDGE_THRESHOLD_MIN 0.0833f

@@ -6,7 +6,7 @@
  * edge, going down, or a top edge, going left) gives a sample on an edge shared
  * by two triangles to exactly one of them: the shared edge runs in opposite
  * directions in the two, and the rule is antisymmetric. */
-#include "limits.h"
+#include "raster.h"
 
 /* Bounding boxes of at most this many pixels are tested without row spans
  * (a triangle inside one pixel has a box of 2 x 2 to 3 x 3: setup widens it
@@ -51,7 +51,7 @@ static void edge_setup(const int32_t *xy, EdgeSetup *e)
  * strict '>' lets the earlier triangle keep a tie. `coverage`, when asked for,
  * counts every triangle that covers a sample (the overdraw pass, and the
  * watertightness tests' additive buffer). */
-static void rasterize_triangle(const Frame *f, int32_t t, int tx0, int ty0, int tx1, int ty1,
+static void rasterize_triangle(const KernelFrame *f, int32_t t, int tx0, int ty0, int tx1, int ty1,
                                float *depth, int32_t *ids, int32_t *coverage, int64_t *stats)
 {
     const int32_t *xy = f->tri.xy + 6 * (int64_t)t;

@@ -10,26 +10,14 @@
  * Without anti-aliasing there is one sample at the pixel centre and this is
  * plain per-pixel shading. */
 #include <math.h>
-#include "limits.h"
-
-/* Triangle setups kept while shading a tile, direct-mapped by id (a power of two). */
-#define TRIANGLE_CACHE 16
-
-typedef struct {
-    double color[3];
-    double normal[3];
-    double uv[2];
-    double depth;       /* axial camera depth */
-    double alpha;       /* 0 for a holdout material */
-    /* a point lit in a LightBatch: color = base + kd diffuse + ks specular */
-    int batched;
-    double base[3], kd[3], ks[3];
-} ShadedPoint;
+#include <stddef.h>
+#include "resolve.h"
+#include "texture.h"
 
 /* Everything of a point's shading but per-pixel (Phong) lighting, which, when
  * the point needs it, is left to a LightBatch: its position, normal and
  * material go into row `slot` of `lb`. */
-static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, double sy, ShadedPoint *out,
+static void shade_point(const KernelFrame *f, const TriangleSetup *ts, double sx, double sy, ShadedPoint *out,
                         LightBatch *lb, int slot)
 {
     const int32_t t = ts->t;
@@ -130,23 +118,11 @@ static void shade_point(const Frame *f, const TriangleSetup *ts, double sx, doub
     }
 }
 
-/* A run of pixels whose shading points are lit together. */
-typedef struct {
-    int pixels, points;
-    int px[LIGHT_BATCH], py[LIGHT_BATCH], first[LIGHT_BATCH + 1], covered[LIGHT_BATCH];
-    int count[LIGHT_BATCH];             /* samples of each point */
-    int32_t tri[LIGHT_BATCH];
-    double sx[LIGHT_BATCH], sy[LIGHT_BATCH];
-    ShadedPoint point[LIGHT_BATCH];
-    LightBatch light;
-    TriangleSetup cache[TRIANGLE_CACHE];
-} PixelBatch;
-
 /* Shade the batch's points, light them, then resolve its pixels into the
  * frame's outputs. On a dense mesh every point has its own triangle, whose
  * records are far apart in memory: they are all asked for first (prefetch),
  * so the misses overlap instead of coming one after another. */
-static void resolve_batch(const Frame *f, PixelBatch *pb)
+static void resolve_batch(const KernelFrame *f, PixelBatch *pb)
 {
     const int samples = f->ip[P_SAMPLES];
     const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT];
@@ -211,7 +187,7 @@ static void resolve_batch(const Frame *f, PixelBatch *pb)
 }
 
 /* Shade and resolve one tile's pixels into the frame's outputs. */
-static void shade_tile(const Frame *f, int tx0, int ty0, int tx1, int ty1,
+static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
                        const int32_t *ids, int64_t *stats, PixelBatch *pb)
 {
     const int samples = f->ip[P_SAMPLES];

@@ -6,45 +6,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
-#include "limits.h"
-
-typedef struct { double x, y, z; } Vec3;
-
-static inline Vec3 v3(double x, double y, double z) { Vec3 v = {x, y, z}; return v; }
-static inline Vec3 v3_load(const float *p) { return v3(p[0], p[1], p[2]); }
-static inline double v3_dot(Vec3 a, Vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-static inline Vec3 v3_scale(Vec3 a, double s) { return v3(a.x * s, a.y * s, a.z * s); }
-
-/* Unit vector, or `fallback` for a zero (or non-finite) vector instead of NaN. */
-static inline Vec3 v3_normalize_or(Vec3 a, Vec3 fallback)
-{
-    double len2 = v3_dot(a, a);
-    if (!(len2 > 0) || len2 > 1e300) return fallback;
-    return v3_scale(a, 1.0 / sqrt(len2));
-}
-
-static inline float clamp_color(double c)
-{
-    if (!(c > 0)) return 0.0f;          /* also maps NaN to 0 */
-    return c < COLOR_MAX ? (float)c : COLOR_MAX;
-}
-
-/* ---- the lighting, for a batch of points, SIMD-friendly ------------------
- *
- * Per-pixel Phong lighting is most of a frame's shading time, and for one
- * point it is a chain of square roots, divisions, a log and an exp that
- * cannot overlap. Over a batch of points, in arrays, the compiler vectorizes
- * it (an AVX2 + FMA clone is chosen at load time where the CPU has them).
- * Branches are selects, and exp and log are polynomials, not libm calls. */
-#define LIGHT_BATCH 64
-
-typedef struct {
-    int n;
-    double px[LIGHT_BATCH], py[LIGHT_BATCH], pz[LIGHT_BATCH];   /* position, relative to the camera */
-    double nx[LIGHT_BATCH], ny[LIGHT_BATCH], nz[LIGHT_BATCH];   /* unit normal */
-    double shininess[LIGHT_BATCH], want_specular[LIGHT_BATCH];  /* 1 or 0 */
-    double diffuse[3][LIGHT_BATCH], specular[3][LIGHT_BATCH];
-} LightBatch;
+#include "shade.h"
 
 static inline uint64_t bits_of(double x) { uint64_t b; memcpy(&b, &x, 8); return b; }
 static inline double double_of(uint64_t b) { double x; memcpy(&x, &b, 8); return x; }
@@ -89,7 +51,7 @@ static inline double exp_poly(double y)
     return p * double_of(biased << 52) * zero;
 }
 
-static inline __attribute__((always_inline)) void light_terms_batch_body(const Frame *f, LightBatch *lb)
+static inline __attribute__((always_inline)) void light_terms_batch_body(const KernelFrame *f, LightBatch *lb)
 {
     const int n = lb->n;
     const int n_lights = f->ip[P_N_LIGHTS];
@@ -165,12 +127,12 @@ static inline __attribute__((always_inline)) void light_terms_batch_body(const F
 /* The same body compiled twice: for AVX2 + FMA (4 doubles a lane, fused
  * multiply-adds) and for the x86-64 baseline; the CPU decides once. */
 __attribute__((target("avx2,fma"), optimize("fp-contract=fast", "no-trapping-math")))
-static void light_terms_batch_avx2(const Frame *f, LightBatch *lb)
+static void light_terms_batch_avx2(const KernelFrame *f, LightBatch *lb)
 {
     light_terms_batch_body(f, lb);
 }
 
-static void light_terms_batch_baseline(const Frame *f, LightBatch *lb)
+static void light_terms_batch_baseline(const KernelFrame *f, LightBatch *lb)
 {
     light_terms_batch_body(f, lb);
 }
@@ -186,7 +148,7 @@ static void choose_lighting_build(void)
     lighting_uses_avx2 = !(env && env[0] == '0') && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 }
 
-static void light_terms_batch(const Frame *f, LightBatch *lb)
+static void light_terms_batch(const KernelFrame *f, LightBatch *lb)
 {
     if (lighting_uses_avx2) light_terms_batch_avx2(f, lb);
     else light_terms_batch_baseline(f, lb);

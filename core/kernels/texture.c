@@ -2,9 +2,7 @@
  * mip pyramid with D = log2 L (the notes). Conventions match core/texture.py:
  * row 0 is v = 0, texel (i, j) is centred at ((i + .5) / w, (j + .5) / h). */
 #include <math.h>
-#include "limits.h"
-
-typedef struct { float r, g, b, a; } Texel;
+#include "texture.h"
 
 /* Coordinate in texels. The period is taken out before scaling so that
  * u = 1e6 + 0.3 keeps the precision of 0.3; EXTEND and CLIP give the same

@@ -1,0 +1,40 @@
+/* Shading from the visibility buffer and the resolve (resolve.c): the per-tile entry. */
+#ifndef TESSERA_RESOLVE_H
+#define TESSERA_RESOLVE_H
+
+#include <stdint.h>
+#include "kernel_frame.h"
+#include "interpolate.h"
+#include "shade.h"
+
+/* Triangle setups kept while shading a tile, direct-mapped by id (a power of two). */
+#define TRIANGLE_CACHE 16
+
+typedef struct {
+    double color[3];
+    double normal[3];
+    double uv[2];
+    double depth;       /* axial camera depth */
+    double alpha;       /* 0 for a holdout material */
+    /* a point lit in a LightBatch: color = base + kd diffuse + ks specular */
+    int batched;
+    double base[3], kd[3], ks[3];
+} ShadedPoint;
+
+/* A run of pixels whose shading points are lit together. */
+typedef struct {
+    int pixels, points;
+    int px[LIGHT_BATCH], py[LIGHT_BATCH], first[LIGHT_BATCH + 1], covered[LIGHT_BATCH];
+    int count[LIGHT_BATCH];             /* samples of each point */
+    int32_t tri[LIGHT_BATCH];
+    double sx[LIGHT_BATCH], sy[LIGHT_BATCH];
+    ShadedPoint point[LIGHT_BATCH];
+    LightBatch light;
+    TriangleSetup cache[TRIANGLE_CACHE];
+} PixelBatch;
+
+/* Shade and resolve one tile's pixels from its triangle ids (scratch: batch). */
+static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
+                       const int32_t *ids, int64_t *stats, PixelBatch *pb);
+
+#endif

@@ -21,12 +21,12 @@ static int add_code(PyObject *groups, const char *group, const char *name, long 
     return rc < 0 ? -1 : 0;
 }
 
-static int add_float(PyObject *m, const char *name, double value)
+/* m.name = value and constants[name] = value; steals the reference to value. */
+static int add_value(PyObject *m, PyObject *constants, const char *name, PyObject *value)
 {
-    PyObject *v = PyFloat_FromDouble(value);
-    int rc = v ? PyModule_AddObjectRef(m, name, v) : -1;
-    Py_XDECREF(v);
-    return rc;
+    int rc = value && PyModule_AddObjectRef(m, name, value) == 0 && PyDict_SetItemString(constants, name, value) == 0;
+    Py_XDECREF(value);
+    return rc ? 0 : -1;
 }
 
 /* layout[name] = (first float, width) of a record field. */
@@ -62,16 +62,16 @@ static int add_layouts(PyObject *m)
 }
 
 /* Every limit, offset, count and code of limits.h and records.h as a module
- * attribute of the same name; each code group also as GROUP_CODES, a dict of
- * its names ("REPEAT": WRAP_REPEAT, ...) in code order; the names of
- * render_tiles' buffers as RENDER_BUFFERS. */
+ * attribute of the same name, and all of them in CONSTANTS; each code group
+ * also as GROUP_CODES, a dict of its names ("REPEAT": WRAP_REPEAT, ...) in
+ * code order; the names of render_tiles' buffers as RENDER_BUFFERS. */
 static int add_constants(PyObject *m)
 {
     int rc = 0;
-    PyObject *groups = PyDict_New();
-    if (!groups) return -1;
-#define ADD_INT(name) rc |= PyModule_AddIntConstant(m, #name, name);
-#define ADD_FLOAT(name) rc |= add_float(m, #name, name);
+    PyObject *groups = PyDict_New(), *constants = PyDict_New();
+    if (!groups || !constants) { Py_XDECREF(groups); Py_XDECREF(constants); return -1; }
+#define ADD_INT(name) rc |= add_value(m, constants, #name, PyLong_FromLong(name));
+#define ADD_FLOAT(name) rc |= add_value(m, constants, #name, PyFloat_FromDouble(name));
 #define ADD_OFFSET(name, at, width) ADD_INT(name)
 #define ADD_MARKER(name, value) ADD_INT(name)
 #define ADD_CODE(group, name) ADD_INT(group##_##name) rc |= add_code(groups, #group "_CODES", #name, group##_##name);
@@ -96,6 +96,8 @@ static int add_constants(PyObject *m)
         rc |= PyModule_AddObjectRef(m, PyUnicode_AsUTF8AndSize(key, NULL), value);
     }
     Py_DECREF(groups);
+    if (!rc) rc |= PyModule_AddObjectRef(m, "CONSTANTS", constants);
+    Py_DECREF(constants);
     PyObject *names = PyTuple_New(RENDER_ARGS);
     if (!names) return -1;
     for (int i = 0; i < RENDER_ARGS; i++) {

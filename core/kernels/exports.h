@@ -5,7 +5,8 @@
 #include <Python.h>
 
 /* Every limit, offset, count and code (limits.h, records.h) under its C name,
- * the code groups as GROUP_CODES dicts, RENDER_BUFFERS, SCREEN_VERTEX_BYTES. */
+ * and all of them in the dict CONSTANTS; the code groups as GROUP_CODES
+ * dicts, RENDER_BUFFERS, SCREEN_VERTEX_BYTES. */
 static int add_constants(PyObject *m);
 /* MATERIAL_LAYOUT, LIGHT_LAYOUT, FLOAT_PARAMS_LAYOUT: name -> (first float, width). */
 static int add_layouts(PyObject *m);

@@ -1,26 +1,24 @@
 """Tessera: a software rasterizer with a NumPy/C core.
 
 The pipeline follows the rasterization and shading notes stage by stage:
-camera/viewport (camera.py), clipping (clip.py), rasterization (raster.py,
-kernels/raster.c), the depth buffer (depth.py), perspective-correct
-interpolation (interpolate.py), Blinn-Phong shading (shade.py), texture
-mapping with mipmaps (texture.py), anti-aliasing (aa.py; TAA in temporal.py) and output (post.py).
+the transform (transform.py), camera/viewport (camera.py), clipping
+(clip.py), rasterization (raster.py, kernels/raster.c), the depth buffer
+(depth.py), perspective-correct interpolation (interpolate.py), Blinn-Phong
+shading (shade.py), texture mapping with mipmaps (texture.py), sample
+positions (samples.py), anti-aliasing (aa.py; TAA in temporal.py), the entry
+point (renderer.py) and output (post.py); docs/architecture.md has the map.
 This package never imports bpy; the Blender add-on lives in addon/.
 """
-from . import _kernels
-from .limits import check_against as _check_against
-
-_check_against(_kernels)
-
-from .camera import look_at, orthographic, perspective, viewport_matrix  # noqa: E402
-from .frame import Frame, RenderCancelled  # noqa: E402
-from .pipeline import MemoryBudgetError, check_budget, estimate_memory, frame_memory  # noqa: E402
-from .renderer import render  # noqa: E402
-from .report import RenderReport  # noqa: E402
-from .scene import (Camera, Material, Mesh, PointLight, RenderSettings, Scene,  # noqa: E402
+from . import _kernels  # noqa: F401 - the compiled kernels, loaded first
+from .camera import look_at, orthographic, perspective, viewport_matrix
+from .frame import Frame, RenderCancelled
+from .pipeline import MemoryBudgetError, check_budget, estimate_memory, frame_memory
+from .renderer import render
+from .report import RenderReport
+from .scene import (Camera, Material, Mesh, PointLight, RenderSettings, Scene,
                     SpotLight, SunLight, default_memory_budget)
-from .texture import Texture  # noqa: E402
-from . import aa, post  # noqa: E402,F401  (tessera.aa.TemporalHistory, tessera.post.write_image)
+from .texture import Texture
+from . import aa, post  # noqa: F401  (tessera.aa.TemporalHistory, tessera.post.write_image)
 
 __version__ = "0.1.0"
 

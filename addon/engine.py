@@ -23,6 +23,7 @@ from . import taa_history
 from .export.texture_cache import TEXTURES
 from .properties import samples_for
 from .result import register_passes, write_frame
+from .settings import render_settings
 
 # TAA histories carried between frames (scene.tessera.taa_carry_history), by
 # scene datablock and view layer: see taa_history.
@@ -81,17 +82,6 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         finally:
             self.end_result(probe, cancel=True)
 
-    def _settings(self, props, exported, passes, budget):
-        samples, note = samples_for(props.aa, props.aa_samples)
-        settings = tessera.RenderSettings(
-            width=exported.width, height=exported.height,
-            lighting=props.lighting, shading=props.shading,
-            aa=props.aa, aa_samples=samples,
-            texture_filter=props.texture_filter, backface_culling=props.backface_culling,
-            two_sided=props.two_sided, background=exported.background, passes=passes,
-            threads=props.threads, region=exported.region, memory_budget=budget)
-        return settings, note
-
     def _render(self, depsgraph):
         from .export import export_scene  # noqa: PLC0415 - keeps registration light
         from .export import budget as _budget  # noqa: PLC0415
@@ -113,15 +103,14 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         exported = export_scene(depsgraph, cancel=self.test_break, status=lambda text: self.update_stats("", text))
         if self.test_break():
             return
-        exported.scene.ambient = exported.scene.ambient * props.ambient
-        settings, note = self._settings(props, exported, passes, budget - self._result_bytes)
+        tscene, settings, note = render_settings(props, exported, passes, budget - self._result_bytes)
         warnings = exported.warnings + ([note] if note else [])
         reports = []
         for i, view in enumerate(views):
-            scene_for_view = exported.scene
+            scene_for_view = tscene
             if len(views) > 1 or view:
                 self.active_view_set(view)
-                scene_for_view = copy.copy(exported.scene)
+                scene_for_view = copy.copy(tscene)
                 scene_for_view.camera = view_camera(self, depsgraph, scene, exported.width, exported.height)
             shown = f" | view {view}" if view else ""
             self.update_stats("", f"Tessera | {view_layer.name}{shown} | rendering")

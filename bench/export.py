@@ -1,6 +1,6 @@
-"""Export benchmark: a 1M-triangle mesh through addon.export.export_scene.
+"""Export benchmark: a 1M-triangle mesh through the add-on's export.export_scene.
 
-    /tmp/bpy53/bin/python bench/export.py [--quads 708] [--runs 7]
+    .venv/bin/python bench/export.py [--quads 708] [--runs 7]
 
 Builds a (N x N)-quad grid with a bumpy height field (non-planar quads, so the
 quad-split test runs on every face), smooth shaded, with a UV layer, and
@@ -23,12 +23,8 @@ import time
 
 import numpy as np
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, REPO)
-
-import bpy  # noqa: E402
-
-from addon.export import export_scene  # noqa: E402
+import bpy
+from tessera_addon.export import export_scene   # the checkout's add-on (scripts/setup.sh: pip install -e tools)
 
 TARGET_MS = 150.0
 

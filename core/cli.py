@@ -3,9 +3,10 @@
 ``tessera render`` without a scene renders the built-in demo here. A .blend
 file (``tessera render FILE.blend``, ``tessera compare FILE.blend``) needs
 Blender: this module never imports bpy; it checks that the interpreter could
-(``importlib.util.find_spec``) and runs the add-on's module in a separate
-process of the same interpreter, ``python -m tessera_blender.render_blend`` or
-``python -m tessera_blender.compare``, whose output and exit code pass through.
+(``importlib.util.find_spec``) and runs the measuring tool in a separate
+process of the same interpreter, ``python -m tessera_tools.render_blend``,
+``tessera_tools.compare`` or ``tessera_tools.aa_study`` (``tessera report``),
+whose output and exit code pass through.
 """
 from __future__ import annotations
 
@@ -112,12 +113,12 @@ def _add_compare(commands) -> None:
 
 
 def _run_report(args) -> int:
-    return run_blender_module("tessera_blender.report", args.report_args)
+    return run_blender_module("tessera_tools.aa_study", args.report_args)
 
 
 def _add_report(commands) -> None:
     # Listed for `tessera --help`; main() passes the report's arguments through
-    # untouched (tessera_blender.report parses them and answers --help).
+    # untouched (tessera_tools.aa_study parses them and answers --help).
     commands.add_parser(
         "report", add_help=False,
         help="anti-aliasing and texture filtering on the sample scenes: error against run time",
@@ -156,9 +157,9 @@ def run_blender_module(module: str, argv: Sequence[str]) -> int:
     The child's output and errors go straight to this process's stdout and stderr."""
     if not blender_available():
         raise ValueError(BLENDER_NEEDED)
-    if not _find("tessera_blender"):
-        raise ValueError("the Blender glue (tessera_blender) is not installed beside tessera; reinstall the "
-                         "tessera wheel (scripts/setup.sh builds it)")
+    if not _find("tessera_tools"):
+        raise ValueError("the measuring tools (tessera_tools) are not installed beside tessera; install them "
+                         "from the checkout: pip install -e tools (scripts/setup.sh does)")
     sys.stdout.flush()
     sys.stderr.flush()
     return subprocess.run([sys.executable, "-m", module, *argv]).returncode
@@ -188,7 +189,7 @@ def _run_blend(args) -> int:
     argv = ["-o", args.output, *_options(
         args, ("frame", "width", "height", "lighting", "shading", "aa", "aa_samples", "texture_filter", "threads")),
         "--", args.scene]
-    return run_blender_module("tessera_blender.render_blend", argv)
+    return run_blender_module("tessera_tools.render_blend", argv)
 
 
 def _run_compare(args) -> int:
@@ -197,7 +198,7 @@ def _run_compare(args) -> int:
     names = ("eevee", "mode", "width", "height", "frame", "aa", "aa_samples", "texture_filter", "eevee_samples",
              "verbose")
     argv = ["-o", args.output, *_options(args, names), "--", args.scene]
-    return run_blender_module("tessera_blender.compare", argv)
+    return run_blender_module("tessera_tools.compare", argv)
 
 
 def _run_render(args) -> int:

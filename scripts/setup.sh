@@ -2,8 +2,10 @@
 # Sets Tessera up on a fresh machine:
 #   .venv     Python 3.13 + Blender 5.3 as a module (bpy) + the pinned tools: the main environment
 #   .venv311  Python 3.11 + Blender 4.2 LTS: the LTS smoke tests, and the proof that one binary serves both
-# The C kernels are built once, as a stable-ABI (cp311-abi3) wheel in dist/,
-# and that same wheel is installed into both environments.
+# Both run the checkout: tessera (core/, its C kernels compiled into core/) and the measuring
+# tools (tools/, with the add-on of addon/) are installed editable, so an edit is tested as
+# it is; the tests refuse kernels older than their sources. The Blender extension bundles
+# the kernels as a stable-ABI (cp311-abi3) wheel, built into dist/ here.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -45,8 +47,9 @@ fi
 
 rm -rf dist/tessera-*.whl build
 .venv/bin/python -m pip wheel -q --disable-pip-version-check --no-deps --no-build-isolation -w dist .
-WHEEL="$(ls dist/tessera-*-cp311-abi3-*.whl)"
+# .venv311 last: its build of the kernels is the one in core/, loaded by both
 for venv in .venv .venv311; do
-    "$venv/bin/python" "${PIP[@]}" --force-reinstall --no-deps "$WHEEL"
+    "$venv/bin/python" "${PIP[@]}" --no-deps --no-build-isolation -e . -e tools
 done
-echo "setup: installed $(basename "$WHEEL") into .venv (Python 3.13, bpy 5.3) and .venv311 (Python 3.11, bpy 4.2 LTS)"
+echo "setup: installed the checkout (core/ as tessera, tools/ as tessera_tools) editable into .venv" \
+     "(Python 3.13, bpy 5.3) and .venv311 (Python 3.11, bpy 4.2 LTS); $(ls dist/tessera-*-cp311-abi3-*.whl) built"

@@ -1,9 +1,10 @@
 """One compiled artifact serves CPython 3.11 to 3.13 (Blender 4.2 LTS to 5.3).
 
-scripts/setup.sh builds the kernels once, as a cp311-abi3 wheel, and installs
-that same wheel into .venv (Python 3.13, Blender 5.3) and .venv311 (Python
-3.11, Blender 4.2 LTS). Here both interpreters render the demo scene and must
-agree bit for bit.
+The kernels are built with the stable ABI (Py_LIMITED_API 3.11, tag cp311-abi3):
+the extension bundles them as a cp311-abi3 wheel (dist/), and scripts/setup.sh
+installs the checkout editable into .venv (Python 3.13, Blender 5.3) and .venv311
+(Python 3.11, Blender 4.2 LTS), whose kernels are one binary in core/. Here both
+interpreters load that binary and render the demo scene, and must agree.
 """
 import hashlib
 import pathlib
@@ -42,8 +43,8 @@ def test_the_same_binary_renders_the_same_under_python_3_11_and_3_13(tmp_path):
     assert out.returncode == 0, out.stderr
     version, path = out.stdout.strip().splitlines()[-1].split("|")
     assert {version, f"{sys.version_info[0]}.{sys.version_info[1]}"} == {"3.11", "3.13"}
-    # one binary: the same file, byte for byte, loaded by both interpreters
-    assert path.endswith("_kernels.abi3.so")
+    # one binary: the same file of this checkout, byte for byte, loaded by both interpreters
+    assert pathlib.Path(path).resolve() == REPO / "core" / "_kernels.abi3.so"
     digest = lambda p: hashlib.sha256(pathlib.Path(p).read_bytes()).hexdigest()  # noqa: E731
     assert digest(path) == digest(tessera._kernels.__file__)
     # and the same image (the two environments pin different NumPy versions,

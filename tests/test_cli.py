@@ -64,7 +64,7 @@ def test_blend_files_need_bpy(argv, tmp_path, monkeypatch, capsys):
 
 
 def test_blend_files_run_the_addon_in_a_child_process(tmp_path, monkeypatch):
-    """The core never imports bpy: it runs python -m tessera_blender.<module>, passing options through."""
+    """The core never imports bpy: it runs python -m tessera_tools.<module>, passing options through."""
     calls = []
     monkeypatch.setattr(cli, "_find", lambda name: True)
     monkeypatch.setattr(cli.subprocess, "run",
@@ -72,9 +72,9 @@ def test_blend_files_run_the_addon_in_a_child_process(tmp_path, monkeypatch):
     assert main(["render", "-o", "o.png", "--frame", "4", "--lighting", "UNLIT", "a.blend"]) == 3
     assert main(["compare", "b.blend", "--eevee", "--width", "32"]) == 3
     assert calls == [
-        [sys.executable, "-m", "tessera_blender.render_blend", "-o", "o.png", "--frame", "4",
+        [sys.executable, "-m", "tessera_tools.render_blend", "-o", "o.png", "--frame", "4",
          "--lighting", "UNLIT", "--", "a.blend"],
-        [sys.executable, "-m", "tessera_blender.compare", "-o", "compare.png", "--eevee", "--width", "32",
+        [sys.executable, "-m", "tessera_tools.compare", "-o", "compare.png", "--eevee", "--width", "32",
          "--", "b.blend"]]
 
 
@@ -144,5 +144,5 @@ def test_report_arguments_pass_through_to_the_blender_side(monkeypatch):
     seen = []
     monkeypatch.setattr(cli, "run_blender_module", lambda module, argv: seen.append((module, argv)) or 0)
     assert cli.main(["report", "--runs", "1", "--scenes", "thin_wires", "--help"]) == 0
-    assert seen == [("tessera_blender.report", ["--runs", "1", "--scenes", "thin_wires", "--help"])]
+    assert seen == [("tessera_tools.aa_study", ["--runs", "1", "--scenes", "thin_wires", "--help"])]
     assert "report" in cli.build_parser().format_help()

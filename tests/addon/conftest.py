@@ -1,45 +1,20 @@
-"""Headless Blender for the add-on tests: the real extension, built by Blender's
-own builder and installed with package_install_files into a throw-away user
-folder, so a test never touches the real one."""
-import os
-import pathlib
-import subprocess
-import sys
-import tempfile
-
-REPO = pathlib.Path(__file__).resolve().parents[2]
-_USER = tempfile.mkdtemp(prefix="tessera-blender-user-")
-os.environ["BLENDER_USER_RESOURCES"] = _USER   # read when bpy starts: set before importing it
-os.environ["XDG_CACHE_HOME"] = os.path.join(_USER, "cache")   # caches written outside Blender's folders
+"""Headless Blender for the add-on tests: the real extension, installed once into a throw-away
+user folder (installed_extension.py), so a test never touches the real one."""
+from installed_extension import build_zip, install  # first: it points Blender at the throw-away folder
 
 import bpy  # noqa: E402
 import pytest  # noqa: E402
 
-MODULE = "bl_ext.user_default.tessera"
-
-
-def _build_zip() -> pathlib.Path:
-    out = subprocess.run(["bash", str(REPO / "scripts" / "build_extension.sh"), sys.executable],
-                         cwd=REPO, capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stdout + out.stderr
-    zips = sorted((REPO / "dist").glob("tessera-*.zip"))
-    assert len(zips) == 1, zips
-    return zips[0]
-
 
 @pytest.fixture(scope="session")
 def extension_zip():
-    return _build_zip()
+    return build_zip()
 
 
 @pytest.fixture(scope="session")
 def tessera_addon(extension_zip):
     """The extension, installed and enabled once per session."""
-    result = bpy.ops.extensions.package_install_files(
-        filepath=str(extension_zip), repo="user_default", enable_on_install=True)
-    assert result == {"FINISHED"}, result
-    assert MODULE in bpy.context.preferences.addons, list(bpy.context.preferences.addons.keys())
-    yield MODULE
+    return install()
 
 
 @pytest.fixture

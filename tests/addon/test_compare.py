@@ -16,7 +16,7 @@ import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 W, H = 64, 48
-GAP, LABEL = 2, 16          # addon/compare.py's layout: rows of Tessera | reference | FLIP map
+GAP, LABEL = 2, 16          # tessera_tools/compare.py's layout: rows of Tessera | reference | FLIP map
 
 BUILD = r'''
 import os, sys

@@ -1,10 +1,9 @@
-"""Scene export (issue 3, items 3 and 4): Blender's depsgraph -> tessera.Scene.
+"""Scene export: Blender's depsgraph -> tessera.Scene, through the installed extension's export.
 
-Run: cd /work/main && /tmp/bpy53/bin/python -m pytest tests/addon/test_export.py -q
+Run: .venv/bin/python -m pytest tests/addon/test_export.py -q
 """
 import math
 import os
-import sys
 import tempfile
 from pathlib import Path
 
@@ -17,14 +16,15 @@ from mathutils import Vector
 
 import tessera
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
+from installed_extension import REPO, addon_module
 
-from addon.export import Export, clear_caches, export_scene, unwrap_mesh_with_xatlas  # noqa: E402
-from addon.export import material as xmaterial  # noqa: E402
-from addon.export import mesh as xmesh  # noqa: E402
-from addon.export import uv_unwrap as xuv  # noqa: E402
-from addon.export.uv_unwrap import TESSERA_OT_unwrap_xatlas  # noqa: E402
+xexport = addon_module("export")
+Export, clear_caches, export_scene = xexport.Export, xexport.clear_caches, xexport.export_scene
+unwrap_mesh_with_xatlas = xexport.unwrap_mesh_with_xatlas
+xmaterial = addon_module("export.material")
+xmesh = addon_module("export.mesh")
+xuv = addon_module("export.uv_unwrap")
+TESSERA_OT_unwrap_xatlas = xuv.TESSERA_OT_unwrap_xatlas
 
 PI = math.pi
 

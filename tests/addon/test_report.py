@@ -1,10 +1,10 @@
-"""``tessera_blender.report``: the AA / texture-filter report, run as a user runs it, small.
+"""``tessera report`` (``tessera_tools.aa_study``): the AA / texture-filter study, run as a user runs it, small.
 
-The report runs in a child process of this interpreter (which has bpy) on one
+The study runs in a child process of this interpreter (which has bpy) on one
 sample scene at 96x72 with five methods, one timed run and a three-frame pan,
 into a temporary folder, so nothing here touches this session's Blender state
-or docs/report/. The child imports the add-on from this checkout (``addon``),
-not from the installed wheel, so the test sees the code under review.
+or docs/report/. The tools are installed editable from this checkout, so the
+child runs the code under review.
 """
 import csv
 import math
@@ -20,8 +20,7 @@ REPO = pathlib.Path(__file__).resolve().parents[2]
 METHODS = ("NONE", "MSAA4", "SSAA4", "TAA4", "FXAA")
 COLUMNS = ("scene", "method", "setting", "median_ms", "flip", "psnr_db", "ssim", "workbench_aa",
            "psnr_vs_workbench_db")
-RUN = ("import sys; sys.path.insert(0, sys.argv[1]); from addon.report import main; "
-       "sys.exit(main(sys.argv[2:]))")
+STUDY = (sys.executable, "-m", "tessera_tools.aa_study")
 
 # the report's own dependencies, pinned in requirements/blender.txt: a missing one is a failure
 import flip_evaluator  # noqa: E402,F401
@@ -36,7 +35,7 @@ def report(tmp_path_factory):
     args = ["--scenes", "thin_wires", "--size", "96x72", "--runs", "1", "--methods", ",".join(METHODS),
             "--pan-frames", "3", "--temporal-scenes", "thin_wires", "--out", str(out / "docs"),
             "--cache", str(cache)]
-    proc = subprocess.run([sys.executable, "-c", RUN, str(REPO), *args], cwd=REPO, capture_output=True,
+    proc = subprocess.run([*STUDY, *args], cwd=REPO, capture_output=True,
                           text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     return out / "docs", proc.stdout
@@ -102,27 +101,23 @@ def test_markdown_has_table_checks_and_temporal_rows(report):
 
 
 def test_bad_method_is_a_usage_error(tmp_path):
-    proc = subprocess.run([sys.executable, "-c", RUN, str(REPO), "--methods", "NONE,BOGUS", "--out",
+    proc = subprocess.run([*STUDY, "--methods", "NONE,BOGUS", "--out",
                            str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "BOGUS" in proc.stderr
 
 
 def test_pareto_front_and_window_helpers():
-    sys.path.insert(0, str(REPO))
-    try:
-        from addon import report as rep
-    finally:
-        sys.path.remove(str(REPO))
-    front = rep.pareto([(1, 0.5, "a"), (2, 0.6, "b"), (3, 0.2, "c"), (4, 0.3, "d"), (5, 0.1, "e")])
+    from tessera_tools import aa_figures, aa_results   # neither imports bpy nor the add-on
+    front = aa_figures.pareto([(1, 0.5, "a"), (2, 0.6, "b"), (3, 0.2, "c"), (4, 0.3, "d"), (5, 0.1, "e")])
     assert [p[2] for p in front] == ["a", "c", "e"]
     err = np.zeros((50, 60))
     err[30:40, 12:20] = 1
-    y, x, size = rep.best_window(err, 16)
+    y, x, size = aa_figures.best_window(err, 16)
     assert size == 16 and y <= 30 and y + 16 >= 40 and x <= 12 and x + 16 >= 20
     img = np.zeros((4, 5, 3), np.float32)
     img[:, 2] = 1
-    moved = rep.shift_image(img, 0.25, 0.0)
+    moved = aa_results.shift_image(img, 0.25, 0.0)
     assert np.allclose(moved[0, :, 0], [0, 0, 0.75, 0.25, 0])
 
 

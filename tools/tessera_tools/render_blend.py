@@ -1,6 +1,6 @@
 """Render a .blend file with Tessera and write the image with Blender's own writer.
 
-    python -m tessera_blender.render_blend FILE.blend -o out.png [--frame N] [--width W --height H]
+    python -m tessera_tools.render_blend FILE.blend -o out.png [--frame N] [--width W --height H]
         [--lighting ...] [--shading ...] [--aa ...] [--aa-samples N] [--texture-filter ...] [--threads N]
 
 (``tessera render FILE.blend -o out.png`` runs this in a Python that has ``bpy``.)
@@ -21,7 +21,9 @@ import sys
 
 import bpy
 
-from .compare import AA_MODES, CompareError, ensure_registered, open_blend, run_command, set_tessera_aa
+from tessera_addon.session import InputError, ensure_registered, open_blend
+
+from .common import AA_MODES, run_command, set_tessera_aa
 
 # extension -> (Blender file format, colour mode)
 FORMATS = {
@@ -57,17 +59,17 @@ def build_parser():
 def run(args):
     ext = os.path.splitext(args.output)[1].lower()
     if ext not in FORMATS:
-        raise CompareError(f"cannot write {args.output!r}: unsupported extension {ext or '(none)'!r}; "
+        raise InputError(f"cannot write {args.output!r}: unsupported extension {ext or '(none)'!r}; "
                            f"supported: {', '.join(FORMATS)}")
     out = os.path.abspath(args.output)
     if not os.path.isdir(os.path.dirname(out)):
-        raise CompareError(f"cannot write {args.output!r}: directory {os.path.dirname(out)!r} does not exist")
+        raise InputError(f"cannot write {args.output!r}: directory {os.path.dirname(out)!r} does not exist")
     if os.path.isdir(out):
-        raise CompareError(f"cannot write {args.output!r}: it is a directory")
+        raise InputError(f"cannot write {args.output!r}: it is a directory")
     for name in ("width", "height"):
         v = getattr(args, name)
         if v is not None and not 1 <= v <= 65536:
-            raise CompareError(f"--{name} {v} must be between 1 and 65536")
+            raise InputError(f"--{name} {v} must be between 1 and 65536")
     ensure_registered()
     scene = open_blend(args.file)
     r = scene.render

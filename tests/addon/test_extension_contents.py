@@ -70,3 +70,13 @@ def test_the_bundled_tessera_wheel_holds_the_renderer_alone(archive):
     sources = [n for n in names if n.endswith((".c", ".h")) or "__pycache__" in n]
     assert not sources, f"C sources or caches in the tessera wheel: {sources}"
     assert {"tessera/__init__.py", "tessera/cli.py", "tessera/_kernels.abi3.so"} <= set(names), names
+
+
+def test_the_entry_point_imported_outside_blender_does_nothing():
+    """pytest imports the checkout's root __init__.py (as ``__init__`` when the folder's name is no
+    Python name, e.g. ``tessera-main``): with bpy importable it must neither fail nor import the add-on."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("__init__", REPO / "__init__.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert not hasattr(module, "register")

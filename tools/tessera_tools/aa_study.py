@@ -14,8 +14,9 @@ For each sample scene (``sample_blends/<name>.blend``, or a path to any .blend):
    (Standard view, no border/compositor), and exported ONCE with
    ``export.export_scene(depsgraph)``. Everything Tessera renders below is that
    one ``tessera.Scene``, rendered by ``tessera.render`` directly (no engine),
-   with the scene's ``scene.tessera`` lighting/shading/culling settings and the
-   world as background.
+   with what the engine would render it with (``tessera_addon.settings``:
+   the file's ``scene.tessera``, its ambient scale included, and the world as
+   background); each method below replaces the AA mode, samples and filter.
 2. Every method/setting is rendered once as a warm-up (that image is the one
    measured), then ``--runs`` more times, round-robin over the methods so that
    a burst of load from another process spreads over all of them;
@@ -67,6 +68,10 @@ then each family at the setting whose time is nearest SSAA 2x2's, and on
 textured scenes the four filters, FLIP maps beneath) and
 ``temporal_stability.png``. Progress and the table go to stdout; the total
 run time is printed last. Exit codes: 0 written, 1 a render failed, 2 bad input.
+
+This module runs the study; ``aa_results`` holds its methods and results,
+``aa_figures`` draws, ``aa_tables`` writes the CSV and Markdown, ``metrics``
+measures and ``matching`` sets Workbench up.
 """
 from __future__ import annotations
 
@@ -99,6 +104,7 @@ from .aa_results import (BY_KEY, DEFAULT_SCENES, DEFAULT_TEMPORAL, METHODS, TAA_
                          Result, SceneReport, display, log, quiet_stdout, shift_image)
 from .aa_tables import checks, print_table, write_csv, write_markdown
 from .common import RenderFailed, apply_size_and_frame, run_command
+
 
 def panned(scene: tessera.Scene, dx: float, dy: float, width: int, height: int) -> tessera.Scene:
     """The scene with its camera's image moved by (dx, dy) pixels: a sub-pixel pan."""

@@ -106,7 +106,7 @@ def write_markdown(reports, path, args, seconds, check_rows):
         f"(`tessera.aa.render_ground_truth`: {args.gt_per_axis}x{args.gt_per_axis} stratified samples, box "
         "filter, texture lookups supersampled). *PSNR vs Workbench*: Tessera UNLIT at the row's settings "
         "against Workbench (Flat light, Texture colour, no shadows/cavity/outline/specular) at the matching "
-        "`render_aa` shown in brackets (`compare.workbench_aa_for`: OFF, FXAA, or the count nearest twice "
+        "`render_aa` shown in brackets (`matching.workbench_aa_for`: OFF, FXAA, or the count nearest twice "
         "the samples per pixel).",
         "",
         markdown_table(reports),

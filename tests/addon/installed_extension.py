@@ -21,11 +21,15 @@ os.environ["XDG_CACHE_HOME"] = os.path.join(USER, "cache")   # caches written ou
 import bpy  # noqa: E402
 
 MODULE = "bl_ext.user_default.tessera"
+# One zip for every Blender version, built by the main environment's Blender (5.3): 4.2's
+# builder puts each wheel into the zip twice when the manifest lists [build] paths.
+BUILDER_PYTHON = REPO / ".venv" / "bin" / "python"
 
 
 @functools.lru_cache(maxsize=None)
 def build_zip() -> pathlib.Path:
-    out = subprocess.run(["bash", str(REPO / "scripts" / "build_extension.sh"), sys.executable],
+    python = BUILDER_PYTHON if BUILDER_PYTHON.exists() else pathlib.Path(sys.executable)
+    out = subprocess.run(["bash", str(REPO / "scripts" / "build_extension.sh"), str(python)],
                          cwd=REPO, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
     zips = sorted((REPO / "dist").glob("tessera-*.zip"))

@@ -31,7 +31,9 @@ def _manifest(archive):
 
 
 def test_the_zip_holds_the_entry_point_the_addon_modules_and_the_listed_wheels(archive):
-    names = set(archive.namelist())
+    listed = archive.namelist()
+    assert len(listed) == len(set(listed)), sorted(n for n in set(listed) if listed.count(n) > 1)
+    names = set(listed)
     wheels = {w.removeprefix("./") for w in _manifest(archive)["wheels"]}
     glue = {n for n in names if n.startswith("addon/") and n.endswith(".py") and "__pycache__" not in n}
     unexpected = sorted(names - glue - wheels - {"__init__.py", "blender_manifest.toml"})

@@ -573,9 +573,7 @@ def blender_bench(p: np.ndarray, t: np.ndarray, runs: int, log=print, warmup: bo
     from mathutils import Matrix  # noqa: PLC0415
 
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
-    if REPO not in sys.path:
-        sys.path.insert(0, REPO)
-    import addon  # noqa: PLC0415
+    import tessera_addon as addon  # noqa: PLC0415 - the checkout's add-on (scripts/setup.sh installs it)
     if not hasattr(bpy.types.Scene, "tessera"):
         addon.register()
     scene = bpy.context.scene

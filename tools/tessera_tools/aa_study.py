@@ -427,7 +427,7 @@ def run(args):
                     log(f"  {rep.name:<16} {'(true change)' if k == '_truth' else k:<22} {v:.5f}")
     if check_rows:
         log("")
-        log("issue 4 checks:")
+        log("anti-aliasing checks:")
         for text, ok in check_rows:
             log(f"  {'PASS' if ok else 'FAIL'}: {text}")
     log("")

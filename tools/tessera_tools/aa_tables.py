@@ -111,7 +111,7 @@ def write_markdown(reports, path, args, seconds, check_rows):
         "",
         markdown_table(reports),
         "",
-        "## Issue 4 checks",
+        "## Anti-aliasing checks",
         "",
     ]
     for text, ok in check_rows:

@@ -1087,6 +1087,7 @@ def eevee_results():
     return out
 
 
+@pytest.mark.slow      # its fixture renders with Eevee
 @pytest.mark.parametrize("kind", ["POINT", "SUN"])
 def test_white_diffuse_plane_matches_eevee(eevee_results, kind):
     r = eevee_results[kind]

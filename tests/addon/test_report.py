@@ -21,6 +21,7 @@ METHODS = ("NONE", "MSAA4", "SSAA4", "TAA4", "FXAA")
 COLUMNS = ("scene", "method", "setting", "median_ms", "flip", "psnr_db", "ssim", "workbench_aa",
            "psnr_vs_workbench_db")
 STUDY = (sys.executable, "-m", "tessera_tools.aa_study")
+pytestmark = pytest.mark.slow   # the module's fixture runs the study (about 10 s)
 
 # the report's own dependencies, pinned in requirements/blender.txt: a missing one is a failure
 import flip_evaluator  # noqa: E402,F401

@@ -312,7 +312,7 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     tile_offsets, tile_triangles = p.tile_offsets, p.tile_triangles
     # The kernel writes every pixel of the region, background included, so the
     # outputs need no clearing unless a region leaves pixels to the background
-    # (a 4-vector fill of a 1080p frame alone took 14 ms). They come from the
+    # (a clear is one more pass over every output byte). They come from the
     # workspace: a buffer is only handed out again once no Frame holds it.
     whole = settings.region is None or tuple(settings.region) == (0, 0, W, H)
     passes = settings.passes
@@ -345,10 +345,9 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
             _kernels.render_tiles(buffers, 0, ntiles)
         else:
             # Tiles in batches between polls, sized to take about BATCH_SECONDS
-            # each: a few tiles a call starts threads a hundred times a frame
-            # and leaves one idle at every batch's end (the 1M-triangle sphere at
-            # 1080p in batches of 4 tiles: 125 ms, in one call 105); the first
-            # batch measures.
+            # each: a few tiles a call would start the threads a hundred times a
+            # frame and leave one idle at every batch's end; the first batch
+            # measures how long a tile takes.
             begin, batch = 0, max(threads * 2, 1)
             while begin < ntiles:
                 if cancel is not None and cancel():

@@ -89,22 +89,19 @@ def image_size(image):
 
 
 def sampled_images(depsgraph) -> dict:
-    """{image name: image} of the Image Texture nodes whose colour a rendered material uses."""
+    """{image name: image} of the Image Texture nodes whose colour a material of the
+    depsgraph uses (its materials are those of what this view layer renders; one pass
+    over its datablocks, not over every instance)."""
+    import bpy
+
     images: dict = {}
-    seen_materials: set = set()
-    for inst in depsgraph.object_instances:
-        obj = inst.object
-        if obj.type != "MESH":
+    for datablock in depsgraph.ids:
+        if not isinstance(datablock, bpy.types.Material) or datablock.node_tree is None:
             continue
-        for slot in obj.material_slots:
-            mat = slot.material
-            if mat is None or mat.name_full in seen_materials or mat.node_tree is None:
-                continue
-            seen_materials.add(mat.name_full)
-            for node in mat.node_tree.nodes:
-                if node.bl_idname == "ShaderNodeTexImage" and node.image is not None \
-                        and node.outputs["Color"].is_linked:
-                    images[node.image.name_full] = node.image
+        for node in datablock.node_tree.nodes:
+            if node.bl_idname == "ShaderNodeTexImage" and node.image is not None \
+                    and node.outputs["Color"].is_linked:
+                images[node.image.name_full] = node.image
     return images
 
 

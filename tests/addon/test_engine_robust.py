@@ -191,18 +191,24 @@ def test_memory_budget_error_names_the_setting_once_and_writes_nothing(clean_sce
     assert not (tmp_path / "big.png").exists()
 
 
-def test_memory_budget_is_checked_before_textures_are_loaded(clean_scene, tmp_path):
+def _large_textured_cube(scene, tmp_path, name="Cube"):
     path = str(tmp_path / "large.png")
-    out = oiio.ImageOutput.create(path)
-    out.open(path, oiio.ImageSpec(4096, 4096, 3, "uint8"))
-    out.write_image(np.zeros((4096, 4096, 3), np.uint8))
-    out.close()
-    image = bpy.data.images.load(path)
-    cube = add_cube(clean_scene)
+    if not os.path.exists(path):
+        out = oiio.ImageOutput.create(path)
+        out.open(path, oiio.ImageSpec(4096, 4096, 3, "uint8"))
+        out.write_image(np.zeros((4096, 4096, 3), np.uint8))
+        out.close()
+    image = bpy.data.images.get("large.png") or bpy.data.images.load(path)
+    cube = add_cube(scene, name=name)
     nt = cube.data.materials[0].node_tree
     tex = nt.nodes.new("ShaderNodeTexImage")
     tex.image = image
     nt.links.new(tex.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
+    return cube, image
+
+
+def test_memory_budget_is_checked_before_textures_are_loaded(clean_scene, tmp_path):
+    _, image = _large_textured_cube(clean_scene, tmp_path)
     clean_scene.tessera.memory_budget = 0.1          # 4096^2 float RGBA with mips: 0.33 GiB
     with pytest.raises(RuntimeError, match=r"most of it is textures \(1 texture, the largest image 'large.png' "
                                            r"4096x4096 at 0\.33 GiB\)"):
@@ -210,6 +216,16 @@ def test_memory_budget_is_checked_before_textures_are_loaded(clean_scene, tmp_pa
     assert not image.has_data, "the image was never loaded"
     clean_scene.tessera.memory_budget = 0.0          # automatic: renders
     assert render_to(clean_scene, tmp_path / "t.png") == {"FINISHED"}
+
+
+def test_textures_of_objects_the_layer_does_not_render_do_not_count(clean_scene, tmp_path):
+    add_cube(clean_scene, location=(0, 0, 1), name="Plain")
+    hidden, image = _large_textured_cube(clean_scene, tmp_path, name="Elsewhere")
+    new_collection(clean_scene, "Excluded", hidden)
+    bpy.context.view_layer.layer_collection.children["Excluded"].exclude = True
+    clean_scene.tessera.memory_budget = 0.1          # below the excluded cube's texture alone
+    assert render_to(clean_scene, tmp_path / "x.png") == {"FINISHED"}
+    assert not image.has_data
 
 
 def test_automatic_budget_follows_the_machine(tessera_addon):

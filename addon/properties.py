@@ -77,7 +77,7 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
     memory_budget: FloatProperty(
         name="Memory Budget",
         description="Most memory a render may take, in GiB, checked before anything is loaded; "
-                    "0 = three quarters of this machine's memory",
+                    "0 = three quarters of this machine's memory, at most what is free when the render starts",
         default=0.0, min=0.0, soft_max=256.0, precision=1)
     unwrap_time_limit: FloatProperty(
         name="Unwrap Time Limit",

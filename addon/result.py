@@ -30,15 +30,16 @@ def write_frame(engine, frame, region=None, layer="", view=""):
     H, W = frame.color.shape[:2]
     x0, y0, x1, y1 = region if region is not None else (0, 0, W, H)
     w, h = x1 - x0, y1 - y0
-    # Bottom-up rows of the region, in top-row-first arrays: the region's row r
-    # (from the bottom) is row H - 1 - (y0 + r) of the frame.
-    planes = {"Combined": frame.color}
+    # Each pass as a function of a band of frame rows (a slice), so that only a
+    # band is ever converted. The region's row r (from the bottom) is row
+    # H - 1 - (y0 + r) of the frame, which is stored top row first.
+    planes = {"Combined": lambda rows: frame.color[rows]}
     if frame.depth is not None:
-        planes["Depth"] = np.where(np.isfinite(frame.depth), frame.depth, BACKGROUND_DEPTH)
+        planes["Depth"] = lambda rows: np.where(np.isfinite(frame.depth[rows]), frame.depth[rows], BACKGROUND_DEPTH)
     if frame.normal is not None:
-        planes["Normal"] = frame.normal
+        planes["Normal"] = lambda rows: frame.normal[rows]
     if frame.uv is not None:
-        planes["UV"] = np.concatenate([frame.uv, frame.color[..., 3:4]], axis=-1)
+        planes["UV"] = lambda rows: np.concatenate([frame.uv[rows], frame.color[rows][..., 3:4]], axis=-1)
     step = _band_rows(w)
     for r0 in range(0, h, step):
         r1 = min(h, r0 + step)
@@ -47,10 +48,11 @@ def write_frame(engine, frame, region=None, layer="", view=""):
         result = engine.begin_result(0, r0, w, r1 - r0, layer=layer, view=view)
         try:
             passes = result.layers[0].passes
-            for name, plane in planes.items():
+            rows = slice(H - y0 - r1, H - y0 - r0)
+            for name, band_of in planes.items():
                 if passes.find(name) < 0:
                     continue
-                band = plane[H - y0 - r1:H - y0 - r0, x0:x1]
+                band = band_of(rows)[:, x0:x1]
                 passes[name].rect.foreach_set(np.ascontiguousarray(band[::-1], dtype=np.float32).ravel())
         finally:
             engine.end_result(result)

@@ -59,17 +59,23 @@ def prune() -> None:
             del HISTORIES[key]
 
 
+# RenderSettings fields that do not change the rendered image.
+IMAGE_NEUTRAL = ("threads", "skip_unused", "memory_budget")
+
+
 def _plain(value):
     return tuple(np.asarray(value).ravel().tolist()) if isinstance(value, np.ndarray) else value
 
 
 def image_state(scene, settings: tessera.RenderSettings, ambient: float) -> tuple:
     """Everything a history must share with the frame it continues into: the
-    camera object (another one is a cut) and every render setting but the
-    thread count (size, border, lighting, shading, filter, background...)."""
+    camera object (another one is a cut) and every render setting that shapes
+    the image (size, border, lighting, shading, filter, background...): not the
+    thread count, the stages left out, nor the memory budget (by default it
+    follows the memory free at each frame)."""
     camera = scene.camera
     fields = tuple((f.name, _plain(getattr(settings, f.name)))
-                   for f in dataclasses.fields(settings) if f.name != "threads")
+                   for f in dataclasses.fields(settings) if f.name not in IMAGE_NEUTRAL)
     return (None if camera is None else _scene_uid(camera), float(ambient), fields)
 
 

@@ -157,8 +157,11 @@ def render(path: pathlib.Path, how: str, out: pathlib.Path) -> tuple:
         bpy.ops.render.render(animation=True)
         return scene.frame_end - scene.frame_start + 1, False
     if how == "interrupt":
+        timers = []
+
         def interrupt_soon(*_args):
-            threading.Timer(0.1, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+            timers.append(threading.Timer(0.1, lambda: os.kill(os.getpid(), signal.SIGINT)))
+            timers[-1].start()
 
         bpy.app.handlers.render_pre.append(interrupt_soon)
         try:
@@ -167,6 +170,8 @@ def render(path: pathlib.Path, how: str, out: pathlib.Path) -> tuple:
             return 1, "interrupted" in str(e)
         finally:
             bpy.app.handlers.render_pre.remove(interrupt_soon)
+            for timer in timers:     # a render that finished first must not be interrupted afterwards
+                timer.cancel()
         return 1, False
     bpy.ops.render.render(write_still=True)
     return 1, False

@@ -61,7 +61,8 @@ class MemoryBudgetError(ValueError):
 def frame_memory(settings: RenderSettings) -> int:
     """Bytes of the frame's outputs and the tile workers' buffers: known from the
     settings alone, before a scene is built."""
-    pixels = settings.width * settings.height
+    # SSAA renders a frame k x k times the size (aa_samples = k^2) before its resolve
+    pixels = settings.width * settings.height * (settings.aa_samples if settings.aa == "SSAA" else 1)
     passes = settings.passes
     per_pixel = (16 + 4 * ("depth" in passes) + 12 * ("normal" in passes) + 8 * ("uv" in passes)
                  + 4 * settings.samples * ("coverage" in passes) + 4 * ("mesh_index" in passes))

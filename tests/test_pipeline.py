@@ -147,3 +147,11 @@ def test_budget_error_names_what_dominates():
     assert e.value.need > e.value.budget == 2**30
     assert max(e.value.parts, key=e.value.parts.get) == "frame buffers"
     assert sum(e.value.parts.values()) == e.value.need
+
+
+def test_ssaa_frame_memory_counts_the_supersampled_frame():
+    """SSAA k x k renders a k^2 larger frame first: the estimate made from the settings alone counts it."""
+    plain = tessera.frame_memory(tessera.RenderSettings(640, 480, threads=1))
+    ssaa = tessera.frame_memory(tessera.RenderSettings(640, 480, aa="SSAA", aa_samples=16, threads=1))
+    tiles = tessera.limits.TILE_SIZE ** 2 * 8
+    assert ssaa - tiles == 16 * (plain - tiles)

@@ -45,9 +45,12 @@ def budget_bytes(props) -> float:
     gib = float(props.memory_budget)
     if gib > 0:
         return gib * 2**30
-    available = available_memory()
+    from .texture_cache import TEXTURES
+
     default = tessera.default_memory_budget()
-    return min(default, available) if available > 0 else default
+    free = available_memory()
+    # the cached textures are counted again by the estimate: their memory is ours to reuse
+    return min(default, free + TEXTURES.nbytes) if free > 0 else default
 
 
 def result_bytes(width: int, height: int, passes, views: int) -> int:
@@ -72,12 +75,12 @@ def _file_size(path: str):
 
 def image_size(image):
     """(width, height) of a Blender image without loading its pixels, or None if unknown."""
-    import bpy
+    from .textures import image_path
 
     if image.source == "GENERATED":
         return int(image.generated_width), int(image.generated_height)
     if image.source in ("FILE", "SEQUENCE", "TILED") and image.packed_file is None and not image.has_data:
-        path = bpy.path.abspath(image.filepath, library=image.library)
+        path = image_path(image)     # the exporter's own rule (UDIM: the first tile; a sequence: its first file)
         if not path or not os.path.isfile(path):
             return None      # missing: the exporter warns and renders magenta
         try:

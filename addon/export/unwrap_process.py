@@ -137,7 +137,16 @@ def run_unwrap(positions: np.ndarray, triangles: np.ndarray, name: str, *, time_
     """(T, 3, 2) float32 per-corner UVs in [0, 1] of ``triangles`` from xatlas, in a child process.
 
     Raises XatlasMissing, UnwrapFailed (UnwrapTimedOut past ``time_limit``
-    seconds) or tessera.RenderCancelled; never leaves the child running."""
+    seconds) or tessera.RenderCancelled; never leaves the child running. A full
+    or read-only temporary folder is an UnwrapFailed too (the box projection
+    then stands in), never an OSError that fails the render."""
+    try:
+        return _run_unwrap(positions, triangles, name, time_limit=time_limit, cancel=cancel, progress=progress)
+    except OSError as e:
+        raise UnwrapFailed(f"its temporary files cannot be written or read ({e})") from None
+
+
+def _run_unwrap(positions, triangles, name, *, time_limit, cancel, progress):
     env = _child_environment()
     if not sys.executable or not os.path.isfile(sys.executable):
         raise UnwrapFailed(f"no Python to run it in (sys.executable is {sys.executable!r})")

@@ -22,6 +22,7 @@ import hashlib
 import os
 import struct
 import tempfile
+import threading
 import time
 from collections import OrderedDict
 from typing import Callable, Optional
@@ -41,37 +42,44 @@ def _nbytes(value) -> int:
 
 
 class MemoryStore:
+    """Used from Blender's render thread and from the operator on the main thread, hence the lock."""
+
     def __init__(self, max_bytes: int):
         self.max_bytes = max_bytes
         self._items: OrderedDict = OrderedDict()
         self.bytes = 0
+        self._lock = threading.RLock()
 
     def get(self, key):
-        value = self._items.get(key)
-        if value is not None:
-            self._items.move_to_end(key)
-        return value
+        with self._lock:
+            value = self._items.get(key)
+            if value is not None:
+                self._items.move_to_end(key)
+            return value
 
     def put(self, key, value):
-        self.pop(key)
-        size = _nbytes(value)
-        if size > self.max_bytes:
-            return
-        self._items[key] = value
-        self.bytes += size
-        while self.bytes > self.max_bytes:
-            _, old = self._items.popitem(last=False)
-            self.bytes -= _nbytes(old)
+        with self._lock:
+            self.pop(key)
+            size = _nbytes(value)
+            if size > self.max_bytes:
+                return
+            self._items[key] = value
+            self.bytes += size
+            while self.bytes > self.max_bytes:
+                _, old = self._items.popitem(last=False)
+                self.bytes -= _nbytes(old)
 
     def pop(self, key):
-        value = self._items.pop(key, None)
-        if value is not None:
-            self.bytes -= _nbytes(value)
-        return value
+        with self._lock:
+            value = self._items.pop(key, None)
+            if value is not None:
+                self.bytes -= _nbytes(value)
+            return value
 
     def clear(self):
-        self._items.clear()
-        self.bytes = 0
+        with self._lock:
+            self._items.clear()
+            self.bytes = 0
 
     def __len__(self):
         return len(self._items)

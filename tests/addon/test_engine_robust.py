@@ -274,6 +274,8 @@ def test_ctrl_c_is_a_cancel_without_traceback_or_file(clean_scene, tmp_path, cap
             render_to(clean_scene, tmp_path / "i.png")
     finally:
         bpy.app.handlers.render_pre.remove(interrupt_soon)
+        for timer in timers:
+            timer.cancel()
     assert not (tmp_path / "i.png").exists()
     assert not messages(capfd, "Traceback")
 

@@ -117,10 +117,12 @@ def test_carried_history_follows_the_moving_cube(clean_scene, tmp_path):
     assert psnr(carried, reference) > 45.0, (psnr(carried, reference), psnr(alone, reference))
 
 
-@pytest.mark.parametrize("change", ["jump", "camera", "setting", "resolution", "none"])
+@pytest.mark.parametrize("change", ["jump", "camera", "setting", "resolution", "none", "budget", "threads"])
 def test_carried_history_restarts_at_every_discontinuity(clean_scene, tmp_path, change):
     """Frame 2 after frame 1 with one thing changed between them is the frame
-    rendered alone; with nothing changed it is not (the history blends in)."""
+    rendered alone; with nothing changed it is not (the history blends in), nor
+    with a change that does not shape the image (the memory budget, which by
+    default follows the memory free at each frame, or the thread count)."""
     setup(clean_scene)
     sliding_cube(clean_scene)
     clean_scene.tessera.taa_carry_history = True
@@ -138,12 +140,16 @@ def test_carried_history_restarts_at_every_discontinuity(clean_scene, tmp_path, 
         clean_scene.tessera.texture_filter = "NEAREST"
     elif change == "resolution":
         clean_scene.render.resolution_x = 80
+    elif change == "budget":
+        clean_scene.tessera.memory_budget = 7.5
+    elif change == "threads":
+        clean_scene.tessera.threads = 1
     clean_scene.frame_set(frame)
     continued = render(clean_scene, tmp_path / "f2.exr")
     clean_scene.tessera.taa_carry_history = False
     alone = render(clean_scene, tmp_path / "alone.exr")
     assert alone[..., 3].sum() > 100
-    assert np.array_equal(continued, alone) == (change != "none")
+    assert np.array_equal(continued, alone) == (change not in ("none", "budget", "threads"))
 
 
 def test_histories_are_kept_only_when_asked_and_dropped_with_their_scene(clean_scene):

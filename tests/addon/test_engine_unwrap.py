@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 
 import bpy
 import numpy as np
@@ -103,6 +104,15 @@ def test_a_child_that_segfaults_gives_the_box_projection(clean_scene, ext, monke
     expected = ext.uv_unwrap.box_projection(mesh.positions, mesh.triangles)
     assert np.array_equal(mesh.uvs, expected)
     assert mesh.uvs.min() >= 0 and mesh.uvs.max() <= 1 and np.ptp(mesh.uvs) > 0.5
+
+
+def test_unwritable_temporary_files_give_the_box_projection(clean_scene, ext, monkeypatch, tmp_path):
+    """A full or missing temporary folder costs only the unwrap, like a crash."""
+    obj = sphere()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "no such folder"))
+    ex, mesh = export_mesh(ext, obj.name)
+    assert any("'Icosphere'" in w and "temporary files cannot be written" in w for w in ex.warnings), ex.warnings
+    assert np.array_equal(mesh.uvs, ext.uv_unwrap.box_projection(mesh.positions, mesh.triangles))
 
 
 def test_box_projection_follows_the_dominant_axis(tessera_addon):

@@ -23,9 +23,8 @@ import numpy as np
 
 import tessera
 
-# (load generation, scene session uid, view layer name) -> Carried
+# (scene session uid, view layer name, view name) -> Carried; emptied on file load
 HISTORIES: dict = {}
-_generation = 0
 
 
 @dataclasses.dataclass
@@ -38,8 +37,6 @@ class Carried:
 @bpy.app.handlers.persistent
 def forget_on_load(*_args):
     """load_pre handler: another file's scenes are other scenes, even under the same names."""
-    global _generation
-    _generation += 1
     HISTORIES.clear()
 
 
@@ -55,7 +52,7 @@ def prune() -> None:
     """Drop the histories of scenes or view layers that no longer exist."""
     alive = {(_scene_uid(s), layer.name) for s in bpy.data.scenes for layer in s.view_layers}
     for key in list(HISTORIES):
-        if key[0] != _generation or key[1:3] not in alive:
+        if key[:2] not in alive:
             del HISTORIES[key]
 
 
@@ -82,7 +79,7 @@ def image_state(scene, settings: tessera.RenderSettings, ambient: float) -> tupl
 def forget(scene, view_layer) -> None:
     """Drop the histories of a scene's view layer (every view): its last frame failed."""
     uid = _scene_uid(scene)
-    for key in [k for k in HISTORIES if k[1] == uid and k[2] == view_layer.name]:
+    for key in [k for k in HISTORIES if k[:2] == (uid, view_layer.name)]:
         del HISTORIES[key]
 
 
@@ -92,7 +89,7 @@ def carried(scene, view_layer, settings: tessera.RenderSettings, props, view: st
     continues (None when it carries nothing), kept for the next frame only if
     the render completes."""
     prune()
-    key = (_generation, _scene_uid(scene), view_layer.name, view)
+    key = (_scene_uid(scene), view_layer.name, view)
     if settings.aa != "TAA" or not props.taa_carry_history:
         HISTORIES.pop(key, None)
         yield None

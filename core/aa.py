@@ -21,10 +21,6 @@ from .temporal import (CURRENT_WEIGHT, HISTORY_SAMPLES, TemporalHistory, clip_to
 _CENTRE = {2: 1, 3: 1, 4: 2}
 
 
-
-
-
-
 def render_anti_aliased(scene, settings, *, progress=None, cancel=None, history=None):
     if settings.aa == "SSAA":
         return render_supersampled(scene, settings, progress=progress, cancel=cancel)

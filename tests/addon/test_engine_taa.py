@@ -172,10 +172,10 @@ def test_histories_are_kept_only_when_asked_and_dropped_with_their_scene(clean_s
     clean_scene.tessera.taa_carry_history = True
     second = clean_scene.view_layers.new("Second")
     assert bpy.ops.render.render(scene=clean_scene.name) == {"FINISHED"}
-    assert sorted(key[2] for key in histories) == sorted(layer.name for layer in clean_scene.view_layers)
+    assert sorted(key[1] for key in histories) == sorted(layer.name for layer in clean_scene.view_layers)
     clean_scene.view_layers.remove(second)
     assert bpy.ops.render.render(scene=clean_scene.name) == {"FINISHED"}
-    assert [key[2] for key in histories] == [clean_scene.view_layers[0].name]
+    assert [key[1] for key in histories] == [clean_scene.view_layers[0].name]
     # switching the option off drops the scene's history at its next render
     clean_scene.tessera.taa_carry_history = False
     assert bpy.ops.render.render(scene=clean_scene.name) == {"FINISHED"}

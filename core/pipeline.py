@@ -302,6 +302,18 @@ def kernel_buffers(p: Prepared, sample_xy: np.ndarray, mesh_of_triangle: np.ndar
 
 
 
+def shading_variant_detail(buffers: dict, stats: np.ndarray) -> str:
+    """Which compiled shading variant ran, and how many covered pixels it shaded (the report line)."""
+    name, build = _kernels.lane_variant(buffers["ip"], buffers["materials"])
+    covered = int(stats[L.S_PIXELS_SHADED])
+    if name is None:
+        return "lanes off (TESSERA_LANES=0): every pixel on the general path (double)"
+    in_lanes = int(stats[L.S_LANE_PIXELS])
+    share = 100.0 * in_lanes / covered if covered else 100.0
+    return (f"{name.removeprefix('LANES_').lower()} in 8 float32 lanes ({build} build): {share:.1f} % of "
+            f"{covered} covered pixels; the rest (anti-aliased edges, slivers, large uvs) on the general path (double)")
+
+
 def render_pass(scene: Scene, settings: RenderSettings, *,
                 progress: Optional[Callable[[float], None]] = None,
                 cancel: Optional[Callable[[], bool]] = None,
@@ -363,6 +375,7 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
                     progress(begin / ntiles)
         st.detail = (f"{threads} threads, {settings.samples} sample(s)/pixel, "
                      f"{stats[L.S_SHADES]} shades for {stats[L.S_PIXELS_SHADED]} covered pixels")
+    report.mark("shading variant", shading_variant_detail(buffers, stats))
     if settings.samples == 1:
         report.skip("per-sample buffers", "anti-aliasing off: one sample per pixel, shaded in place")
     for name in ("depth", "normal", "uv", "coverage"):

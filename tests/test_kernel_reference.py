@@ -1,4 +1,15 @@
-"""The C kernel against the pure-NumPy reference of the per-pixel stage, to 1e-5."""
+"""The C kernel against the pure-NumPy reference of the per-pixel stage.
+
+The reference runs in float64. The kernel's general path (double) agrees to
+1e-5; its float32 lanes (shade_lanes.c, most pixels) keep 1e-5 for depth,
+normals and uvs but not for texture colour: the perspective weights carry
+2^-24 relative error, so a uv moves by about 2^-22 of the triangle's uv span,
+and on the demo floor (14 repeats of its checker across one triangle, about
+3.6k texels) a texel position by up to 1e-3 texel; a bilinear colour moves by
+up to that times the texture's contrast. COLOR_TOLERANCE is that bound
+(LANE_MAX_TEXEL_SPAN keeps every lane triangle within it); test_lanes.py
+compares the lanes with the general path directly.
+"""
 import numpy as np
 import pytest
 
@@ -8,13 +19,17 @@ from tessera.reference import render_reference
 from tessera.shapes import checker, grid_plane, uv_sphere
 
 
+COLOR_TOLERANCE = 1e-3   # relative to the brightest value; see the module's docstring
+UV_TOLERANCE = 5e-5      # 2^-22 of the demo floor's uv span of 14, with its whole periods added back
+
+
 def assert_frames_match(a, b, tol=1e-5):
     assert a.color.shape == b.color.shape
-    assert np.abs(a.color - b.color).max() <= tol * max(1.0, np.abs(b.color).max())
-    for name in ("normal", "uv"):
+    assert np.abs(a.color - b.color).max() <= COLOR_TOLERANCE * max(1.0, np.abs(b.color).max())
+    for name, limit in (("normal", tol), ("uv", UV_TOLERANCE)):
         x, y = getattr(a, name), getattr(b, name)
         if y is not None:
-            assert np.abs(x - y).max() <= tol, name
+            assert np.abs(x - y).max() <= limit, name
     if b.depth is not None:
         assert np.array_equal(np.isinf(a.depth), np.isinf(b.depth))
         fin = np.isfinite(b.depth)

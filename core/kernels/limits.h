@@ -31,12 +31,30 @@
  * surface gives a large but finite irradiance (documented in README). */
 #define LIGHT_MIN_DISTANCE 1e-4f
 
+/* Shading in float32 lanes (shade_lanes.h): LANES pixels per instruction. A
+ * triangle's pixels take the double-precision general path instead when
+ * float32 would lose what double keeps: the triangle is thinner than
+ * LANE_MIN_HEIGHT pixels (steep barycentrics; the snapped coverage lets
+ * centres fall outside it), its uvs exceed LANE_MAX_UV after whole periods
+ * are taken out (float32 keeps 2^-18 of a unit there), it spans more than
+ * LANE_MAX_TEXEL_SPAN level-0 texels (float32 weights, 2^-24 relative, would
+ * place a texel to worse than 1/1000), or its largest camera-relative corner
+ * exceeds its distance from the camera or from a point or spot light by more
+ * than 1 / LANE_POSITION_RATIO (the shaded point would move by more than
+ * 2^-13 of that distance). */
+#define LANES 8
+#define LANE_MIN_HEIGHT 0.25
+#define LANE_MAX_UV 64.0
+#define LANE_MAX_TEXEL_SPAN 4096.0
+#define LANE_POSITION_RATIO (1.0 / 1024)
+
 /* Colours are clamped to this so that huge intensities never produce inf. */
 #define COLOR_MAX 3.0e38f
 
 /* The exported limits: X(name) for integers, F(name) for floats. */
 #define TESSERA_LIMITS(X, F) \
     X(SUBPIXEL_BITS) X(SUBPIXEL_ONE) X(GUARD_BAND) X(TILE_SIZE) X(MAX_SAMPLES) X(MAX_THREADS) \
-    X(MAX_ANISOTROPY) F(LIGHT_MIN_DISTANCE) F(COLOR_MAX)
+    X(MAX_ANISOTROPY) F(LIGHT_MIN_DISTANCE) F(COLOR_MAX) \
+    X(LANES) F(LANE_MIN_HEIGHT) F(LANE_MAX_UV) F(LANE_MAX_TEXEL_SPAN) F(LANE_POSITION_RATIO)
 
 #endif

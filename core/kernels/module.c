@@ -36,6 +36,8 @@
 #include "interpolate.c"
 #include "texture.c"
 #include "shade.c"
+#include "lane_setup.c"
+#include "shade_lanes.c"
 #include "resolve.c"
 #include "post.c"
 #include "schedule.c"
@@ -358,7 +360,45 @@ static PyObject *py_assemble_mesh(PyObject *self, PyObject *args)
     return PyLong_FromLongLong((long long)repaired);
 }
 
+/* The lane variant render_tiles will run for these parameters and materials:
+ * (name, "avx2" or "baseline"), or (None, None) when every pixel takes the
+ * general path (TESSERA_LANES=0). The render report names it. */
+static PyObject *py_lane_variant(PyObject *self, PyObject *args)
+{
+    PyObject *o[2];
+    if (!PyArg_ParseTuple(args, "OO", &o[0], &o[1])) return NULL;
+    Buf b[2];
+    memset(b, 0, sizeof b);
+    static const char *fn = "lane_variant";
+    if (get_buffer(o[0], &b[0], INT32, 0, INT_PARAMS, fn, "ip") < 0
+        || get_buffer(o[1], &b[1], FLOAT32, 0, 0, fn, "materials") < 0) {
+        release_all(b, 2);
+        return NULL;
+    }
+    KernelFrame f;
+    memset(&f, 0, sizeof f);
+    f.ip = b[0].view.buf;
+    f.materials = b[1].view.buf;
+    int n_materials = f.ip[P_N_MATERIALS];
+    if (n_materials < 0 || (int64_t)n_materials * MATERIAL_STRIDE > buf_count(&b[1])) {
+        release_all(b, 2);
+        PyErr_SetString(PyExc_ValueError, "lane_variant: ip[P_N_MATERIALS] exceeds the materials buffer");
+        return NULL;
+    }
+    int variant = lane_variant(&f);
+    release_all(b, 2);
+    static const char *names[] = {
+#define VARIANT_NAME(name) #name,
+        TESSERA_LANE_VARIANTS(VARIANT_NAME)
+#undef VARIANT_NAME
+    };
+    if (variant == LANES_OFF) return Py_BuildValue("(OO)", Py_None, Py_None);
+    return Py_BuildValue("(ss)", names[variant], lanes_use_avx2() ? "avx2" : "baseline");
+}
+
 static PyMethodDef methods[] = {
+    {"lane_variant", py_lane_variant, METH_VARARGS,
+     "The shading variant (name, build) render_tiles runs in float32 lanes for (ip, materials)."},
     {"transform_vertices", py_transform_vertices, METH_VARARGS,
      "World (relative to the camera) and clip coordinates of one mesh's vertices."},
     {"assemble_mesh", py_assemble_mesh, METH_VARARGS,
@@ -381,6 +421,7 @@ PyMODINIT_FUNC PyInit__kernels(void)
     PyObject *m = PyModule_Create(&module);
     if (!m) return NULL;
     choose_lighting_build();
+    choose_lanes_build();
     if (add_constants(m) < 0 || add_layouts(m) < 0) { Py_DECREF(m); return NULL; }
     return m;
 }

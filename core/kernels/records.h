@@ -69,7 +69,8 @@ enum { TESSERA_INT_PARAMS(TESSERA_ENUM_NAME) INT_PARAMS };
 /* Statistics, int64, summed over threads. */
 #define TESSERA_STATS(X) \
     X(S_TRIANGLES_BINNED) X(S_SAMPLES_TESTED) X(S_SAMPLES_WRITTEN) X(S_PIXELS_SHADED) \
-    X(S_SHADES) X(S_RASTER_NS) X(S_SHADE_NS) X(S_TILES)
+    X(S_SHADES) X(S_RASTER_NS) X(S_SHADE_NS) X(S_TILES) \
+    X(S_LANE_PIXELS)             /* covered pixels shaded in float32 lanes (shade_lanes.h) */
 enum { TESSERA_STATS(TESSERA_ENUM_NAME) STATS_COUNT };
 
 /* The counts that close the sequential lists. */

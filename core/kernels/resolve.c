@@ -186,16 +186,161 @@ static void resolve_batch(const KernelFrame *f, PixelBatch *pb)
     pb->first[0] = 0;
 }
 
-/* Shade and resolve one tile's pixels into the frame's outputs. */
-static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
-                       const int32_t *ids, int64_t *stats, PixelBatch *pb)
+/* A pixel no triangle covers: the background, and the passes' empty values. */
+static void write_background(const KernelFrame *f, int px, int py)
+{
+    const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT];
+    int64_t o = (int64_t)(H - 1 - py) * W + px;
+    for (int k = 0; k < 4; k++) f->out_color[4 * o + k] = clamp_color(f->fp[F_BACKGROUND + k]);
+    if (f->ip[P_PASS_DEPTH]) f->out_depth[o] = INFINITY;
+    if (f->ip[P_PASS_NORMAL])
+        for (int k = 0; k < 3; k++) f->out_normal[3 * o + k] = 0.0f;
+    if (f->ip[P_PASS_UV])
+        for (int k = 0; k < 2; k++) f->out_uv[2 * o + k] = 0.0f;
+    if (f->ip[P_PASS_MESH_INDEX]) f->out_mesh_index[o] = MESH_NONE;
+}
+
+/* Queue pixel (px, py) on the general path: its n_uniq triangles, each shaded
+ * at the pixel centre when it covers every sample, else at the centroid of
+ * the samples it covers. */
+static void push_general(const KernelFrame *f, PixelBatch *pb, int px, int py, int n_uniq, const int32_t *uniq,
+                         const int *count, const int *sum_x, const int *sum_y, int covered)
 {
     const int samples = f->ip[P_SAMPLES];
-    int64_t shades = 0, pixels = 0;
+    if (pb->points + n_uniq > LIGHT_BATCH || pb->pixels == LIGHT_BATCH) resolve_batch(f, pb);
+    for (int u = 0; u < n_uniq; u++) {
+        double sx = px + 0.5, sy = py + 0.5;
+        if (count[u] != samples) {
+            sx = px + (double)sum_x[u] / (count[u] * (double)SUBPIXEL_ONE);
+            sy = py + (double)sum_y[u] / (count[u] * (double)SUBPIXEL_ONE);
+        }
+        int slot = pb->points++;
+        pb->count[slot] = count[u];
+        pb->tri[slot] = uniq[u];
+        pb->sx[slot] = sx;
+        pb->sy[slot] = sy;
+    }
+    int p = pb->pixels++;
+    pb->px[p] = px; pb->py[p] = py; pb->covered[p] = covered;
+    pb->first[p + 1] = pb->points;
+}
+
+/* Shade lane queue q; the pixels the lanes leave go to the general path. */
+static void shade_queue(const KernelFrame *f, PixelBatch *pb, LaneQueue *q, int variant, int64_t *lane_pixels)
+{
+    if (!q->n) return;
+    shade_lane_queue(f, variant, pb->lane_cache, q);
+    const int samples = f->ip[P_SAMPLES];
+    const int zero[1] = {0};
+    for (int i = 0; i < q->n; i++) {
+        LaneTriangle *rec = &pb->lane_cache[q->slot[i]];
+        if (q->general[i]) push_general(f, pb, q->px[i], q->py[i], 1, &rec->t, &samples, zero, zero, samples);
+        else ++*lane_pixels;
+    }
+    q->n = 0;
+}
+
+/* The mixed queue (each lane its own triangle). */
+static void flush_mixed(const KernelFrame *f, PixelBatch *pb, int variant, int64_t *lane_pixels)
+{
+    for (int i = 0; i < pb->lanes.n; i++) pb->lane_cache[pb->lanes.slot[i]].queued = 0;
+    shade_queue(f, pb, &pb->lanes, variant, lane_pixels);
+}
+
+static void push_lane(LaneQueue *q, int slot, int px, int py)
+{
+    q->slot[q->n] = slot; q->px[q->n] = px; q->py[q->n] = py;
+    q->cx[q->n] = px + 0.5f; q->cy[q->n] = py + 0.5f;
+    q->general[q->n] = 0;
+    q->n++;
+}
+
+/* Slot `slot`'s waiting pixels into the mixed queue. */
+static void pending_to_mixed(const KernelFrame *f, PixelBatch *pb, int slot, int variant, int64_t *lane_pixels)
+{
+    LanePending *pend = &pb->lane_pending[slot];
+    for (int i = 0; i < pend->n; i++) {
+        push_lane(&pb->lanes, slot, pend->px[i], pend->py[i]);
+        pb->lane_cache[slot].queued++;
+        if (pb->lanes.n == LANE_QUEUE) flush_mixed(f, pb, variant, lane_pixels);
+    }
+    pend->n = 0;
+}
+
+/* Queue pixels [px0, px1) of row py, all fully covered by screen triangle t,
+ * for the lanes: whole groups of eight at once, the rest waiting for more of
+ * t's pixels. 0 when t's record leaves its pixels to the general path. */
+static inline int queue_run_for_lanes(const KernelFrame *f, PixelBatch *pb, int variant, int32_t t,
+                                      int px0, int px1, int py, int64_t *lane_pixels)
+{
+    int slot = t & (LANE_CACHE - 1);
+    LaneTriangle *rec = &pb->lane_cache[slot];
+    if (rec->t != t) {
+        pending_to_mixed(f, pb, slot, variant, lane_pixels);
+        if (rec->queued) flush_mixed(f, pb, variant, lane_pixels);
+        lane_triangle_setup(f, t, rec);
+    }
+    if (!rec->usable) return 0;
+    LaneQueue *q = &pb->uniform_group;
+    int px = px0;
+    for (; px + LANES <= px1; px += LANES) {
+        for (int i = 0; i < LANES; i++) push_lane(q, slot, px + i, py);
+        shade_queue(f, pb, q, variant, lane_pixels);
+    }
+    LanePending *pend = &pb->lane_pending[slot];
+    for (; px < px1; px++) {
+        pend->px[pend->n] = px;
+        pend->py[pend->n] = py;
+        if (++pend->n == LANES) {
+            for (int i = 0; i < LANES; i++) push_lane(q, slot, pend->px[i], pend->py[i]);
+            pend->n = 0;
+            shade_queue(f, pb, q, variant, lane_pixels);
+        }
+    }
+    return 1;
+}
+
+/* At the end of a tile: every waiting pixel. */
+static void flush_lanes(const KernelFrame *f, PixelBatch *pb, int variant, int64_t *lane_pixels)
+{
+    for (int slot = 0; slot < LANE_CACHE; slot++)
+        if (pb->lane_pending[slot].n) pending_to_mixed(f, pb, slot, variant, lane_pixels);
+    flush_mixed(f, pb, variant, lane_pixels);
+}
+
+/* Shade and resolve one tile's pixels into the frame's outputs. */
+static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
+                       const int32_t *ids, int64_t *stats, PixelBatch *pb, int variant)
+{
+    const int samples = f->ip[P_SAMPLES];
+    int64_t shades = 0, pixels = 0, lane_pixels = 0;
     for (int i = 0; i < TRIANGLE_CACHE; i++) pb->cache[i].t = -1;
+    for (int i = 0; i < LANE_CACHE; i++) { pb->lane_cache[i].t = -1; pb->lane_cache[i].queued = 0; pb->lane_pending[i].n = 0; }
     pb->pixels = pb->points = 0;
     pb->first[0] = 0;
+    pb->lanes.n = pb->uniform_group.n = 0;
     for (int py = ty0; py < ty1; py++) {
+        if (samples == 1) {
+            /* one sample: each run of pixels showing one triangle at once */
+            const int32_t *row = ids + (py - ty0) * TILE_SIZE - tx0;
+            for (int px = tx0; px < tx1;) {
+                int32_t t = row[px];
+                int end = px + 1;
+                while (end < tx1 && row[end] == t) end++;
+                if (t < 0) {
+                    for (; px < end; px++) write_background(f, px, py);
+                    continue;
+                }
+                shades += end - px;
+                pixels += end - px;
+                if (variant == LANES_OFF || !queue_run_for_lanes(f, pb, variant, t, px, end, py, &lane_pixels)) {
+                    const int one = 1, centre = SUBPIXEL_ONE / 2;
+                    for (; px < end; px++) push_general(f, pb, px, py, 1, &t, &one, &centre, &centre, 1);
+                }
+                px = end;
+            }
+            continue;
+        }
         for (int px = tx0; px < tx1; px++) {
             const int32_t *pid = ids + ((py - ty0) * TILE_SIZE + (px - tx0)) * samples;
             int32_t uniq[MAX_SAMPLES];
@@ -211,27 +356,18 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
                 sum_x[u] += f->sample_xy[2 * s];
                 sum_y[u] += f->sample_xy[2 * s + 1];
             }
-            if (pb->points + n_uniq > LIGHT_BATCH || pb->pixels == LIGHT_BATCH) resolve_batch(f, pb);
-            for (int u = 0; u < n_uniq; u++) {
-                double sx = px + 0.5, sy = py + 0.5;
-                if (count[u] != samples) {
-                    sx = px + (double)sum_x[u] / (count[u] * (double)SUBPIXEL_ONE);
-                    sy = py + (double)sum_y[u] / (count[u] * (double)SUBPIXEL_ONE);
-                }
-                int slot = pb->points++;
-                pb->count[slot] = count[u];
-                pb->tri[slot] = uniq[u];
-                pb->sx[slot] = sx;
-                pb->sy[slot] = sy;
-            }
-            int p = pb->pixels++;
-            pb->px[p] = px; pb->py[p] = py; pb->covered[p] = covered;
-            pb->first[p + 1] = pb->points;
+            if (!covered) { write_background(f, px, py); continue; }
             shades += n_uniq;
-            pixels += covered > 0;
+            pixels++;
+            if (variant != LANES_OFF && n_uniq == 1 && covered == samples
+                && queue_run_for_lanes(f, pb, variant, uniq[0], px, px + 1, py, &lane_pixels))
+                continue;
+            push_general(f, pb, px, py, n_uniq, uniq, count, sum_x, sum_y, covered);
         }
     }
+    if (variant != LANES_OFF) flush_lanes(f, pb, variant, &lane_pixels);
     resolve_batch(f, pb);
     stats[S_SHADES] += shades;
     stats[S_PIXELS_SHADED] += pixels;
+    stats[S_LANE_PIXELS] += lane_pixels;
 }

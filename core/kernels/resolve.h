@@ -6,6 +6,7 @@
 #include "kernel_frame.h"
 #include "interpolate.h"
 #include "shade.h"
+#include "shade_lanes.h"
 
 /* Triangle setups kept while shading a tile, direct-mapped by id (a power of two). */
 #define TRIANGLE_CACHE 16
@@ -31,10 +32,16 @@ typedef struct {
     ShadedPoint point[LIGHT_BATCH];
     LightBatch light;
     TriangleSetup cache[TRIANGLE_CACHE];
+    /* fully covered pixels, shaded in lanes (shade_lanes.h): eight of one
+     * triangle at a time, and the rest mixed (each lane its own triangle) */
+    LaneQueue lanes, uniform_group;
+    LaneTriangle lane_cache[LANE_CACHE];
+    LanePending lane_pending[LANE_CACHE];
 } PixelBatch;
 
-/* Shade and resolve one tile's pixels from its triangle ids (scratch: batch). */
+/* Shade and resolve one tile's pixels from its triangle ids (scratch: batch),
+ * the fully covered ones in lanes of `variant` unless it is LANES_OFF. */
 static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
-                       const int32_t *ids, int64_t *stats, PixelBatch *pb);
+                       const int32_t *ids, int64_t *stats, PixelBatch *pb, int variant);
 
 #endif

@@ -85,6 +85,7 @@ static void *tile_worker(void *arg)
     /* counted on this thread's stack and added once at the end: the job's
      * per-thread rows share cache lines, and every triangle updates them */
     int64_t stats[STATS_COUNT] = {0};
+    const int variant = lane_variant(f);
     if (!depth || !ids || !batch || (f->ip[P_PASS_COVERAGE] && !coverage)) {
         job->failed = 1; free(depth); free(ids); free(coverage); free(batch); return NULL;
     }
@@ -111,7 +112,7 @@ static void *tile_worker(void *arg)
                        coverage + (size_t)(py - ty0) * TILE_SIZE * samples,
                        (size_t)(tx1 - tx0) * samples * sizeof(int32_t));
         int64_t t1 = now_ns();
-        shade_tile(f, tx0, ty0, tx1, ty1, ids, stats, batch);
+        shade_tile(f, tx0, ty0, tx1, ty1, ids, stats, batch, variant);
         int64_t t2 = now_ns();
         stats[S_TRIANGLES_BINNED] += f->tile_offsets[tile + 1] - f->tile_offsets[tile];
         stats[S_RASTER_NS] += t1 - t0;

@@ -1,0 +1,115 @@
+/* Eight float32 lanes in GCC's vector extensions, and the few functions the
+ * lane shading needs on them.
+ *
+ * Only IEEE basic operations (+ - * /, sqrt, floor, compares) are used, and
+ * no fused multiply-add (the module is compiled with -std=c11, which keeps
+ * fp-contract off), so the AVX2 build and the baseline build (two SSE halves)
+ * give bit-identical results. The helpers are always inlined, so each build
+ * compiles them for its own target. */
+#ifndef TESSERA_LANES_H
+#define TESSERA_LANES_H
+
+#include <stdint.h>
+
+#pragma GCC diagnostic ignored "-Wpsabi"   /* f8 by value between inlined helpers: no ABI boundary */
+
+typedef float f8 __attribute__((vector_size(32)));
+typedef int32_t i8 __attribute__((vector_size(32)));
+
+#define LANE_INLINE static inline __attribute__((always_inline))
+
+/* A broadcast written as a shuffle: GCC 12 builds the initializer {x, ..., x}
+ * from seven inserts inside target("avx2") functions, the shuffle is one vbroadcastss. */
+LANE_INLINE f8 f8_set(float x) { return __builtin_shuffle((f8){x}, (i8){0}); }
+LANE_INLINE f8 f8_select(i8 mask, f8 a, f8 b) { return (f8)(((i8)a & mask) | ((i8)b & ~mask)); }
+/* min and max as x86's minps/maxps define them: the second operand where either is NaN */
+LANE_INLINE f8 f8_min(f8 a, f8 b) { return f8_select(a < b, a, b); }
+LANE_INLINE f8 f8_max(f8 a, f8 b) { return f8_select(a > b, a, b); }
+
+LANE_INLINE f8 f8_sqrt(f8 a)
+{
+    f8 r;
+    for (int i = 0; i < 8; i++) r[i] = __builtin_sqrtf(a[i]);
+    return r;
+}
+
+LANE_INLINE f8 f8_floor(f8 a)
+{
+    f8 r;
+    for (int i = 0; i < 8; i++) r[i] = __builtin_floorf(a[i]);
+    return r;
+}
+
+/* Bit i set where lane i of the mask is. */
+LANE_INLINE unsigned i8_bits(i8 m)
+{
+    unsigned bits = 0;
+    for (int i = 0; i < 8; i++) bits |= (unsigned)(m[i] != 0) << i;
+    return bits;
+}
+
+/* Eight RGBA pixels from four channel vectors, pixel i at out[4 i]. */
+LANE_INLINE void f8_store_rgba(const f8 c[4], float *out)
+{
+    const i8 lo = {0, 8, 1, 9, 4, 12, 5, 13}, hi = {2, 10, 3, 11, 6, 14, 7, 15};
+    const i8 first = {0, 1, 8, 9, 2, 3, 10, 11}, second = {4, 5, 12, 13, 6, 7, 14, 15};
+    f8 rg_lo = __builtin_shuffle(c[0], c[1], lo), rg_hi = __builtin_shuffle(c[0], c[1], hi);
+    f8 ba_lo = __builtin_shuffle(c[2], c[3], lo), ba_hi = __builtin_shuffle(c[2], c[3], hi);
+    f8 p01 = __builtin_shuffle(rg_lo, ba_lo, first), p45 = __builtin_shuffle(rg_lo, ba_lo, second);
+    f8 p23 = __builtin_shuffle(rg_hi, ba_hi, first), p67 = __builtin_shuffle(rg_hi, ba_hi, second);
+    __builtin_memcpy(out, &p01, 32);
+    __builtin_memcpy(out + 8, &p23, 32);
+    __builtin_memcpy(out + 16, &p45, 32);
+    __builtin_memcpy(out + 24, &p67, 32);
+}
+
+/* ln x for x > 0 (below 1e-30 taken as 1e-30: its power is 0 anyway):
+ * x = m 2^e, m in [sqrt(1/2), sqrt(2)), ln m = 2 atanh s, s = (m-1)/(m+1),
+ * |s| < 0.172: the series to s^11 is within an ulp of float. */
+LANE_INLINE f8 f8_log(f8 x)
+{
+    x = f8_max(x, f8_set(1e-30f));
+    i8 bits = (i8)x;
+    i8 exponent = ((bits >> 23) & 0xff) - 127;
+    f8 m = (f8)((bits & 0x007fffff) | 0x3f800000);
+    i8 big = m > f8_set(1.41421356f);
+    m = f8_select(big, m * f8_set(0.5f), m);
+    f8 e = __builtin_convertvector(exponent - big, f8);   /* big is -1 where true */
+    f8 s = (m - f8_set(1.0f)) / (m + f8_set(1.0f)), s2 = s * s;
+    f8 p = f8_set(1.0f / 11);
+    p = p * s2 + f8_set(1.0f / 9);
+    p = p * s2 + f8_set(1.0f / 7);
+    p = p * s2 + f8_set(1.0f / 5);
+    p = p * s2 + f8_set(1.0f / 3);
+    p = p * s2 + f8_set(1.0f);
+    return f8_set(2.0f) * s * p + e * f8_set(0.693147181f);
+}
+
+/* e^y for y <= 88 (below -87 it is 0: no subnormals): y = k ln 2 + r,
+ * |r| <= ln2 / 2, Taylor to r^8, 2^k put into the exponent bits. */
+LANE_INLINE f8 f8_exp(f8 y)
+{
+    i8 zero = y < f8_set(-87.0f);
+    y = f8_min(f8_max(y, f8_set(-87.0f)), f8_set(88.0f));
+    f8 k = f8_floor(y * f8_set(1.44269504f) + f8_set(0.5f));
+    f8 r = (y - k * f8_set(0.693359375f)) - k * f8_set(-2.12194440e-4f);
+    f8 p = f8_set(1.0f / 40320);
+    p = p * r + f8_set(1.0f / 5040);
+    p = p * r + f8_set(1.0f / 720);
+    p = p * r + f8_set(1.0f / 120);
+    p = p * r + f8_set(1.0f / 24);
+    p = p * r + f8_set(1.0f / 6);
+    p = p * r + f8_set(0.5f);
+    p = p * r + f8_set(1.0f);
+    p = p * r + f8_set(1.0f);
+    i8 scale = (__builtin_convertvector(k, i8) + 127) << 23;
+    return f8_select(zero, f8_set(0.0f), p * (f8)scale);
+}
+
+/* The colour clamp of shade.h's clamp_color: NaN and negatives to 0, at most COLOR_MAX. */
+LANE_INLINE f8 f8_clamp_color(f8 c, float color_max)
+{
+    return f8_select(c > f8_set(0.0f), f8_min(c, f8_set(color_max)), f8_set(0.0f));
+}
+
+#endif

@@ -1,0 +1,318 @@
+/* Shading in eight float32 lanes: interpolation, Blinn-Phong and the resolve
+ * of fully covered pixels, one compiled variant per kind of scene.
+ *
+ * The formulas are those of interpolate.c and shade.c, in float32: the
+ * perspective-correct weights lambda'_k = (lambda_k / w_k) / sum_j (lambda_j / w_j),
+ * and L = k_a I_a + sum [ k_d (I/r^2) max(0, n.l) + k_s (I/r^2) max(0, n.h)^p ].
+ * Positions are camera-relative (core/transform.py), so float32 is precise
+ * where the image is; the general path keeps what float32 cannot (see
+ * LANE_MIN_HEIGHT, LANE_MAX_UV). Texels are sampled by texture.c per lane. */
+#include <math.h>
+#include <stddef.h>
+#include <stdlib.h>
+#include "shade_lanes.h"
+#include "lanes.h"
+#include "shade.h"
+#include "texture.h"
+
+enum { LIGHT_KIND_UNLIT, LIGHT_KIND_PRELIT, LIGHT_KIND_PHONG };
+
+/* What every group of a frame shares. */
+typedef struct {
+    float ambient[3], eye[3], back[3], view_row_z[4], background[4], lod_bias;
+    int ortho, flat, n_lights, colors, pass_depth, pass_normal, pass_uv, pass_mesh, W, H;
+} LaneFrame;
+
+typedef struct {
+    const LaneTriangle *rec[LANES];
+} LaneRecords;
+
+/* Field `off` of each lane's record; broadcast when every lane shows the
+ * same triangle (`uniform`, a constant in each compiled copy of the group). */
+LANE_INLINE f8 lane_field(const LaneRecords *lr, size_t off, const int uniform)
+{
+    if (uniform) return f8_set(*(const float *)((const char *)lr->rec[0] + off));
+    f8 r;
+    for (int i = 0; i < LANES; i++) r[i] = *(const float *)((const char *)lr->rec[i] + off);
+    return r;
+}
+#define LANE_FIELD(name) lane_field(lr, offsetof(LaneTriangle, name), uniform)
+/* sum_k w_k field[k][c] */
+#define INTERPOLATE(w, field, c) ((w)[0] * LANE_FIELD(field[0][c]) + (w)[1] * LANE_FIELD(field[1][c]) + (w)[2] * LANE_FIELD(field[2][c]))
+
+LANE_INLINE void normalize_or(f8 v[3], const f8 fallback[3])
+{
+    f8 len2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+    i8 ok = (len2 > f8_set(0.0f)) & (len2 <= f8_set(3.0e38f));
+    f8 inv = f8_set(1.0f) / f8_sqrt(f8_select(ok, len2, f8_set(1.0f)));
+    for (int c = 0; c < 3; c++) v[c] = f8_select(ok, v[c] * inv, fallback[c]);
+}
+
+/* Diffuse and specular sums of the frame's lights at points P with unit normals n. */
+LANE_INLINE void light_lanes(const KernelFrame *f, const LaneFrame *lf, const f8 P[3], const f8 n[3],
+                             f8 shininess, f8 want_specular, f8 diffuse[3], f8 specular[3], const int with_specular)
+{
+    const f8 zero = f8_set(0.0f), one = f8_set(1.0f);
+    f8 v[3];
+    if (lf->ortho) {
+        for (int c = 0; c < 3; c++) v[c] = f8_set(lf->back[c]);
+    } else {
+        f8 back[3];
+        for (int c = 0; c < 3; c++) { v[c] = f8_set(lf->eye[c]) - P[c]; back[c] = f8_set(lf->back[c]); }
+        normalize_or(v, back);   /* the view axis where the eye is on the point */
+    }
+    for (int c = 0; c < 3; c++) diffuse[c] = specular[c] = zero;
+    const float r2_min = LIGHT_MIN_DISTANCE * LIGHT_MIN_DISTANCE;
+    for (int li = 0; li < lf->n_lights; li++) {
+        const float *L = f->lights + (int64_t)LIGHT_STRIDE * li;
+        const int type = (int)L[LIGHT_TYPE];
+        f8 l[3], scale;
+        if (type == LIGHT_SUN) {
+            for (int c = 0; c < 3; c++) l[c] = f8_set(-L[LIGHT_DIRECTION + c]);
+            scale = one;
+        } else {
+            for (int c = 0; c < 3; c++) l[c] = f8_set(L[LIGHT_POSITION + c]) - P[c];
+            f8 r2 = l[0] * l[0] + l[1] * l[1] + l[2] * l[2];
+            i8 ok = (r2 > zero) & (r2 <= f8_set(3.0e38f));
+            f8 inv_r = one / f8_sqrt(f8_select(ok, r2, one));
+            for (int c = 0; c < 3; c++) l[c] = f8_select(ok, l[c] * inv_r, n[c]);   /* a light on the surface shines head-on */
+            /* I / r^2 from the same 1 / r: one division, not two */
+            scale = f8_select(r2 > f8_set(r2_min), f8_select(ok, inv_r * inv_r, zero), f8_set(1.0f / r2_min));
+            if (type == LIGHT_SPOT) {
+                const float outer = L[LIGHT_COS_OUTER], inner = L[LIGHT_COS_INNER];
+                f8 cos_angle = -(l[0] * L[LIGHT_DIRECTION] + l[1] * L[LIGHT_DIRECTION + 1] + l[2] * L[LIGHT_DIRECTION + 2]);
+                if (inner > outer) {
+                    f8 t = (cos_angle - f8_set(outer)) * f8_set(1.0f / (inner - outer));
+                    t = f8_min(f8_max(t, zero), one);
+                    scale = scale * (t * t * (f8_set(3.0f) - f8_set(2.0f) * t));
+                } else {
+                    scale = f8_select(cos_angle >= f8_set(outer), scale, zero);
+                }
+            }
+        }
+        f8 ndl = n[0] * l[0] + n[1] * l[1] + n[2] * l[2];
+        f8 kd_factor = f8_select(ndl > zero, ndl * scale, zero);
+        for (int c = 0; c < 3; c++) diffuse[c] += f8_set(L[LIGHT_INTENSITY + c]) * kd_factor;
+        if (!with_specular) continue;
+        f8 h[3] = {l[0] + v[0], l[1] + v[1], l[2] + v[2]};
+        f8 h2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
+        i8 hok = (h2 > zero) & (h2 <= f8_set(3.0e38f));
+        f8 hinv = one / f8_sqrt(f8_select(hok, h2, one));
+        f8 ndh = f8_select(hok, (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]) * hinv, one);   /* h falls back to n */
+        i8 lit = ndh > zero;
+        f8 power = f8_exp(shininess * f8_log(f8_select(lit, ndh, one)));
+        power = f8_select(lit, power, f8_select(shininess == zero, one, zero));
+        f8 ks_factor = power * scale * want_specular;
+        for (int c = 0; c < 3; c++) specular[c] += f8_set(L[LIGHT_INTENSITY + c]) * ks_factor;
+    }
+}
+
+/* One group: n <= LANES queued pixels, lanes past n repeat the last one. */
+LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, const LaneRecords *lr,
+                                  const LaneQueue *q, int g, int n, uint8_t *general, const int uniform,
+                                  const int lighting, const int textured, const int with_specular)
+{
+    const f8 zero = f8_set(0.0f), one = f8_set(1.0f);
+    const int32_t *px = q->px + g, *py = q->py + g;
+    f8 x, y;   /* the queue is padded to whole groups: lanes past n repeat a valid pixel */
+    __builtin_memcpy(&x, q->cx + g, sizeof x);
+    __builtin_memcpy(&y, q->cy + g, sizeof y);
+    f8 dx = x - LANE_FIELD(rx), dy = y - LANE_FIELD(ry);
+    f8 lam[3];
+    for (int k = 0; k < 3; k++) lam[k] = LANE_FIELD(l0[k]) + LANE_FIELD(lx[k]) * dx + LANE_FIELD(ly[k]) * dy;
+    /* Coverage is decided on the snapped triangle: a centre just outside the
+     * exact one is left to the general path, which moves it onto the edge. */
+    const f8 margin = f8_set(-1e-6f);
+    unsigned outside = i8_bits((lam[0] < margin) | (lam[1] < margin) | (lam[2] < margin)) & ((1u << n) - 1);
+    if (outside)
+        for (int i = 0; i < n; i++) general[i] = (outside >> i) & 1;
+    if (outside == (1u << n) - 1) return;
+
+    f8 s[3], w[3];
+    for (int k = 0; k < 3; k++) s[k] = lam[k] * LANE_FIELD(inv_w[k]);
+    f8 inv_den = one / (s[0] + s[1] + s[2]);
+    for (int k = 0; k < 3; k++) w[k] = s[k] * inv_den;
+
+    const int need_position = lighting == LIGHT_KIND_PHONG || lf->pass_depth;
+    const int need_normal = lighting == LIGHT_KIND_PHONG || lf->pass_normal;
+    const int need_uv = textured || lf->pass_uv;
+    f8 P[3] = {zero, zero, zero}, N[3] = {zero, zero, zero}, uv[2] = {zero, zero};
+    if (need_position)
+        for (int c = 0; c < 3; c++) P[c] = INTERPOLATE(w, position, c);
+    if (need_normal) {
+        f8 face[3];
+        for (int c = 0; c < 3; c++) { N[c] = INTERPOLATE(w, normal, c); face[c] = LANE_FIELD(face_normal[c]); }
+        normalize_or(N, face);
+    }
+    if (need_uv)
+        for (int c = 0; c < 2; c++) uv[c] = INTERPOLATE(w, uv, c);
+
+    f8 kd[3];
+    for (int c = 0; c < 3; c++) kd[c] = LANE_FIELD(kd[c]);
+    if (lf->colors)
+        for (int c = 0; c < 3; c++) kd[c] = kd[c] * INTERPOLATE(w, color, c);
+    if (textured) {
+        /* screen derivatives of the weights, then of the uvs: the mip footprint */
+        f8 dwdx[3], dwdy[3], duv[4];
+        f8 den_x = LANE_FIELD(den_x), den_y = LANE_FIELD(den_y);
+        for (int k = 0; k < 3; k++) {
+            dwdx[k] = (LANE_FIELD(dsx[k]) - w[k] * den_x) * inv_den;
+            dwdy[k] = (LANE_FIELD(dsy[k]) - w[k] * den_y) * inv_den;
+        }
+        for (int c = 0; c < 2; c++) {
+            duv[c] = INTERPOLATE(dwdx, uv, c);
+            duv[2 + c] = INTERPOLATE(dwdy, uv, c);
+        }
+        f8 texel[3] = {one, one, one};
+        for (int i = 0; i < n; i++) {
+            const LaneTriangle *r = lr->rec[i];
+            if (((outside >> i) & 1) || r->texture < 0) continue;
+            const double d[4] = {duv[0][i], duv[1][i], duv[2][i], duv[3][i]};
+            Texel t = sample_texture(&f->textures, r->texture, r->filter, r->wrap, uv[0][i], uv[1][i], d, lf->lod_bias);
+            texel[0][i] = t.r; texel[1][i] = t.g; texel[2][i] = t.b;
+        }
+        for (int c = 0; c < 3; c++) kd[c] = kd[c] * texel[c];
+    }
+
+    f8 color[3];
+    if (lighting == LIGHT_KIND_UNLIT) {
+        for (int c = 0; c < 3; c++) color[c] = kd[c] + LANE_FIELD(emission[c]);
+    } else {
+        f8 diffuse[3], specular[3];
+        if (lighting == LIGHT_KIND_PHONG) {
+            light_lanes(f, lf, P, N, LANE_FIELD(shininess), LANE_FIELD(want_specular), diffuse, specular, with_specular);
+        } else {
+            for (int c = 0; c < 3; c++) {
+                /* flat: the face's one colour; Gouraud: the corners' light, interpolated */
+                diffuse[c] = lf->flat ? LANE_FIELD(light[0][c]) : INTERPOLATE(w, light, c);
+                specular[c] = lf->flat ? LANE_FIELD(light[0][3 + c]) : INTERPOLATE(w, light, 3 + c);
+            }
+        }
+        i8 follows = LANE_FIELD(ka_follows_kd) != zero;
+        for (int c = 0; c < 3; c++) {
+            f8 base = f8_select(follows, kd[c] * f8_set(lf->ambient[c]), LANE_FIELD(ka_ambient[c])) + LANE_FIELD(emission[c]);
+            color[c] = base + kd[c] * diffuse[c];
+            if (lighting == LIGHT_KIND_PRELIT || with_specular) color[c] += LANE_FIELD(ks[c]) * specular[c];
+        }
+    }
+    /* a fully covered pixel: its colour times the material's alpha (0 for a holdout) */
+    f8 alpha = LANE_FIELD(alpha), rgba[4];
+    for (int c = 0; c < 3; c++) rgba[c] = f8_clamp_color(color[c] * alpha, COLOR_MAX);
+    rgba[3] = f8_clamp_color(alpha, COLOR_MAX);
+    f8 depth = zero;
+    if (lf->pass_depth) {
+        const float *rz = lf->view_row_z;
+        depth = -(f8_set(rz[0]) * P[0] + f8_set(rz[1]) * P[1] + f8_set(rz[2]) * P[2] + f8_set(rz[3]));
+    }
+    float quads[4 * LANES];
+    const int64_t row0 = (int64_t)(lf->H - 1 - py[0]) * lf->W;
+    /* a run of eight pixels of one row (most of a frame): one block store */
+    int run = n == LANES && !outside;
+    for (int i = 1; i < LANES && run; i++) run = py[i] == py[0] && px[i] == px[0] + i;
+    f8_store_rgba(rgba, run ? f->out_color + 4 * (row0 + px[0]) : quads);
+    for (int i = 0; i < n; i++) {
+        if ((outside >> i) & 1) continue;
+        int64_t o = (int64_t)(lf->H - 1 - py[i]) * lf->W + px[i];
+        if (!run) __builtin_memcpy(f->out_color + 4 * o, quads + 4 * i, 4 * sizeof(float));
+        if (lf->pass_depth) f->out_depth[o] = depth[i];
+        if (lf->pass_normal)
+            for (int c = 0; c < 3; c++) f->out_normal[3 * o + c] = N[c][i];
+        if (lf->pass_uv)
+            for (int c = 0; c < 2; c++) f->out_uv[2 * o + c] = uv[c][i] + lr->rec[i]->uv_shift[c];
+        if (lf->pass_mesh) f->out_mesh_index[o] = lr->rec[i]->mesh;
+    }
+}
+
+LANE_INLINE void shade_queue_body(const KernelFrame *f, const LaneTriangle *cache, LaneQueue *q,
+                                  const int lighting, const int textured, const int with_specular)
+{
+    LaneFrame lf;
+    for (int c = 0; c < 3; c++) {
+        lf.ambient[c] = f->fp[F_AMBIENT + c];
+        lf.eye[c] = f->fp[F_EYE + c];
+        lf.back[c] = -f->fp[F_FORWARD + c];
+    }
+    for (int c = 0; c < 4; c++) { lf.view_row_z[c] = f->fp[F_VIEW_ROW_Z + c]; lf.background[c] = f->fp[F_BACKGROUND + c]; }
+    lf.lod_bias = f->fp[F_LOD_BIAS];
+    lf.ortho = f->ip[P_ORTHOGRAPHIC];
+    lf.flat = f->ip[P_SHADING] == SHADING_FLAT;
+    lf.n_lights = f->ip[P_N_LIGHTS];
+    lf.colors = f->ip[P_HAS_COLORS];
+    lf.pass_depth = f->ip[P_PASS_DEPTH];
+    lf.pass_normal = f->ip[P_PASS_NORMAL];
+    lf.pass_uv = f->ip[P_PASS_UV];
+    lf.pass_mesh = f->ip[P_PASS_MESH_INDEX];
+    lf.W = f->ip[P_WIDTH];
+    lf.H = f->ip[P_HEIGHT];
+    for (int i = q->n; i % LANES; i++) {   /* pad the last group with its last pixel */
+        q->slot[i] = q->slot[q->n - 1];
+        q->px[i] = q->px[q->n - 1]; q->py[i] = q->py[q->n - 1];
+        q->cx[i] = q->cx[q->n - 1]; q->cy[i] = q->cy[q->n - 1];
+    }
+    for (int g = 0; g < q->n; g += LANES) {
+        int n = q->n - g < LANES ? q->n - g : LANES;
+        LaneRecords lr;
+        int uniform = 1;
+        for (int i = 0; i < LANES; i++) {
+            lr.rec[i] = cache + q->slot[g + i];
+            uniform &= lr.rec[i] == lr.rec[0];
+        }
+        if (uniform) shade_lane_group(f, &lf, &lr, q, g, n, q->general + g, 1, lighting, textured, with_specular);
+        else shade_lane_group(f, &lf, &lr, q, g, n, q->general + g, 0, lighting, textured, with_specular);
+    }
+}
+
+#define LANE_VARIANT_CASES \
+    switch (variant) { \
+    case LANES_UNLIT: shade_queue_body(f, cache, q, LIGHT_KIND_UNLIT, 0, 0); break; \
+    case LANES_UNLIT_TEXTURED: shade_queue_body(f, cache, q, LIGHT_KIND_UNLIT, 1, 0); break; \
+    case LANES_PRELIT: shade_queue_body(f, cache, q, LIGHT_KIND_PRELIT, 0, 0); break; \
+    case LANES_PRELIT_TEXTURED: shade_queue_body(f, cache, q, LIGHT_KIND_PRELIT, 1, 0); break; \
+    case LANES_PHONG_DIFFUSE: shade_queue_body(f, cache, q, LIGHT_KIND_PHONG, 0, 0); break; \
+    case LANES_PHONG_DIFFUSE_TEXTURED: shade_queue_body(f, cache, q, LIGHT_KIND_PHONG, 1, 0); break; \
+    case LANES_PHONG: shade_queue_body(f, cache, q, LIGHT_KIND_PHONG, 0, 1); break; \
+    case LANES_PHONG_TEXTURED: shade_queue_body(f, cache, q, LIGHT_KIND_PHONG, 1, 1); break; \
+    }
+
+__attribute__((target("avx2")))
+static void shade_lane_queue_avx2(const KernelFrame *f, int variant, const LaneTriangle *cache, LaneQueue *q)
+{
+    LANE_VARIANT_CASES
+}
+
+static void shade_lane_queue_baseline(const KernelFrame *f, int variant, const LaneTriangle *cache, LaneQueue *q)
+{
+    LANE_VARIANT_CASES
+}
+
+static int lanes_avx2 = 0, lanes_enabled = 1;
+
+static void choose_lanes_build(void)
+{
+    const char *simd = getenv("TESSERA_SIMD"), *lanes = getenv("TESSERA_LANES");
+    __builtin_cpu_init();
+    lanes_avx2 = !(simd && simd[0] == '0') && __builtin_cpu_supports("avx2");
+    lanes_enabled = !(lanes && lanes[0] == '0');
+}
+
+static int lanes_use_avx2(void) { return lanes_avx2; }
+
+static int lane_variant(const KernelFrame *f)
+{
+    if (!lanes_enabled) return LANES_OFF;
+    const int textured = f->ip[P_HAS_TEXTURES] != 0;
+    if (f->ip[P_LIGHTING] != LIGHTING_BLINN_PHONG) return textured ? LANES_UNLIT_TEXTURED : LANES_UNLIT;
+    if (f->ip[P_SHADING] != SHADING_PHONG) return textured ? LANES_PRELIT_TEXTURED : LANES_PRELIT;
+    /* specular is left out of the loop when no material has any */
+    int specular = !f->ip[P_SKIP_UNUSED];
+    for (int m = 0; m < f->ip[P_N_MATERIALS] && !specular; m++)
+        specular = f->materials[(int64_t)MATERIAL_STRIDE * m + MAT_HAS_SPECULAR] != 0;
+    if (specular) return textured ? LANES_PHONG_TEXTURED : LANES_PHONG;
+    return textured ? LANES_PHONG_DIFFUSE_TEXTURED : LANES_PHONG_DIFFUSE;
+}
+
+static void shade_lane_queue(const KernelFrame *f, int variant, const LaneTriangle *cache, LaneQueue *q)
+{
+    if (lanes_avx2) shade_lane_queue_avx2(f, variant, cache, q);
+    else shade_lane_queue_baseline(f, variant, cache, q);
+}

@@ -134,44 +134,56 @@ def setup_triangles(clip, bary, orig, width, height, backface_culling=False, reg
 
 def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface_culling=False, region=None,
                            threads=1):
-    """Every triangle of the frame set up: (ScreenTriangles, plane cuts).
+    """Every triangle of the frame set up: (ScreenTriangles, plane cuts, triangles clipped).
 
     The C kernel sets up the triangles that need no clipping in one pass and
-    flags the rest; those are clipped in homogeneous space (clip.py) and set up
-    here in NumPy, then merged back in submission order."""
-    from .clip import clip_planes, clip_triangles  # noqa: PLC0415
+    flags the rest; kernels/clip.c clips those in homogeneous space (as
+    core/clip.py does, bit for bit), sets the pieces up and merges them with
+    the others in submission order."""
+    from .clip import clip_planes  # noqa: PLC0415
 
     n = len(corner_vertex)
     x0, y0, x1, y1 = (0, 0, width, height) if region is None else region
     planes = clip_planes(width, height)
+    gx, gy = float(planes[2, 3]), float(planes[4, 3])
     ws = WORKSPACE
-    out = dict(xy=ws.empty("xy", (n, 6), np.int32), screen=ws.empty("screen", (n, 6), np.float64),
-               bbox=ws.empty("bbox", (n, 4), np.int32), depth=ws.empty("depth", (n, 3), np.float32),
-               inv_w=ws.empty("inv_w", (n, 3), np.float32), piece=ws.empty("piece", n, np.int32),
-               orig=ws.empty("orig", n, np.int32))
+    out = _records(n)
     needs_clip = ws.empty("needs clip", n, np.uint8)
     kept, degenerate, culled, offscreen, flagged = _kernels.setup_triangles(
-        clip_vertices, corner_vertex, width, height, x0, y0, x1, y1, bool(backface_culling),
-        float(planes[2, 3]), float(planes[4, 3]), out["xy"], out["screen"], out["bbox"], out["depth"],
-        out["inv_w"], out["piece"], out["orig"], needs_clip,
+        clip_vertices, corner_vertex, width, height, x0, y0, x1, y1, bool(backface_culling), gx, gy,
+        out["xy"], out["screen"], out["bbox"], out["depth"], out["inv_w"], out["piece"], out["orig"], needs_clip,
         ws.empty("screen vertices", len(clip_vertices) * _kernels.SCREEN_VERTEX_BYTES, np.uint8), threads)
-    parts = {k: v[:kept] for k, v in out.items()}
-    piece_bary = np.zeros((0, 9))
-    cuts = 0
+    rows, piece_bary, cuts = kept, np.zeros((0, 9)), 0
     if flagged:
-        picked = np.nonzero(needs_clip)[0]
-        clip, bary, orig, cuts = clip_triangles(clip_vertices[corner_vertex[picked]], width, height)
-        orig = picked[np.arange(len(picked)) if orig is None else orig].astype(np.int32)
-        extra = setup_triangles(clip, bary, orig, width, height, backface_culling, region)
-        degenerate += extra.degenerate
-        culled += extra.culled
-        offscreen += extra.offscreen
-        order = np.argsort(np.concatenate([parts["orig"], extra.orig]), kind="stable")
-        parts = {k: np.ascontiguousarray(np.concatenate([parts[k], getattr(extra, k)])[order]) for k in parts}
-        piece_bary = extra.piece_bary
-    tris = ScreenTriangles(**parts, piece_bary=piece_bary, culled=int(culled), degenerate=int(degenerate),
-                           offscreen=int(offscreen))
-    return tris, cuts, int(flagged)
+        shared = (clip_vertices, corner_vertex, needs_clip, width, height, x0, y0, x1, y1, bool(backface_culling),
+                  gx, gy)
+        pieces, mask, cuts, more_degenerate, more_culled, more_offscreen = _kernels.count_clipped_pieces(
+            *shared, threads)
+        degenerate += more_degenerate
+        culled += more_culled
+        offscreen += more_offscreen
+        if pieces:
+            rows = kept + pieces
+            if rows > n:   # more pieces than the triangles they replace: larger records, the unclipped rows copied
+                grown = _records(rows, "clipped ")
+                for k in out:
+                    grown[k][:kept] = out[k][:kept]
+                out = grown
+            piece_bary = ws.empty("piece barycentrics", (pieces, 9), np.float64)
+            _kernels.fill_clipped_pieces(*shared, kept, mask, out["xy"], out["screen"], out["bbox"], out["depth"],
+                                         out["inv_w"], out["piece"], out["orig"], piece_bary, threads)
+    tris = ScreenTriangles(**{k: v[:rows] for k, v in out.items()}, piece_bary=piece_bary, culled=int(culled),
+                           degenerate=int(degenerate), offscreen=int(offscreen))
+    return tris, int(cuts), int(flagged)
+
+
+def _records(rows: int, tag: str = "") -> dict:
+    """Uninitialised screen-triangle records for ``rows`` triangles, from the workspace."""
+    ws = WORKSPACE
+    return dict(xy=ws.empty(tag + "xy", (rows, 6), np.int32), screen=ws.empty(tag + "screen", (rows, 6), np.float64),
+                bbox=ws.empty(tag + "bbox", (rows, 4), np.int32), depth=ws.empty(tag + "depth", (rows, 3), np.float32),
+                inv_w=ws.empty(tag + "inv_w", (rows, 3), np.float32), piece=ws.empty(tag + "piece", rows, np.int32),
+                orig=ws.empty(tag + "orig", rows, np.int32))
 
 
 def tile_grid(width: int, height: int) -> tuple[int, int]:

@@ -5,6 +5,10 @@ than from the C code. Tests render small scenes both ways and compare.
 It consumes the same setup as the kernel (pipeline.prepare), so the two differ
 only in the per-pixel work. It is slow (a Python loop over triangles) and
 meant for frames of a few thousand pixels.
+
+Also the triangle setup with its clipping in NumPy (clip.py and
+raster.setup_triangles), which the kernels' setup (setup.c, clip.c) equals
+bit for bit.
 """
 from __future__ import annotations
 
@@ -13,11 +17,36 @@ import numpy as np
 from . import limits as L
 from .interpolate import perspective_weights
 from .frame import Frame
+from .clip import clip_planes, clip_triangles
 from .pipeline import prepare
+from .raster import ScreenTriangles, setup_triangles
 from .samples import sample_offsets
 from .scene import RenderSettings, Scene
 from .shade import blinn_phong_terms
 from .texture import mip_level, sample, sample_anisotropic
+
+
+def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface_culling=False, region=None):
+    """raster.setup_screen_triangles in NumPy: (ScreenTriangles, plane cuts, triangles clipped)."""
+    corners = clip_vertices[corner_vertex]
+    x, y, z, w = (corners[..., k] for k in range(4))
+    gx, gy = clip_planes(width, height)[[2, 4], 3]
+    crossing = ((z + w < 0) | (w - z < 0) | (gx * w - x < 0) | (x + gx * w < 0) | (gy * w - y < 0)
+                | (y + gy * w < 0)).any(axis=1)
+    plain, picked = np.flatnonzero(~crossing), np.flatnonzero(crossing)
+    whole = setup_triangles(corners[plain], None, None, width, height, backface_culling, region)
+    whole.orig = plain[whole.orig].astype(np.int32)
+    parts, cuts = [whole], 0
+    if len(picked):
+        clip, bary, orig, cuts = clip_triangles(corners[picked], width, height)
+        parts.append(setup_triangles(clip, bary, picked[orig].astype(np.int32), width, height, backface_culling,
+                                     region))
+    order = np.argsort(np.concatenate([t.orig for t in parts]), kind="stable")
+    fields = ("xy", "screen", "bbox", "depth", "inv_w", "piece", "orig")
+    merged = {k: np.ascontiguousarray(np.concatenate([getattr(t, k) for t in parts])[order]) for k in fields}
+    counts = {k: sum(getattr(t, k) for t in parts) for k in ("culled", "degenerate", "offscreen")}
+    return ScreenTriangles(**merged, piece_bary=parts[-1].piece_bary if len(picked) else np.zeros((0, 9)),
+                           **counts), cuts, len(picked)
 
 
 def edge_functions(xy: np.ndarray, px: np.ndarray, py: np.ndarray):

@@ -31,6 +31,7 @@
 #include "exports.h"
 #include "bin.c"
 #include "setup.c"
+#include "clip.c"
 #include "transform.c"
 #include "raster.c"
 #include "interpolate.c"
@@ -41,6 +42,7 @@
 #include "schedule.c"
 #include "render_buffers.c"
 #include "exports.c"
+#include "clip_entry.c"
 
 /* ---- Python entry points ------------------------------------------------ */
 
@@ -365,6 +367,10 @@ static PyMethodDef methods[] = {
      "Corner positions, face normals and (optionally) averaged vertex normals of one mesh."},
     {"setup_triangles", py_setup_triangles, METH_VARARGS,
      "Set up the triangles that need no clipping; flag the others."},
+    {"count_clipped_pieces", py_count_clipped_pieces, METH_VARARGS,
+     "Clip the triangles setup_triangles flagged: the pieces each keeps, into 'needs_clip'."},
+    {"fill_clipped_pieces", py_fill_clipped_pieces, METH_VARARGS,
+     "Clip the flagged triangles again and merge their pieces' records with the unclipped rows."},
     {"fxaa", py_fxaa, METH_VARARGS, "FXAA 3.11 (quality 12) on an sRGB-encoded RGBA float image."},
     {"render_tiles", py_render_tiles, METH_VARARGS, "Rasterize, shade and resolve a range of tiles."},
     {"bin_triangles", py_bin_triangles, METH_VARARGS, "Count (fill=False) or fill (fill=True) tile bins."},

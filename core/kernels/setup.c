@@ -4,14 +4,49 @@
  * instead of a dozen NumPy passes over the whole mesh: perspective divide and
  * the notes' viewport transform, snapping to SUBPIXEL_BITS fixed point, the
  * exact int64 area, orientation, culling, the bounding box, reversed-Z keys.
- * A triangle that crosses a clip plane is only flagged; core/clip.py clips
- * those in homogeneous space and raster.py sets the pieces up. */
+ * A triangle that crosses a clip plane is only flagged; clip.c clips those in
+ * homogeneous space and sets the pieces up. */
 #include <math.h>
 #include <string.h>
 #include "setup.h"
 #include "records.h"
 
+/* int64 arithmetic that wraps around as NumPy's does, so that even a
+ * garbage vertex (a NaN snapped to INT64_MIN) gives NumPy's records, not
+ * undefined behaviour. Inside the guard band nothing wraps. */
+static inline int64_t wrap_sub(int64_t a, int64_t b) { return (int64_t)((uint64_t)a - (uint64_t)b); }
+static inline int64_t wrap_add(int64_t a, int64_t b) { return (int64_t)((uint64_t)a + (uint64_t)b); }
+static inline int64_t wrap_mul(int64_t a, int64_t b) { return (int64_t)((uint64_t)a * (uint64_t)b); }
 static inline int64_t floor_shift(int64_t v) { return v >> SUBPIXEL_BITS; }   /* arithmetic: floors */
+static inline int64_t min64(int64_t a, int64_t b) { return a < b ? a : b; }
+static inline int64_t max64(int64_t a, int64_t b) { return a > b ? a : b; }
+
+static inline int outside_planes(const double v[4], double guard_x, double guard_y)
+{
+    double x = v[0], y = v[1], z = v[2], w = v[3];
+    return (z + w < 0) | (w - z < 0) << 1 | (guard_x * w - x < 0) << 2 | (x + guard_x * w < 0) << 3
+         | (guard_y * w - y < 0) << 4 | (y + guard_y * w < 0) << 5;
+}
+
+static inline Placement place_triangle(const int64_t fx[3], const int64_t fy[3], const int region[4], int culling,
+                                       int32_t bbox[4])
+{
+    int64_t area2 = wrap_sub(wrap_mul(wrap_sub(fx[1], fx[0]), wrap_sub(fy[2], fy[0])),
+                             wrap_mul(wrap_sub(fy[1], fy[0]), wrap_sub(fx[2], fx[0])));
+    if (area2 == 0) return PLACE_DEGENERATE;
+    int back = area2 < 0;
+    if (back && culling) return PLACE_CULLED;
+    int64_t lo_x = min64(min64(fx[0], fx[1]), fx[2]), hi_x = max64(max64(fx[0], fx[1]), fx[2]);
+    int64_t lo_y = min64(min64(fy[0], fy[1]), fy[2]), hi_y = max64(max64(fy[0], fy[1]), fy[2]);
+    /* samples of pixel i lie in [i, i+1] * ONE: ceil(lo / ONE) - 1 .. floor(hi / ONE) */
+    int64_t b[4] = {wrap_sub(wrap_sub(0, floor_shift(wrap_sub(0, lo_x))), 1),
+                    wrap_sub(wrap_sub(0, floor_shift(wrap_sub(0, lo_y))), 1),
+                    wrap_add(floor_shift(hi_x), 1), wrap_add(floor_shift(hi_y), 1)};
+    for (int c = 0; c < 4; c++)   /* np.clip: min(max(b, lo), hi) */
+        bbox[c] = (int32_t)min64(max64(b[c], region[c & 1]), region[2 + (c & 1)]);
+    if (bbox[2] <= bbox[0] || bbox[3] <= bbox[1]) return PLACE_OFFSCREEN;
+    return back ? PLACE_BACK : PLACE_FRONT;
+}
 
 static void setup_vertices_range(void *ctx, int thread, int64_t begin, int64_t end)
 {
@@ -22,8 +57,7 @@ static void setup_vertices_range(void *ctx, int thread, int64_t begin, int64_t e
         const double *v = j->clip_vertices + 4 * i;
         double x = v[0], y = v[1], z = v[2], w = v[3];
         ScreenVertex *o = j->screen_vertices + i;
-        o->outside = (z + w < 0) | (w - z < 0) << 1 | (j->guard_x * w - x < 0) << 2 | (x + j->guard_x * w < 0) << 3
-                   | (j->guard_y * w - y < 0) << 4 | (y + j->guard_y * w < 0) << 5;
+        o->outside = outside_planes(v, j->guard_x, j->guard_y);
         if (o->outside) continue;     /* its triangles are clipped: nothing else is read */
         o->sx = (x / w + 1.0) * half_w;
         o->sy = (y / w + 1.0) * half_h;
@@ -50,21 +84,12 @@ static void setup_range(void *ctx, int thread, int64_t begin, int64_t end)
         j->needs_clip[t] = (uint8_t)(outside != 0);
         if (outside) { clipped++; continue; }
         int64_t fx[3] = {v[0]->fx, v[1]->fx, v[2]->fx}, fy[3] = {v[0]->fy, v[1]->fy, v[2]->fy};
-        int64_t area2 = (fx[1] - fx[0]) * (fy[2] - fy[0]) - (fy[1] - fy[0]) * (fx[2] - fx[0]);
-        if (area2 == 0) { degenerate++; continue; }
-        int back = area2 < 0;
-        if (back && j->backface_culling) { culled++; continue; }
-        int64_t lo_x = fx[0] < fx[1] ? fx[0] : fx[1], hi_x = fx[0] > fx[1] ? fx[0] : fx[1];
-        int64_t lo_y = fy[0] < fy[1] ? fy[0] : fy[1], hi_y = fy[0] > fy[1] ? fy[0] : fy[1];
-        lo_x = lo_x < fx[2] ? lo_x : fx[2]; hi_x = hi_x > fx[2] ? hi_x : fx[2];
-        lo_y = lo_y < fy[2] ? lo_y : fy[2]; hi_y = hi_y > fy[2] ? hi_y : fy[2];
-        /* samples of pixel i lie in [i, i+1] * ONE: ceil(lo / ONE) - 1 .. floor(hi / ONE) */
-        int64_t b[4] = {-floor_shift(-lo_x) - 1, -floor_shift(-lo_y) - 1, floor_shift(hi_x) + 1, floor_shift(hi_y) + 1};
-        for (int c = 0; c < 4; c++) {
-            int64_t lo = j->region[c & 1], hi = j->region[2 + (c & 1)];
-            b[c] = b[c] < lo ? lo : (b[c] > hi ? hi : b[c]);
-        }
-        if (b[2] <= b[0] || b[3] <= b[1]) { offscreen++; continue; }
+        int32_t b[4];
+        Placement place = place_triangle(fx, fy, j->region, j->backface_culling, b);
+        if (place == PLACE_DEGENERATE) { degenerate++; continue; }
+        if (place == PLACE_CULLED) { culled++; continue; }
+        if (place == PLACE_OFFSCREEN) { offscreen++; continue; }
+        int back = place == PLACE_BACK;
         /* clockwise: swap vertices 1 and 2 so the rasterizer sees one winding */
         int order[3] = {0, back ? 2 : 1, back ? 1 : 2};
         for (int c = 0; c < 3; c++) {
@@ -76,7 +101,7 @@ static void setup_range(void *ctx, int thread, int64_t begin, int64_t end)
             j->depth[3 * k + c] = sv->depth;
             j->inv_w[3 * k + c] = sv->inv_w;
         }
-        for (int c = 0; c < 4; c++) j->bbox[4 * k + c] = (int32_t)b[c];
+        for (int c = 0; c < 4; c++) j->bbox[4 * k + c] = b[c];
         j->piece[k] = back ? PIECE_SWAPPED : PIECE_WHOLE;
         j->orig[k] = (int32_t)t;
         k++;

@@ -30,6 +30,17 @@ typedef struct {
     struct { int64_t begin, kept, degenerate, culled, offscreen, clipped; } chunk[MAX_THREADS];
 } SetupJob;
 
+/* What becomes of a snapped triangle (setup.c's and clip.c's pieces alike). */
+typedef enum { PLACE_FRONT, PLACE_BACK, PLACE_DEGENERATE, PLACE_CULLED, PLACE_OFFSCREEN } Placement;
+
+/* Bit k set: the clip-space vertex v is outside clip plane k of core/clip.py's
+ * clip_planes (near, far, guard band right, left, top, bottom). */
+static inline int outside_planes(const double v[4], double guard_x, double guard_y);
+/* Orientation from the exact area, culling, and the bounding box (pixel
+ * bounds, half-open, clamped to region x0 y0 x1 y1) of a snapped triangle:
+ * the same steps and tests as core/raster.py's setup_triangles, in its order. */
+static inline Placement place_triangle(const int64_t fx[3], const int64_t fy[3], const int region[4], int culling,
+                                       int32_t bbox[4]);
 static void setup_vertices_range(void *ctx, int thread, int64_t begin, int64_t end);
 static void setup_range(void *ctx, int thread, int64_t begin, int64_t end);
 /* Close the gaps between the chunks' kept rows (the first chunk is in place). */

@@ -149,15 +149,15 @@ def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface
     ws = WORKSPACE
     out = _records(n)
     needs_clip = ws.empty("needs clip", n, np.uint8)
-    kept, degenerate, culled, offscreen, flagged = _kernels.setup_triangles(
+    kept, degenerate, culled, offscreen, flagged, planes_crossed = _kernels.setup_triangles(
         clip_vertices, corner_vertex, width, height, x0, y0, x1, y1, bool(backface_culling), gx, gy,
         out["xy"], out["screen"], out["bbox"], out["depth"], out["inv_w"], out["piece"], out["orig"], needs_clip,
         ws.empty("screen vertices", len(clip_vertices) * _kernels.SCREEN_VERTEX_BYTES, np.uint8), threads)
     rows, piece_bary, cuts = kept, np.zeros((0, 9)), 0
     if flagged:
         shared = (clip_vertices, corner_vertex, needs_clip, width, height, x0, y0, x1, y1, bool(backface_culling),
-                  gx, gy)
-        pieces, mask, cuts, more_degenerate, more_culled, more_offscreen = _kernels.count_clipped_pieces(
+                  gx, gy, planes_crossed)
+        pieces, cuts, more_degenerate, more_culled, more_offscreen = _kernels.count_clipped_pieces(
             *shared, threads)
         degenerate += more_degenerate
         culled += more_culled
@@ -170,7 +170,7 @@ def setup_screen_triangles(clip_vertices, corner_vertex, width, height, backface
                     grown[k][:kept] = out[k][:kept]
                 out = grown
             piece_bary = ws.empty("piece barycentrics", (pieces, 9), np.float64)
-            _kernels.fill_clipped_pieces(*shared, kept, mask, out["xy"], out["screen"], out["bbox"], out["depth"],
+            _kernels.fill_clipped_pieces(*shared, kept, out["xy"], out["screen"], out["bbox"], out["depth"],
                                          out["inv_w"], out["piece"], out["orig"], piece_bary, threads)
     tris = ScreenTriangles(**{k: v[:rows] for k, v in out.items()}, piece_bary=piece_bary, culled=int(culled),
                            degenerate=int(degenerate), offscreen=int(offscreen))

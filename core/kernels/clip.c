@@ -48,18 +48,6 @@ static int64_t clip_job_init(ClipJob *j, int threads)
     return flagged;
 }
 
-static void clip_mask_range(void *ctx, int thread, int64_t begin, int64_t end)
-{
-    ClipJob *j = ctx;
-    int mask = 0;
-    for (int64_t t = j->bounds[thread]; t < j->bounds[thread + 1]; t++)
-        if (j->pieces[t])
-            for (int c = 0; c < 3; c++)
-                mask |= outside_planes(j->clip_vertices + 4 * (int64_t)j->corner_vertex[3 * t + c], j->guard_x,
-                                       j->guard_y);
-    j->chunk[thread].plane_mask = mask;
-}
-
 static inline void lerp_vertex(const double *a, const double *b, double t, int n, double *out)
 {
     for (int i = 0; i < n; i++) out[i] = a[i] + (b[i] - a[i]) * t;
@@ -192,19 +180,6 @@ static void clip_count_range(void *ctx, int thread, int64_t begin, int64_t end)
     j->chunk[thread].offscreen = counts[PLACE_OFFSCREEN];
 }
 
-/* Row `from` of the records to row `to`, `rows` of them (memmove: they may overlap). */
-static void move_rows(ClipJob *j, int64_t to, int64_t from, int64_t rows)
-{
-    if (to == from || rows <= 0) return;
-    memmove(j->xy + 6 * to, j->xy + 6 * from, (size_t)rows * 6 * sizeof(int32_t));
-    memmove(j->screen + 6 * to, j->screen + 6 * from, (size_t)rows * 6 * sizeof(double));
-    memmove(j->bbox + 4 * to, j->bbox + 4 * from, (size_t)rows * 4 * sizeof(int32_t));
-    memmove(j->depth + 3 * to, j->depth + 3 * from, (size_t)rows * 3 * sizeof(float));
-    memmove(j->inv_w + 3 * to, j->inv_w + 3 * from, (size_t)rows * 3 * sizeof(float));
-    memmove(j->piece + to, j->piece + from, (size_t)rows * sizeof(int32_t));
-    memmove(j->orig + to, j->orig + from, (size_t)rows * sizeof(int32_t));
-}
-
 /* First row in [lo, hi) whose orig is >= t (the rows are in triangle order). */
 static int64_t first_row_from(const int32_t *orig, int64_t lo, int64_t hi, int64_t t)
 {
@@ -247,7 +222,7 @@ static void clip_open_gaps(ClipJob *j, int64_t kept)
     int64_t from = kept;
     for (int c = j->chunks - 1; c >= 0; c--) {
         from -= j->chunk[c].kept_rows;
-        move_rows(j, j->chunk[c].row_begin, from, j->chunk[c].kept_rows);
+        MOVE_RECORDS(j, j->chunk[c].row_begin, from, j->chunk[c].kept_rows);
     }
 }
 
@@ -286,7 +261,7 @@ static void clip_fill_range(void *ctx, int thread, int64_t begin, int64_t end)
         if (!j->pieces[t]) continue;
         int64_t above = read;
         while (above > row_begin && j->orig[above - 1] > t) above--;
-        move_rows(j, write - (read - above), above, read - above);
+        MOVE_RECORDS(j, write - (read - above), above, read - above);
         write -= read - above;
         read = above;
         int want = j->pieces[t] - 1, n, k = 0;

@@ -29,11 +29,11 @@ typedef struct {
     int width, height, region[4], backface_culling;
     double guard_x, guard_y;
     double planes[CLIP_PLANES][4]; /* core/clip.py's clip_planes */
-    int plane_mask;                /* the planes applied: those any flagged triangle has a vertex outside of */
+    int plane_mask;                /* the planes applied: those a vertex of a flagged triangle is outside of
+                                    * (setup_triangles' last result) */
     int chunks;
     int64_t bounds[MAX_THREADS + 1]; /* chunk c: triangles [bounds[c], bounds[c + 1]), about as many flagged in each */
     struct {
-        int plane_mask;
         int64_t kept, cuts, degenerate, culled, offscreen;
         int64_t row_begin, row_end;  /* fill: the chunk's output rows */
         int64_t kept_rows;           /* fill: its unclipped rows, at row_begin on when the pass starts */
@@ -48,10 +48,9 @@ typedef struct {
 /* Plane vectors from the guard band, and the chunks' bounds over the flagged
  * triangles (about as many in each); returns the number of flagged triangles. */
 static int64_t clip_job_init(ClipJob *j, int threads);
-/* parallel_for ranges over chunks (the item count is j->chunks): the union
- * of the flagged triangles' vertex outside bits, then the count pass (the
- * pieces each flagged triangle keeps, into j->pieces), then the fill pass. */
-static void clip_mask_range(void *ctx, int thread, int64_t begin, int64_t end);
+/* parallel_for ranges over the flagged triangles, chunk c on thread c: the
+ * count pass (the pieces each flagged triangle keeps, into j->pieces), then
+ * the fill pass. */
 static void clip_count_range(void *ctx, int thread, int64_t begin, int64_t end);
 static void clip_fill_range(void *ctx, int thread, int64_t begin, int64_t end);
 /* Fill, before the pass: each chunk's output rows and piece_bary rows from

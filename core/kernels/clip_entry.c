@@ -8,10 +8,10 @@
 #include "schedule.h"
 
 /* The arguments both passes share: clip_vertices, corner_vertex, needs_clip
- * (b[0..2]), then width, height, region, culling, guard band. */
-#define CLIP_SHARED_FORMAT "OOOiiiiiipdd"
+ * (b[0..2]), then width, height, region, culling, guard band, plane mask. */
+#define CLIP_SHARED_FORMAT "OOOiiiiiipddi"
 #define CLIP_SHARED_ARGS(o, j) &o[0], &o[1], &o[2], &j->width, &j->height, &j->region[0], &j->region[1], \
-    &j->region[2], &j->region[3], &j->backface_culling, &j->guard_x, &j->guard_y
+    &j->region[2], &j->region[3], &j->backface_culling, &j->guard_x, &j->guard_y, &j->plane_mask
 
 static const char *const clip_input_names[3] = {"clip_vertices", "corner_vertex", "needs_clip"};
 
@@ -26,6 +26,10 @@ static int clip_job_buffers(PyObject *const o[3], Buf b[3], ClipJob *j, const ch
     if (need_count(&b[2], j->triangles, fn, clip_input_names[2]) < 0) return -1;
     if (indices_out_of_range(b[1].view.buf, 3 * j->triangles, vertices)) {
         PyErr_Format(PyExc_ValueError, "%s: vertex index out of range", fn);
+        return -1;
+    }
+    if (j->plane_mask < 0 || j->plane_mask >= 1 << CLIP_PLANES) {
+        PyErr_Format(PyExc_ValueError, "%s: plane mask %d out of range", fn, j->plane_mask);
         return -1;
     }
     j->clip_vertices = b[0].view.buf;
@@ -47,19 +51,16 @@ static PyObject *py_count_clipped_pieces(PyObject *self, PyObject *args)
     int64_t sum[5] = {0, 0, 0, 0, 0};
     Py_BEGIN_ALLOW_THREADS
     int64_t flagged = clip_job_init(j, threads);
-    parallel_for(threads, flagged, clip_mask_range, j);
-    for (int c = 0; c < j->chunks; c++) j->plane_mask |= j->chunk[c].plane_mask;
     parallel_for(threads, flagged, clip_count_range, j);
     for (int c = 0; c < j->chunks; c++) {
         sum[0] += j->chunk[c].kept; sum[1] += j->chunk[c].cuts; sum[2] += j->chunk[c].degenerate;
         sum[3] += j->chunk[c].culled; sum[4] += j->chunk[c].offscreen;
     }
     Py_END_ALLOW_THREADS
-    int mask = j->plane_mask;
     free(j);
     release_all(b, 3);
-    return Py_BuildValue("LiLLLL", (long long)sum[0], mask, (long long)sum[1], (long long)sum[2],
-                         (long long)sum[3], (long long)sum[4]);
+    return Py_BuildValue("LLLLL", (long long)sum[0], (long long)sum[1], (long long)sum[2], (long long)sum[3],
+                         (long long)sum[4]);
 }
 
 static PyObject *py_fill_clipped_pieces(PyObject *self, PyObject *args)
@@ -74,7 +75,7 @@ static PyObject *py_fill_clipped_pieces(PyObject *self, PyObject *args)
     int threads;
     ClipJob *j = calloc(1, sizeof(ClipJob));
     if (!j) return PyErr_NoMemory();
-    if (!PyArg_ParseTuple(args, CLIP_SHARED_FORMAT "LiOOOOOOOOi", CLIP_SHARED_ARGS(o, j), &kept, &j->plane_mask,
+    if (!PyArg_ParseTuple(args, CLIP_SHARED_FORMAT "LOOOOOOOOi", CLIP_SHARED_ARGS(o, j), &kept,
                           &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &threads)) {
         free(j);
         return NULL;
@@ -85,8 +86,8 @@ static PyObject *py_fill_clipped_pieces(PyObject *self, PyObject *args)
     for (int i = 0; i < RECORDS && !failed; i++)
         failed = get_buffer(o[3 + i], &b[3 + i], types[i], 1, i < 7 ? widths[i] * (Py_ssize_t)kept : 0, fn,
                             names[i]);
-    if (!failed && (kept < 0 || j->plane_mask < 0 || j->plane_mask >= 1 << CLIP_PLANES)) {
-        PyErr_Format(PyExc_ValueError, "%s: kept %lld or plane mask %d out of range", fn, kept, j->plane_mask);
+    if (!failed && kept < 0) {
+        PyErr_Format(PyExc_ValueError, "%s: kept %lld is negative", fn, kept);
         failed = -1;
     }
     int64_t pieces = 0, flagged = 0;

@@ -258,14 +258,16 @@ static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
     kept = setup_compact(j, chunks);
     Py_END_ALLOW_THREADS
     int64_t sum[4] = {0, 0, 0, 0};
+    int planes = 0;
     for (int i = 0; i < chunks; i++) {
+        planes |= j->chunk[i].planes;
         sum[0] += j->chunk[i].degenerate; sum[1] += j->chunk[i].culled;
         sum[2] += j->chunk[i].offscreen; sum[3] += j->chunk[i].clipped;
     }
     free(j);
     release_all(b, 11);
-    return Py_BuildValue("LLLLL", (long long)kept, (long long)sum[0], (long long)sum[1], (long long)sum[2],
-                         (long long)sum[3]);
+    return Py_BuildValue("LLLLLi", (long long)kept, (long long)sum[0], (long long)sum[1], (long long)sum[2],
+                         (long long)sum[3], planes);
 }
 
 static PyObject *py_transform_vertices(PyObject *self, PyObject *args)
@@ -366,7 +368,7 @@ static PyMethodDef methods[] = {
     {"assemble_mesh", py_assemble_mesh, METH_VARARGS,
      "Corner positions, face normals and (optionally) averaged vertex normals of one mesh."},
     {"setup_triangles", py_setup_triangles, METH_VARARGS,
-     "Set up the triangles that need no clipping; flag the others."},
+     "Set up the triangles that need no clipping; flag the others (and say which planes they cross)."},
     {"count_clipped_pieces", py_count_clipped_pieces, METH_VARARGS,
      "Clip the triangles setup_triangles flagged: the pieces each keeps, into 'needs_clip'."},
     {"fill_clipped_pieces", py_fill_clipped_pieces, METH_VARARGS,

@@ -74,6 +74,7 @@ static void setup_range(void *ctx, int thread, int64_t begin, int64_t end)
 {
     SetupJob *j = ctx;
     int64_t k = begin, degenerate = 0, culled = 0, offscreen = 0, clipped = 0;
+    int planes = 0;
     for (int64_t t = begin; t < end; t++) {
         const ScreenVertex *v[3];
         int outside = 0;
@@ -82,6 +83,7 @@ static void setup_range(void *ctx, int thread, int64_t begin, int64_t end)
             outside |= v[c]->outside;
         }
         j->needs_clip[t] = (uint8_t)(outside != 0);
+        planes |= outside;
         if (outside) { clipped++; continue; }
         int64_t fx[3] = {v[0]->fx, v[1]->fx, v[2]->fx}, fy[3] = {v[0]->fy, v[1]->fy, v[2]->fy};
         int32_t b[4];
@@ -112,6 +114,20 @@ static void setup_range(void *ctx, int thread, int64_t begin, int64_t end)
     j->chunk[thread].culled = culled;
     j->chunk[thread].offscreen = offscreen;
     j->chunk[thread].clipped = clipped;
+    j->chunk[thread].planes = planes;
+}
+
+static void move_records(int32_t *xy, double *screen, int32_t *bbox, float *depth, float *inv_w, int32_t *piece,
+                         int32_t *orig, int64_t to, int64_t from, int64_t rows)
+{
+    if (to == from || rows <= 0) return;
+    memmove(xy + 6 * to, xy + 6 * from, (size_t)rows * 6 * sizeof(int32_t));
+    memmove(screen + 6 * to, screen + 6 * from, (size_t)rows * 6 * sizeof(double));
+    memmove(bbox + 4 * to, bbox + 4 * from, (size_t)rows * 4 * sizeof(int32_t));
+    memmove(depth + 3 * to, depth + 3 * from, (size_t)rows * 3 * sizeof(float));
+    memmove(inv_w + 3 * to, inv_w + 3 * from, (size_t)rows * 3 * sizeof(float));
+    memmove(piece + to, piece + from, (size_t)rows * sizeof(int32_t));
+    memmove(orig + to, orig + from, (size_t)rows * sizeof(int32_t));
 }
 
 /* Close the gaps between the chunks' kept rows (the first chunk is in place). */
@@ -119,17 +135,8 @@ static int64_t setup_compact(SetupJob *j, int chunks)
 {
     int64_t at = j->chunk[0].kept;
     for (int i = 1; i < chunks; i++) {
-        int64_t from = j->chunk[i].begin, n = j->chunk[i].kept;
-        if (from != at && n > 0) {
-            memmove(j->xy + 6 * at, j->xy + 6 * from, (size_t)n * 6 * sizeof(int32_t));
-            memmove(j->screen + 6 * at, j->screen + 6 * from, (size_t)n * 6 * sizeof(double));
-            memmove(j->bbox + 4 * at, j->bbox + 4 * from, (size_t)n * 4 * sizeof(int32_t));
-            memmove(j->depth + 3 * at, j->depth + 3 * from, (size_t)n * 3 * sizeof(float));
-            memmove(j->inv_w + 3 * at, j->inv_w + 3 * from, (size_t)n * 3 * sizeof(float));
-            memmove(j->piece + at, j->piece + from, (size_t)n * sizeof(int32_t));
-            memmove(j->orig + at, j->orig + from, (size_t)n * sizeof(int32_t));
-        }
-        at += n;
+        MOVE_RECORDS(j, at, j->chunk[i].begin, j->chunk[i].kept);
+        at += j->chunk[i].kept;
     }
     return at;
 }

@@ -27,7 +27,10 @@ typedef struct {
     /* outputs: each chunk of triangles writes its kept rows from its first row on */
     int32_t *xy; double *screen; int32_t *bbox; float *depth; float *inv_w; int32_t *piece; int32_t *orig;
     uint8_t *needs_clip;           /* T: 1 where core/clip.py must clip */
-    struct { int64_t begin, kept, degenerate, culled, offscreen, clipped; } chunk[MAX_THREADS];
+    struct {
+        int64_t begin, kept, degenerate, culled, offscreen, clipped;
+        int planes;                /* the planes a vertex of a flagged triangle is outside of */
+    } chunk[MAX_THREADS];
 } SetupJob;
 
 /* What becomes of a snapped triangle (setup.c's and clip.c's pieces alike). */
@@ -43,6 +46,13 @@ static inline Placement place_triangle(const int64_t fx[3], const int64_t fy[3],
                                        int32_t bbox[4]);
 static void setup_vertices_range(void *ctx, int thread, int64_t begin, int64_t end);
 static void setup_range(void *ctx, int thread, int64_t begin, int64_t end);
+/* Rows [from, from + rows) of the seven screen-triangle records to row `to`
+ * on (memmove: the two may overlap); MOVE_RECORDS for a job holding them
+ * under these names (SetupJob, ClipJob). */
+static void move_records(int32_t *xy, double *screen, int32_t *bbox, float *depth, float *inv_w, int32_t *piece,
+                         int32_t *orig, int64_t to, int64_t from, int64_t rows);
+#define MOVE_RECORDS(j, to, from, rows) move_records((j)->xy, (j)->screen, (j)->bbox, (j)->depth, (j)->inv_w, \
+                                                     (j)->piece, (j)->orig, to, from, rows)
 /* Close the gaps between the chunks' kept rows (the first chunk is in place). */
 static int64_t setup_compact(SetupJob *j, int chunks);
 

@@ -12,6 +12,11 @@
  * does, can make more pieces than the 7 of a fan over the clipped polygon:
  * a plane also splits the pieces' inner edges). */
 #define CLIP_MAX_PIECES (1 << CLIP_PLANES)
+/* The fill pass runs its chunks on threads only from this many pieces on:
+ * below, its work (a few rows moved, those pieces set up) is less than
+ * starting a thread (the floor to the horizon of bench/llvmpipe.py's (e):
+ * 41,620 triangles flagged, 452 pieces kept, 0.27 ms on one thread). */
+#define CLIP_FILL_PARALLEL_PIECES 4096
 
 /* One piece: its clip-space vertices and their barycentrics in the original
  * triangle (row k: vertex k). */

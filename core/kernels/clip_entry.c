@@ -110,7 +110,8 @@ static PyObject *py_fill_clipped_pieces(PyObject *self, PyObject *args)
     int mismatch = 0;
     Py_BEGIN_ALLOW_THREADS
     clip_open_gaps(j, kept);
-    parallel_for(threads, flagged, clip_fill_range, j);
+    if (pieces >= CLIP_FILL_PARALLEL_PIECES) parallel_for(threads, flagged, clip_fill_range, j);
+    else for (int c = 0; c < j->chunks; c++) clip_fill_range(j, c, 0, 0);
     for (int c = 0; c < j->chunks; c++) mismatch |= j->chunk[c].mismatch;
     Py_END_ALLOW_THREADS
     free(j);

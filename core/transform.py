@@ -93,7 +93,7 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None, th
     # a lone mesh's own arrays serve as they are; several are gathered
     uv = corner_vertex = material = None
     if not has_uv:
-        uv = np.zeros((T, 6), np.float32)      # calloc: pages never read cost nothing
+        uv = ws.zeros_read_only("no uv", (T, 6), np.float32)
     color = ws.empty("corner color", (T, 9), np.float32) if has_colors else np.zeros((0, 9), np.float32)
     computed = repaired = 0
     t0 = v0 = 0

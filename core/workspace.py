@@ -69,6 +69,31 @@ class Workspace:
             entries.append([base, self._render, colour])
             return _view(base, colour, size, shape, dtype)
 
+    def zeros_read_only(self, tag: str, shape, dtype) -> np.ndarray:
+        """A read-only array of zeros. Its buffer is zeroed once, when it is
+        made, and shared by every caller even while others hold it (nobody can
+        write it), so zeros a render only reads (the UVs of meshes without any)
+        cost no memset per render: after the first large frees, malloc serves a
+        calloc of tens of megabytes from its heap and zeroes it (measured: 1 to
+        7 ms for 24 MB)."""
+        shape = (shape,) if np.ndim(shape) == 0 else tuple(int(s) for s in shape)
+        dtype = np.dtype(dtype)
+        size = int(np.prod(shape, dtype=np.int64))
+        nbytes = size * dtype.itemsize
+        with self._lock:
+            entries = self._pool.setdefault(("zeros " + tag, dtype.str), [])
+            for entry in entries:
+                if entry[2] + nbytes <= entry[0].size <= 2 * (entry[2] + nbytes) + (1 << 16):
+                    entry[1] = self._render
+                    break
+            else:
+                base = np.zeros(64 + max(nbytes, 1), np.uint8)
+                entry = [base, self._render, (-base.ctypes.data) % 64]
+                entries.append(entry)
+            out = _view(entry[0], entry[2], size, shape, dtype)
+        out.flags.writeable = False
+        return out
+
     def zeros(self, tag: str, shape, dtype) -> np.ndarray:
         out = self.empty(tag, shape, dtype)
         out.fill(0)

@@ -1,5 +1,6 @@
 """The workspace: scratch arrays reused across renders, never while someone holds them."""
 import numpy as np
+import pytest
 
 import tessera
 from tessera.demo import demo_scene
@@ -65,3 +66,28 @@ def test_the_free_reference_count_is_measured_not_assumed():
     c = ws.empty("t", 100, np.uint8)        # a's buffer is free now (b is still held)
     assert not np.shares_memory(b, c)
     assert workspace._FREE_REFS >= 2
+
+
+def test_read_only_zeros_are_shared_never_written_and_released_with_the_rest():
+    ws = Workspace()
+    a = ws.zeros_read_only("no uv", (1000, 6), np.float32)
+    b = ws.zeros_read_only("no uv", (900, 6), np.float32)     # a is held, and still shared: nobody can write it
+    assert np.shares_memory(a, b) and not a.flags.writeable and not (a != 0).any()
+    assert a.ctypes.data % 64 == 0
+    with pytest.raises(ValueError, match="read-only"):
+        b[0, 0] = 1
+    assert not np.shares_memory(ws.zeros_read_only("no uv", (100000, 6), np.float32), a)   # too small: a new one
+    for _ in range(KEEP_RENDERS + 1):
+        ws.next_render()
+    assert ws.held_bytes() == 0
+
+
+def test_a_scene_without_uvs_reads_shared_zeros_frame_after_frame():
+    from tessera.transform import assemble_corners
+    scene = demo_scene(64, 48)
+    for mesh in scene.meshes:
+        mesh.uvs = None
+    cam = scene.camera
+    first = assemble_corners(scene, cam.projection @ cam.view, np.zeros(3), cam)
+    second = assemble_corners(scene, cam.projection @ cam.view, np.zeros(3), cam)
+    assert not first.uv.flags.writeable and np.shares_memory(first.uv, second.uv) and not first.uv.any()

@@ -130,3 +130,20 @@ def test_count_refuses_a_plane_mask_out_of_range():
     with pytest.raises(ValueError, match="plane mask 64 out of range"):
         _kernels.count_clipped_pieces(clip, np.zeros((1, 3), np.int32), np.ones(1, np.uint8), W, H, 0, 0, W, H,
                                       False, 2.0, 2.0, 64, 1)
+
+
+@pytest.mark.parametrize("threads", [3, 64])
+def test_parallel_loops_run_every_chunk_once_with_more_threads_than_cores(rng, threads):
+    """parallel_for's chunks are claimed by whichever thread comes first (the
+    calling one included), so with 64 threads on 2 cores most start after the
+    work is done: the records and the bins are those of one thread."""
+    from tessera.raster import bin_triangles
+    v = random_clip(rng, "ordinary", 3 * 9000)
+    v[:, 3] = np.abs(v[:, 3]) + 0.5
+    tris = np.arange(len(v), dtype=np.int32).reshape(-1, 3)
+    one = setup_screen_triangles(v, tris, W, H, False, None, 1)[0]
+    many = setup_screen_triangles(v, tris, W, H, False, None, threads)[0]
+    for name in FIELDS:
+        assert getattr(many, name).tobytes() == getattr(one, name).tobytes(), name
+    for a, b in zip(bin_triangles(one, W, H, 1), bin_triangles(many, W, H, threads)):
+        assert np.array_equal(a, b)

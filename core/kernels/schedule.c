@@ -21,12 +21,45 @@ static int64_t now_ns(void)
 
 /* ---- parallel loops over triangles --------------------------------------- */
 
-typedef struct { RangeFn fn; void *ctx; int thread; int64_t begin, end; } RangeTask;
+/* One parallel loop's shared state, on the heap: a thread the OS starts only
+ * after the loop is over still reads it (finds no chunk left, and leaves). */
+typedef struct {
+    RangeFn fn;
+    void *ctx;
+    int64_t n;
+    int chunks;
+    atomic_int next, done, refs;
+    pthread_mutex_t lock;
+    pthread_cond_t finished;
+} ParallelLoop;
 
-static void *range_worker(void *arg)
+static void loop_release(ParallelLoop *p)
 {
-    RangeTask *r = arg;
-    r->fn(r->ctx, r->thread, r->begin, r->end);
+    if (atomic_fetch_sub(&p->refs, 1) != 1) return;
+    pthread_mutex_destroy(&p->lock);
+    pthread_cond_destroy(&p->finished);
+    free(p);
+}
+
+/* Chunks claimed one at a time until none is left. */
+static void loop_run(ParallelLoop *p)
+{
+    for (;;) {
+        int c = atomic_fetch_add(&p->next, 1);
+        if (c >= p->chunks) return;
+        p->fn(p->ctx, c, p->n * c / p->chunks, p->n * (c + 1) / p->chunks);
+        if (atomic_fetch_add(&p->done, 1) + 1 == p->chunks) {
+            pthread_mutex_lock(&p->lock);
+            pthread_cond_signal(&p->finished);
+            pthread_mutex_unlock(&p->lock);
+        }
+    }
+}
+
+static void *loop_worker(void *arg)
+{
+    loop_run(arg);
+    loop_release(arg);
     return NULL;
 }
 
@@ -38,24 +71,45 @@ static int parallel_chunks(int threads, int64_t n)
     return threads;
 }
 
-/* fn over [0, n) in `threads` contiguous chunks, the last on the calling
- * thread; a thread that cannot be started leaves its chunk to the caller.
- * Small jobs stay on one thread (a spawn costs tens of microseconds). */
+/* fn over [0, n) in parallel_chunks(threads, n) contiguous chunks, chunk c
+ * as fn(ctx, c, ...), each exactly once, all done on return. The calling
+ * thread claims chunks as the started ones do, so the loop never waits for a
+ * thread the OS has not run yet (on a loaded machine that wait was a time
+ * slice, milliseconds, per loop: 8 ms for the two of setup_triangles on the
+ * 9.8k sphere, 0.3 ms on one thread); threads are detached, and one starting
+ * late finds every chunk taken. Small jobs stay on one thread (a spawn costs
+ * tens of microseconds). */
 static void parallel_for(int threads, int64_t n, RangeFn fn, void *ctx)
 {
-    threads = parallel_chunks(threads, n);
-    RangeTask tasks[MAX_THREADS];
-    pthread_t handles[MAX_THREADS];
-    int started[MAX_THREADS] = {0};
-    for (int i = 0; i < threads; i++) {
-        tasks[i] = (RangeTask){fn, ctx, i, n * i / threads, n * (i + 1) / threads};
-        if (i < threads - 1) started[i] = pthread_create(&handles[i], NULL, range_worker, &tasks[i]) == 0;
+    int chunks = parallel_chunks(threads, n);
+    ParallelLoop *p = chunks > 1 ? malloc(sizeof(ParallelLoop)) : NULL;
+    if (!p || pthread_mutex_init(&p->lock, NULL) != 0) {
+        free(p);
+        for (int c = 0; c < chunks; c++) fn(ctx, c, n * c / chunks, n * (c + 1) / chunks);
+        return;
     }
-    range_worker(&tasks[threads - 1]);
-    for (int i = 0; i < threads - 1; i++) {
-        if (started[i]) pthread_join(handles[i], NULL);
-        else range_worker(&tasks[i]);
+    pthread_cond_init(&p->finished, NULL);
+    p->fn = fn; p->ctx = ctx; p->n = n; p->chunks = chunks;
+    atomic_init(&p->next, 0);
+    atomic_init(&p->done, 0);
+    atomic_init(&p->refs, 1);
+    pthread_attr_t attr;
+    int detached = pthread_attr_init(&attr) == 0;
+    if (detached) pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+    for (int i = 0; i < chunks - 1 && detached; i++) {
+        pthread_t handle;
+        atomic_fetch_add(&p->refs, 1);
+        if (pthread_create(&handle, &attr, loop_worker, p) != 0) {
+            atomic_fetch_sub(&p->refs, 1);   /* this thread takes its chunks */
+            break;
+        }
     }
+    if (detached) pthread_attr_destroy(&attr);
+    loop_run(p);
+    pthread_mutex_lock(&p->lock);
+    while (atomic_load(&p->done) < chunks) pthread_cond_wait(&p->finished, &p->lock);
+    pthread_mutex_unlock(&p->lock);
+    loop_release(p);
 }
 
 /* ---- tile workers ------------------------------------------------------- */

@@ -31,6 +31,7 @@
 #include "exports.h"
 #include "bin.c"
 #include "setup.c"
+#include "clip.c"
 #include "transform.c"
 #include "raster.c"
 #include "interpolate.c"
@@ -43,6 +44,7 @@
 #include "schedule.c"
 #include "render_buffers.c"
 #include "exports.c"
+#include "clip_entry.c"
 
 /* ---- Python entry points ------------------------------------------------ */
 
@@ -258,14 +260,16 @@ static PyObject *py_setup_triangles(PyObject *self, PyObject *args)
     kept = setup_compact(j, chunks);
     Py_END_ALLOW_THREADS
     int64_t sum[4] = {0, 0, 0, 0};
+    int planes = 0;
     for (int i = 0; i < chunks; i++) {
+        planes |= j->chunk[i].planes;
         sum[0] += j->chunk[i].degenerate; sum[1] += j->chunk[i].culled;
         sum[2] += j->chunk[i].offscreen; sum[3] += j->chunk[i].clipped;
     }
     free(j);
     release_all(b, 11);
-    return Py_BuildValue("LLLLL", (long long)kept, (long long)sum[0], (long long)sum[1], (long long)sum[2],
-                         (long long)sum[3]);
+    return Py_BuildValue("LLLLLi", (long long)kept, (long long)sum[0], (long long)sum[1], (long long)sum[2],
+                         (long long)sum[3], planes);
 }
 
 static PyObject *py_transform_vertices(PyObject *self, PyObject *args)
@@ -404,7 +408,11 @@ static PyMethodDef methods[] = {
     {"assemble_mesh", py_assemble_mesh, METH_VARARGS,
      "Corner positions, face normals and (optionally) averaged vertex normals of one mesh."},
     {"setup_triangles", py_setup_triangles, METH_VARARGS,
-     "Set up the triangles that need no clipping; flag the others."},
+     "Set up the triangles that need no clipping; flag the others (and say which planes they cross)."},
+    {"count_clipped_pieces", py_count_clipped_pieces, METH_VARARGS,
+     "Clip the triangles setup_triangles flagged: the pieces each keeps, into 'needs_clip'."},
+    {"fill_clipped_pieces", py_fill_clipped_pieces, METH_VARARGS,
+     "Clip the flagged triangles again and merge their pieces' records with the unclipped rows."},
     {"fxaa", py_fxaa, METH_VARARGS, "FXAA 3.11 (quality 12) on an sRGB-encoded RGBA float image."},
     {"render_tiles", py_render_tiles, METH_VARARGS, "Rasterize, shade and resolve a range of tiles."},
     {"bin_triangles", py_bin_triangles, METH_VARARGS, "Count (fill=False) or fill (fill=True) tile bins."},

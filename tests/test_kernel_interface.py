@@ -117,7 +117,7 @@ def literal_copies(paths):
 
 def test_no_kernel_constant_is_typed_twice():
     paths = sorted((REPO / "core").glob("*.py")) + sorted((REPO / "tests").glob("*.py"))
-    paths += sorted((REPO / "bench").glob("*.py"))
+    paths += sorted((REPO / "bench").rglob("*.py"))
     assert len(paths) > 30
     assert literal_copies(paths) == []
 

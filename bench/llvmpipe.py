@@ -213,7 +213,8 @@ def main(argv=None):
     print(f"Tessera {tessera.__version__} ({info['build']}) against {gl.renderer} ({gl.version}), "
           f"moderngl {gl.moderngl_version}")
     print(machine_line(info) + "; load average " + " ".join(f"{x:.2f}" for x in info["load_start"])
-          + f"; LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS', 'unset (all cores)')}")
+          + f"; LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS', 'unset (all cores)')}, {gl.threads} llvmpipe "
+          "threads")
     aniso_note = ""
     if gl.max_anisotropy > 1.0:
         print(f"GL_MAX_TEXTURE_MAX_ANISOTROPY = {gl.max_anisotropy:g}: the anisotropic row gives both "
@@ -222,6 +223,9 @@ def main(argv=None):
         aniso_note = (f"{gl.renderer} offers no anisotropic filtering (GL_MAX_TEXTURE_MAX_ANISOTROPY = "
                       f"{gl.max_anisotropy:g}): no anisotropic row")
         print(aniso_note)
+    if gl.threads != 2:
+        print(f"note: this process's llvmpipe runs {gl.threads} threads, not 2: the rows marked two against two "
+              "are not")
     print(f"medians of {runs} runs after a warm-up, Tessera and llvmpipe interleaved; times in ms; "
           "llvmpipe includes the read-back (shown apart); PSNR in dB on sRGB\n")
     print(HEADER)

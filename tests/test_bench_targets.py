@@ -175,3 +175,25 @@ def test_clock_is_read_from_cpuinfo(tmp_path):
     info.write_text("processor\t: 0\n")
     with pytest.raises(RuntimeError, match="cpu MHz"):
         floor.clock_hz(str(info))
+
+
+# ---- the one-thread llvmpipe child ------------------------------------------------------------------------
+
+def test_gl_child_runs_one_llvmpipe_thread_and_draws_what_tessera_draws(tmp_path):
+    pytest.importorskip("moderngl")
+    from llvmpipe_bench.gl_child import GLChild
+    from llvmpipe_bench.measure import psnr
+    case = scenes.sphere_case(key="t", label="small sphere", rings=12, size=(160, 90), samples=4)
+    child = GLChild(str(Path(__file__).resolve().parent.parent / "bench" / "llvmpipe.py"), threads=1)
+    try:
+        assert child.threads == 1
+        child.prepare(case)                      # rebuilt in the child from case.spec alone
+        total, read, cpu = child.render()
+        assert 0 < read <= total and cpu >= 0
+        image = child.image(str(tmp_path / "one.npy"))
+    finally:
+        child.close()
+    assert child.proc.returncode == 0
+    frame = tessera.render(case.scene, case.settings(threads=1))
+    assert image.shape == (90, 160, 4)
+    assert psnr(frame.color, image) >= targets.PSNR_MIN

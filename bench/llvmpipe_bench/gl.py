@@ -6,6 +6,7 @@ package's docstring (bench/llvmpipe.py) for the conventions matched.
 """
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -77,8 +78,20 @@ void main() {
 """
 
 
+def llvmpipe_threads() -> int:
+    """How many of this process's threads are llvmpipe's rasterizer threads (named llvmpipe-N)."""
+    count = 0
+    for task in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{task}/comm") as f:
+                count += f.read().startswith("llvmpipe-")
+        except OSError:      # the thread ended meanwhile
+            pass
+    return count
+
+
 class GL:
-    """One llvmpipe context (LP_NUM_THREADS is read when it is created)."""
+    """One llvmpipe context (LP_NUM_THREADS is read when the process's first one is created)."""
 
     def __init__(self):
         import moderngl  # noqa: PLC0415 - only the processes that draw need it
@@ -93,6 +106,8 @@ class GL:
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
         self.ctx.front_face = "cw"   # the image is drawn upside down: the viewer's CCW is GL's CW
+        self.ctx.finish()
+        self.threads = llvmpipe_threads()
 
     @property
     def anisotropy(self) -> float:

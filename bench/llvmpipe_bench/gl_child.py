@@ -32,7 +32,7 @@ def serve(stdin=sys.stdin, stdout=sys.stdout) -> None:
     from .scenes import build  # noqa: PLC0415
     gl = GL()
     reply = lambda obj: (stdout.write(json.dumps(obj) + "\n"), stdout.flush())  # noqa: E731
-    reply(dict(renderer=gl.renderer, lp_num_threads=os.environ.get("LP_NUM_THREADS")))
+    reply(dict(renderer=gl.renderer, lp_num_threads=os.environ.get("LP_NUM_THREADS"), threads=gl.threads))
     scene = image = None
     for line in stdin:
         req = json.loads(line)
@@ -61,20 +61,25 @@ def serve(stdin=sys.stdin, stdout=sys.stdout) -> None:
 
 
 class GLChild:
-    """The parent's handle on a child llvmpipe with ``threads`` rasterizer threads."""
+    """The parent's handle on a child llvmpipe with ``threads`` rasterizer threads (checked: a
+    RuntimeError if the child runs another number)."""
 
     def __init__(self, entry: str, threads: int = 1):
         env = dict(os.environ, LP_NUM_THREADS=str(threads))
         self.proc = subprocess.Popen([sys.executable, entry, "--gl-server"], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, text=True, env=env)
         hello = self._read()
-        self.renderer, self.lp_num_threads = hello["renderer"], hello["lp_num_threads"]
+        self.renderer, self.threads = hello["renderer"], hello["threads"]
+        if self.threads != threads:
+            self.close()
+            raise RuntimeError(f"the llvmpipe child started with LP_NUM_THREADS={threads} runs {self.threads} "
+                               "rasterizer threads")
 
     def _read(self) -> dict:
         line = self.proc.stdout.readline()
         if not line:
             code = self.proc.wait(timeout=30)
-            raise RuntimeError(f"the llvmpipe child (LP_NUM_THREADS=1) ended with exit code {code}")
+            raise RuntimeError(f"the llvmpipe child ended with exit code {code}")
         return json.loads(line)
 
     def ask(self, **request) -> dict:

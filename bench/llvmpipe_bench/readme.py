@@ -54,7 +54,17 @@ def update_readme(results_path: str, readme_path: str) -> None:
             f.write(new)
 
 
-if __name__ == "__main__":
+def main(argv) -> int:
     repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    args = sys.argv[1:] + [None, None]
-    update_readme(args[0] or os.path.join(repo, "docs", "perf", "results.md"), args[1] or os.path.join(repo, "README.md"))
+    args = list(argv) + [None, None]
+    results = args[0] or os.path.join(repo, "docs", "perf", "results.md")
+    try:
+        update_readme(results, args[1] or os.path.join(repo, "README.md"))
+    except (OSError, ValueError) as e:
+        print(f"readme.py: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -82,7 +82,7 @@ def write_outputs(out_dir, info, section, results, tri_series, px_series, exps, 
                   readme_path) -> None:
     os.makedirs(out_dir, exist_ok=True)
     md = ["# Tessera against llvmpipe\n", section, "",
-          f"## Scenarios\n\nLlvmpipe: clear, draw, MSAA resolve, `ctx.finish()` and the float32 read-back (shown "
+          f"## Scenarios\n\nllvmpipe: clear, draw, MSAA resolve, `ctx.finish()` and the float32 read-back (shown "
           "apart); buffers created once. Stage times are Tessera's `frame.report` (medians); '-' is a stage the "
           "report lists as skipped; *other* is the rest of the call. *load* is the 1-minute load average before "
           "and after the scenario (it counts this benchmark's own threads); *others* is the CPU, in cores, that "

@@ -55,7 +55,8 @@ pixel and per triangle, follows the model in llvmpipe_bench/floor.py.
 Also: scaling in triangles (10k -> 4M at 1080p) and pixels (640x360 ->
 3840x2160 at 1M triangles) with least-squares log-log exponents, and Tessera's
 peak RSS in a child process at 3840x2160 with 4x MSAA.
-``bpy.ops.render.render()`` against Workbench is bench/blender_f12.py's.
+``bpy.ops.render.render()`` against Workbench (the Blender side of F12) has
+moved out of this benchmark to bench/blender_f12.py.
 
 ``--out DIR`` writes DIR/results.md and DIR/scaling.png, and rewrites the
 README's performance section (between its perf:begin / perf:end markers) from

@@ -197,3 +197,15 @@ def test_gl_child_runs_one_llvmpipe_thread_and_draws_what_tessera_draws(tmp_path
     frame = tessera.render(case.scene, case.settings(threads=1))
     assert image.shape == (90, 160, 4)
     assert psnr(frame.color, image) >= targets.PSNR_MIN
+
+
+def test_the_generated_section_holds_the_target_table(fill):
+    from llvmpipe_bench.report import readme_section
+    rows = [targets.ratio_row("(c) fill 10k, no AA", "c1", 20.0, 50.0, 60.0)]
+    info = dict(machine=floor.Machine(2.4e9, 1.5e10, 2), cpu="CPU", cores=2, avx2=True, load_start=(1.0, 1, 1),
+                load_end=(2.0, 1, 1), gl_renderer="llvmpipe", gl_version="4.5", build="kernels", runs=5,
+                busy_note="")
+    text = readme_section(info, rows, [], "", 80.0, False, "docs/perf")
+    assert readme.section(text) == text
+    assert targets.format_markdown(rows) in text and "--out docs/perf" in text and "--quick" not in text
+    assert "1 of 1 targets pass" in text

@@ -1,8 +1,10 @@
 """llvmpipe on one thread, in a child process, driven over a pipe so its runs interleave with Tessera's.
 
 Mesa's llvmpipe reads LP_NUM_THREADS when its screen is created, which for
-moderngl's EGL backend is once per process (a second context in the same
-process shares the first one's screen and threads): the parent starts
+moderngl's EGL backend is once per process: after a first context and its
+release, a context created with LP_NUM_THREADS=1 in the same process still
+runs threads llvmpipe-0 and llvmpipe-1 (counted in /proc/self/task), while a
+process started with it runs llvmpipe-0 alone. So the parent starts
 ``bench/llvmpipe.py --gl-server`` with LP_NUM_THREADS=1 in its environment.
 The child rebuilds each case from its spec (scenes.BUILDERS), so nothing but
 JSON lines crosses the pipe; images come back through a .npy file for PSNR.

@@ -6,7 +6,7 @@ import time
 from typing import Optional
 
 from . import floor as floor_model
-from . import readme, targets
+from . import readme, scenes, targets
 from .floor import LANES, VECTOR_OPS_PER_CYCLE
 from .measure import STAGES
 from .targets import PSNR_MIN, TARGET_RATIO, verdict
@@ -63,8 +63,12 @@ def readme_section(info, rows, threads, aniso_note, elapsed, quick, out_dir) -> 
              f"scaling: `{out_dir}/results.md`.", "",
              targets.format_markdown(rows), "",
              f"{targets.summary(rows)}.", ""]
+    lines.append(f"- (g): a {2 * scenes.DONUT_SEGMENTS * scenes.DONUT_SIDES:,}-triangle torus with a 1024x512 "
+                 f"texture on a {2 * scenes.FLOOR_DIVISIONS ** 2}-triangle textured floor, two point lights, "
+                 f"covering {100 * scenes.DONUT_COVERAGE[0]:.0f}-{100 * scenes.DONUT_COVERAGE[1]:.0f} % of the "
+                 "frame (tests/test_bench_targets.py checks both).")
     if aniso_note:
-        lines.append(f"- Anisotropic filtering: {aniso_note}")
+        lines.append(f"- Anisotropic filtering: {aniso_note} Its target is (e)'s.")
     for th in threads:
         lines.append(f"- {th.case.label}: the second thread gives Tessera {th.speedup('tessera'):.2f}x and "
                      f"llvmpipe {th.speedup('llvmpipe'):.2f}x (LP_NUM_THREADS=1 in a child process: its CPU "

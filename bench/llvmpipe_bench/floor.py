@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-LANES = 8
+from tessera.limits import LANES   # the kernels' lane width (limits.h)
 VECTOR_OPS_PER_CYCLE = 2
 PIXEL_OPS = 23 + 10 + 2 + 13 + 3        # per shade, whatever the lights; see the docstring's list
 LIGHT_OPS = 17 + 14 + 5 + 21 + 10       # per shade and point light

@@ -38,6 +38,7 @@
 #include "texture.c"
 #include "shade.c"
 #include "lane_setup.c"
+#include "texture_lanes.c"
 #include "shade_lanes.c"
 #include "resolve.c"
 #include "post.c"

@@ -11,6 +11,7 @@
  * plain per-pixel shading. */
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 #include "resolve.h"
 #include "texture.h"
 
@@ -240,11 +241,26 @@ static void shade_queue(const KernelFrame *f, PixelBatch *pb, LaneQueue *q, int 
     q->n = 0;
 }
 
-/* The mixed queue (each lane its own triangle). */
+static void pixel_batch_init(PixelBatch *pb)
+{
+    memset(pb->edge_accumulate, 0, sizeof pb->edge_accumulate);
+    pb->n_edges = 0;
+    pb->lanes.accumulate = pb->uniform_group.accumulate = NULL;
+    pb->edge_points.accumulate = pb->edge_accumulate;
+    pb->lanes.n = pb->uniform_group.n = pb->edge_points.n = 0;
+}
+
+/* The queues that point at cached records: the mixed one (each lane its own
+ * triangle) and the edge points. */
 static void flush_mixed(const KernelFrame *f, PixelBatch *pb, int variant, int64_t *lane_pixels)
 {
     for (int i = 0; i < pb->lanes.n; i++) pb->lane_cache[pb->lanes.slot[i]].queued = 0;
+    for (int i = 0; i < pb->edge_points.n; i++) pb->lane_cache[pb->edge_points.slot[i]].queued = 0;
     shade_queue(f, pb, &pb->lanes, variant, lane_pixels);
+    if (pb->edge_points.n) {
+        shade_lane_queue(f, variant, pb->lane_cache, &pb->edge_points);
+        pb->edge_points.n = 0;
+    }
 }
 
 static void push_lane(LaneQueue *q, int slot, int px, int py)
@@ -267,11 +283,9 @@ static void pending_to_mixed(const KernelFrame *f, PixelBatch *pb, int slot, int
     pend->n = 0;
 }
 
-/* Queue pixels [px0, px1) of row py, all fully covered by screen triangle t,
- * for the lanes: whole groups of eight at once, the rest waiting for more of
- * t's pixels. 0 when t's record leaves its pixels to the general path. */
-static inline int queue_run_for_lanes(const KernelFrame *f, PixelBatch *pb, int variant, int32_t t,
-                                      int px0, int px1, int py, int64_t *lane_pixels)
+/* The record of screen triangle t, set up if it is not cached (a record it
+ * replaces is first shaded out of every queue). */
+static LaneTriangle *lane_record(const KernelFrame *f, PixelBatch *pb, int variant, int32_t t, int64_t *lane_pixels)
 {
     int slot = t & (LANE_CACHE - 1);
     LaneTriangle *rec = &pb->lane_cache[slot];
@@ -280,6 +294,78 @@ static inline int queue_run_for_lanes(const KernelFrame *f, PixelBatch *pb, int 
         if (rec->queued) flush_mixed(f, pb, variant, lane_pixels);
         lane_triangle_setup(f, t, rec);
     }
+    return rec;
+}
+
+/* Queue an anti-aliased edge pixel's shares (one per triangle, at the centroid
+ * of its samples) for the lanes; 0 (nothing queued) when a triangle's record
+ * leaves its pixels to the general path or a centroid lies outside the exact
+ * triangle (the lanes' own test, in the same float32 expression). */
+static int queue_edge_pixel(const KernelFrame *f, PixelBatch *pb, int variant, int px, int py, int tx0, int ty0,
+                            int n_uniq, const int32_t *uniq, const int *count, const int *sum_x, const int *sum_y,
+                            int covered, int64_t *lane_pixels)
+{
+    const int samples = f->ip[P_SAMPLES];
+    LaneQueue *q = &pb->edge_points;
+    if (q->n + n_uniq > LANE_QUEUE) flush_mixed(f, pb, variant, lane_pixels);
+    int slots[MAX_SAMPLES], main = 0;
+    float cx[MAX_SAMPLES], cy[MAX_SAMPLES];
+    for (int u = 0; u < n_uniq; u++) {
+        LaneTriangle *rec = lane_record(f, pb, variant, uniq[u], lane_pixels);
+        if (!rec->usable) return 0;
+        slots[u] = uniq[u] & (LANE_CACHE - 1);
+        for (int v = 0; v < u; v++)
+            if (slots[v] == slots[u]) return 0;   /* two of its triangles share a slot */
+        cx[u] = (float)(px + (double)sum_x[u] / (count[u] * (double)SUBPIXEL_ONE));
+        cy[u] = (float)(py + (double)sum_y[u] / (count[u] * (double)SUBPIXEL_ONE));
+        float dx = cx[u] - rec->rx, dy = cy[u] - rec->ry;
+        for (int k = 0; k < 3; k++)
+            if (rec->l0[k] + rec->lx[k] * dx + rec->ly[k] * dy < -1e-6f) return 0;
+        if (count[u] > count[main]) main = u;
+    }
+    for (int u = 0; u < n_uniq; u++) {
+        int i = q->n++;
+        q->slot[i] = slots[u]; q->px[i] = px; q->py[i] = py; q->cx[i] = cx[u]; q->cy[i] = cy[u];
+        q->general[i] = 0;
+        q->weight[i] = (float)((double)count[u] / samples);
+        q->cell[i] = (py - ty0) * TILE_SIZE + (px - tx0);
+        q->main[i] = u == main;
+        pb->lane_cache[slots[u]].queued++;
+    }
+    pb->edge_cell[pb->n_edges] = (py - ty0) * TILE_SIZE + (px - tx0);
+    pb->edge_covered[pb->n_edges++] = covered;
+    ++*lane_pixels;
+    return 1;
+}
+
+/* The edge pixels of a tile, once all their shares are in: the background
+ * behind their uncovered samples, the colour clamp, the write. */
+static void finish_edge_pixels(const KernelFrame *f, PixelBatch *pb, int tx0, int ty0)
+{
+    const int samples = f->ip[P_SAMPLES], W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT];
+    const float *bg = f->fp + F_BACKGROUND;
+    for (int e = 0; e < pb->n_edges; e++) {
+        int cell = pb->edge_cell[e];
+        int px = tx0 + cell % TILE_SIZE, py = ty0 + cell / TILE_SIZE;
+        float *acc = pb->edge_accumulate + 4 * cell;
+        double empty = (double)(samples - pb->edge_covered[e]) / samples;
+        int64_t o = (int64_t)(H - 1 - py) * W + px;
+        for (int k = 0; k < 4; k++) {
+            f->out_color[4 * o + k] = clamp_color(acc[k] + empty * bg[k]);
+            acc[k] = 0;
+        }
+    }
+    pb->n_edges = 0;
+}
+
+/* Queue pixels [px0, px1) of row py, all fully covered by screen triangle t,
+ * for the lanes: whole groups of eight at once, the rest waiting for more of
+ * t's pixels. 0 when t's record leaves its pixels to the general path. */
+static inline int queue_run_for_lanes(const KernelFrame *f, PixelBatch *pb, int variant, int32_t t,
+                                      int px0, int px1, int py, int64_t *lane_pixels)
+{
+    int slot = t & (LANE_CACHE - 1);
+    LaneTriangle *rec = lane_record(f, pb, variant, t, lane_pixels);
     if (!rec->usable) return 0;
     LaneQueue *q = &pb->uniform_group;
     int px = px0;
@@ -318,7 +404,8 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
     for (int i = 0; i < LANE_CACHE; i++) { pb->lane_cache[i].t = -1; pb->lane_cache[i].queued = 0; pb->lane_pending[i].n = 0; }
     pb->pixels = pb->points = 0;
     pb->first[0] = 0;
-    pb->lanes.n = pb->uniform_group.n = 0;
+    pb->lanes.n = pb->uniform_group.n = pb->edge_points.n = 0;
+    pb->n_edges = 0;
     for (int py = ty0; py < ty1; py++) {
         if (samples == 1) {
             /* one sample: each run of pixels showing one triangle at once */
@@ -343,6 +430,22 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
         }
         for (int px = tx0; px < tx1; px++) {
             const int32_t *pid = ids + ((py - ty0) * TILE_SIZE + (px - tx0)) * samples;
+            if (variant != LANES_OFF && pid[0] >= 0) {
+                /* the run of pixels from here whose every sample shows pid[0]'s triangle */
+                const int32_t t = pid[0];
+                int end = px;
+                for (const int32_t *q = pid; end < tx1; end++, q += samples) {
+                    int same = 1;
+                    for (int s = 0; s < samples; s++) same &= q[s] == t;
+                    if (!same) break;
+                }
+                if (end > px && queue_run_for_lanes(f, pb, variant, t, px, end, py, &lane_pixels)) {
+                    shades += end - px;
+                    pixels += end - px;
+                    px = end - 1;
+                    continue;
+                }
+            }
             int32_t uniq[MAX_SAMPLES];
             int count[MAX_SAMPLES], sum_x[MAX_SAMPLES], sum_y[MAX_SAMPLES], n_uniq = 0, covered = 0;
             for (int s = 0; s < samples; s++) {
@@ -359,13 +462,16 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
             if (!covered) { write_background(f, px, py); continue; }
             shades += n_uniq;
             pixels++;
-            if (variant != LANES_OFF && n_uniq == 1 && covered == samples
-                && queue_run_for_lanes(f, pb, variant, uniq[0], px, px + 1, py, &lane_pixels))
+            if (variant != LANES_OFF && queue_edge_pixel(f, pb, variant, px, py, tx0, ty0, n_uniq, uniq, count, sum_x,
+                                                         sum_y, covered, &lane_pixels))
                 continue;
             push_general(f, pb, px, py, n_uniq, uniq, count, sum_x, sum_y, covered);
         }
     }
-    if (variant != LANES_OFF) flush_lanes(f, pb, variant, &lane_pixels);
+    if (variant != LANES_OFF) {
+        flush_lanes(f, pb, variant, &lane_pixels);
+        finish_edge_pixels(f, pb, tx0, ty0);
+    }
     resolve_batch(f, pb);
     stats[S_SHADES] += shades;
     stats[S_PIXELS_SHADED] += pixels;

@@ -37,8 +37,17 @@ typedef struct {
     LaneQueue lanes, uniform_group;
     LaneTriangle lane_cache[LANE_CACHE];
     LanePending lane_pending[LANE_CACHE];
+    /* anti-aliased edge pixels whose shares are shaded in lanes: their
+     * accumulated RGBA per tile cell (zero between tiles) and coverage */
+    LaneQueue edge_points;
+    int n_edges;
+    int32_t edge_cell[TILE_SIZE * TILE_SIZE];
+    int32_t edge_covered[TILE_SIZE * TILE_SIZE];
+    float edge_accumulate[TILE_SIZE * TILE_SIZE * 4];
 } PixelBatch;
 
+/* Once per PixelBatch, before its first tile. */
+static void pixel_batch_init(PixelBatch *pb);
 /* Shade and resolve one tile's pixels from its triangle ids (scratch: batch),
  * the fully covered ones in lanes of `variant` unless it is LANES_OFF. */
 static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,

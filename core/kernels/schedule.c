@@ -143,6 +143,7 @@ static void *tile_worker(void *arg)
     if (!depth || !ids || !batch || (f->ip[P_PASS_COVERAGE] && !coverage)) {
         job->failed = 1; free(depth); free(ids); free(coverage); free(batch); return NULL;
     }
+    pixel_batch_init(batch);
     for (;;) {
         int tile = atomic_fetch_add(&job->next_tile, 1);
         if (tile >= job->tile_end) break;

@@ -14,6 +14,7 @@
 #include "lanes.h"
 #include "shade.h"
 #include "texture.h"
+#include "texture_lanes.h"
 
 enum { LIGHT_KIND_UNLIT, LIGHT_KIND_PRELIT, LIGHT_KIND_PHONG };
 
@@ -124,6 +125,7 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
      * exact one is left to the general path, which moves it onto the edge. */
     const f8 margin = f8_set(-1e-6f);
     unsigned outside = i8_bits((lam[0] < margin) | (lam[1] < margin) | (lam[2] < margin)) & ((1u << n) - 1);
+    if (q->accumulate) outside = 0;   /* resolve.c checked these centroids with this same float expression */
     if (outside)
         for (int i = 0; i < n; i++) general[i] = (outside >> i) & 1;
     if (outside == (1u << n) - 1) return;
@@ -164,12 +166,24 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
             duv[2 + c] = INTERPOLATE(dwdy, uv, c);
         }
         f8 texel[3] = {one, one, one};
-        for (int i = 0; i < n; i++) {
+        const unsigned active = ((1u << n) - 1) & ~outside;
+        int shared = 1;   /* one texture, filter and wrap in every active lane */
+        const LaneTriangle *r0 = lr->rec[__builtin_ctz(active)];
+        for (int i = 0; i < n && shared && !uniform; i++) {
             const LaneTriangle *r = lr->rec[i];
-            if (((outside >> i) & 1) || r->texture < 0) continue;
-            const double d[4] = {duv[0][i], duv[1][i], duv[2][i], duv[3][i]};
-            Texel t = sample_texture(&f->textures, r->texture, r->filter, r->wrap, uv[0][i], uv[1][i], d, lf->lod_bias);
-            texel[0][i] = t.r; texel[1][i] = t.g; texel[2][i] = t.b;
+            shared = !((active >> i) & 1) || (r->texture == r0->texture && r->filter == r0->filter && r->wrap == r0->wrap);
+        }
+        if (shared && r0->texture >= 0 && r0->filter != FILTER_ANISOTROPIC) {
+            sample_texture_lanes(&f->textures, r0->texture, r0->filter, r0->wrap, uv[0], uv[1], duv, lf->lod_bias,
+                                 active, texel);
+        } else {
+            for (int i = 0; i < n; i++) {
+                const LaneTriangle *r = lr->rec[i];
+                if (!((active >> i) & 1) || r->texture < 0) continue;
+                const double d[4] = {duv[0][i], duv[1][i], duv[2][i], duv[3][i]};
+                Texel t = sample_texture(&f->textures, r->texture, r->filter, r->wrap, uv[0][i], uv[1][i], d, lf->lod_bias);
+                texel[0][i] = t.r; texel[1][i] = t.g; texel[2][i] = t.b;
+            }
         }
         for (int c = 0; c < 3; c++) kd[c] = kd[c] * texel[c];
     }
@@ -195,25 +209,40 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
             if (lighting == LIGHT_KIND_PRELIT || with_specular) color[c] += LANE_FIELD(ks[c]) * specular[c];
         }
     }
-    /* a fully covered pixel: its colour times the material's alpha (0 for a holdout) */
     f8 alpha = LANE_FIELD(alpha), rgba[4];
-    for (int c = 0; c < 3; c++) rgba[c] = f8_clamp_color(color[c] * alpha, COLOR_MAX);
-    rgba[3] = f8_clamp_color(alpha, COLOR_MAX);
     f8 depth = zero;
     if (lf->pass_depth) {
         const float *rz = lf->view_row_z;
         depth = -(f8_set(rz[0]) * P[0] + f8_set(rz[1]) * P[1] + f8_set(rz[2]) * P[2] + f8_set(rz[3]));
     }
+    if (q->accumulate) {
+        /* an edge pixel's share: premultiplied colour times its coverage; clamped once the pixel is whole */
+        for (int i = 0; i < n; i++) {
+            if ((outside >> i) & 1) continue;
+            float *cell = q->accumulate + 4 * q->cell[g + i];
+            float share = q->weight[g + i] * alpha[i];
+            for (int c = 0; c < 3; c++) cell[c] += share * color[c][i];
+            cell[3] += share;
+        }
+    } else {
+        /* a fully covered pixel: its colour times the material's alpha (0 for a holdout) */
+        for (int c = 0; c < 3; c++) rgba[c] = f8_clamp_color(color[c] * alpha, COLOR_MAX);
+        rgba[3] = f8_clamp_color(alpha, COLOR_MAX);
+    }
     float quads[4 * LANES];
     const int64_t row0 = (int64_t)(lf->H - 1 - py[0]) * lf->W;
     /* a run of eight pixels of one row (most of a frame): one block store */
-    int run = n == LANES && !outside;
+    int run = n == LANES && !outside && !q->accumulate;
     for (int i = 1; i < LANES && run; i++) run = py[i] == py[0] && px[i] == px[0] + i;
-    f8_store_rgba(rgba, run ? f->out_color + 4 * (row0 + px[0]) : quads);
+    if (!q->accumulate) f8_store_rgba(rgba, run ? f->out_color + 4 * (row0 + px[0]) : quads);
     for (int i = 0; i < n; i++) {
         if ((outside >> i) & 1) continue;
         int64_t o = (int64_t)(lf->H - 1 - py[i]) * lf->W + px[i];
-        if (!run) __builtin_memcpy(f->out_color + 4 * o, quads + 4 * i, 4 * sizeof(float));
+        if (q->accumulate) {
+            if (!q->main[g + i]) continue;
+        } else if (!run) {
+            __builtin_memcpy(f->out_color + 4 * o, quads + 4 * i, 4 * sizeof(float));
+        }
         if (lf->pass_depth) f->out_depth[o] = depth[i];
         if (lf->pass_normal)
             for (int c = 0; c < 3; c++) f->out_normal[3 * o + c] = N[c][i];
@@ -246,6 +275,7 @@ LANE_INLINE void shade_queue_body(const KernelFrame *f, const LaneTriangle *cach
     lf.H = f->ip[P_HEIGHT];
     for (int i = q->n; i % LANES; i++) {   /* pad the last group with its last pixel */
         q->slot[i] = q->slot[q->n - 1];
+        q->weight[i] = q->weight[q->n - 1]; q->cell[i] = q->cell[q->n - 1]; q->main[i] = 0;
         q->px[i] = q->px[q->n - 1]; q->py[i] = q->py[q->n - 1];
         q->cx[i] = q->cx[q->n - 1]; q->cy[i] = q->cy[q->n - 1];
     }

@@ -45,6 +45,15 @@ typedef struct {
     float cx[LANE_QUEUE] __attribute__((aligned(32)));   /* pixel centres */
     float cy[LANE_QUEUE] __attribute__((aligned(32)));
     uint8_t general[LANE_QUEUE];/* set by the lanes: this pixel is left to the general path */
+    /* Points of anti-aliased edge pixels (accumulate != NULL): each lane is one
+     * triangle's share of a pixel, shaded at the centroid of its samples and
+     * added, times `weight` (its samples / all samples), to the pixel's cell of
+     * `accumulate` (RGBA, premultiplied); the pixel's largest share (`main`)
+     * writes the passes. resolve.c adds the background and writes the colour. */
+    float *accumulate;
+    float weight[LANE_QUEUE];
+    int32_t cell[LANE_QUEUE];
+    uint8_t main[LANE_QUEUE];
 } LaneQueue;
 
 /* Pixels of one triangle waiting to fill a group: a full group reads one

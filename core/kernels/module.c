@@ -41,6 +41,7 @@
 #include "texture_lanes.c"
 #include "shade_lanes.c"
 #include "resolve.c"
+#include "scratch.c"
 #include "post.c"
 #include "schedule.c"
 #include "render_buffers.c"

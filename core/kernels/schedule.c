@@ -11,6 +11,7 @@
 #include "schedule.h"
 #include "raster.h"
 #include "resolve.h"
+#include "scratch.h"
 
 static int64_t now_ns(void)
 {
@@ -132,18 +133,16 @@ static void *tile_worker(void *arg)
     const int samples = f->ip[P_SAMPLES];
     const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT], tiles_x = f->ip[P_TILES_X];
     const size_t n = (size_t)TILE_SIZE * TILE_SIZE * samples;
-    float *depth = malloc(n * sizeof(float));
-    int32_t *ids = malloc(n * sizeof(int32_t));
-    int32_t *coverage = f->ip[P_PASS_COVERAGE] ? malloc(n * sizeof(int32_t)) : NULL;
-    PixelBatch *batch = malloc(sizeof(PixelBatch));
+    TileScratch *scratch = scratch_take(n);
+    if (!scratch) { job->failed = 1; return NULL; }
+    float *depth = scratch->depth;
+    int32_t *ids = scratch->ids;
+    int32_t *coverage = f->ip[P_PASS_COVERAGE] ? scratch->coverage : NULL;
+    PixelBatch *batch = scratch->batch;
     /* counted on this thread's stack and added once at the end: the job's
      * per-thread rows share cache lines, and every triangle updates them */
     int64_t stats[STATS_COUNT] = {0};
     const int variant = lane_variant(f);
-    if (!depth || !ids || !batch || (f->ip[P_PASS_COVERAGE] && !coverage)) {
-        job->failed = 1; free(depth); free(ids); free(coverage); free(batch); return NULL;
-    }
-    pixel_batch_init(batch);
     for (;;) {
         int tile = atomic_fetch_add(&job->next_tile, 1);
         if (tile >= job->tile_end) break;
@@ -175,10 +174,7 @@ static void *tile_worker(void *arg)
         stats[S_TILES]++;
     }
     for (int i = 0; i < STATS_COUNT; i++) job->stats[w->index][i] = stats[i];
-    free(depth);
-    free(ids);
-    free(coverage);
-    free(batch);
+    scratch_give(scratch);
     return NULL;
 }
 

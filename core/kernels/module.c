@@ -33,6 +33,7 @@
 #include "setup.c"
 #include "transform.c"
 #include "raster.c"
+#include "raster_blocks.c"
 #include "interpolate.c"
 #include "texture.c"
 #include "shade.c"
@@ -358,7 +359,14 @@ static PyObject *py_assemble_mesh(PyObject *self, PyObject *args)
     return PyLong_FromLongLong((long long)repaired);
 }
 
+static PyObject *py_raster_build(PyObject *self, PyObject *args)
+{
+    return PyUnicode_FromString(raster_build_name());
+}
+
 static PyMethodDef methods[] = {
+    {"raster_build", py_raster_build, METH_NOARGS,
+     "The rasterizer build chosen at load: 'avx2', 'baseline' (TESSERA_SIMD=0) or 'scalar' (TESSERA_RASTER=scalar)."},
     {"transform_vertices", py_transform_vertices, METH_VARARGS,
      "World (relative to the camera) and clip coordinates of one mesh's vertices."},
     {"assemble_mesh", py_assemble_mesh, METH_VARARGS,
@@ -381,6 +389,12 @@ PyMODINIT_FUNC PyInit__kernels(void)
     PyObject *m = PyModule_Create(&module);
     if (!m) return NULL;
     choose_lighting_build();
+    const char *why = NULL;
+    if (choose_raster_build(&why) < 0) {
+        PyErr_SetString(PyExc_ImportError, why);
+        Py_DECREF(m);
+        return NULL;
+    }
     if (add_constants(m) < 0 || add_layouts(m) < 0) { Py_DECREF(m); return NULL; }
     return m;
 }

@@ -13,13 +13,6 @@
  * by a pixel each way for samples on pixel edges). */
 #define SMALL_BOX_PIXELS 16
 
-typedef struct {
-    int64_t a[3], b[3];     /* E_k(p) = a_k * px + b_k * py + c_k, px/py fixed point */
-    int64_t c[3];
-    int64_t bias[3];        /* 0 for top-left edges, -1 otherwise: E + bias >= 0 is inside */
-    double inv_area2;
-} EdgeSetup;
-
 static inline int64_t floor_div(int64_t n, int64_t d)   /* d > 0 */
 {
     int64_t q = n / d;
@@ -47,11 +40,14 @@ static void edge_setup(const int32_t *xy, EdgeSetup *e)
 }
 
 /* Rasterize screen triangle t into one tile's sample buffers (depth keys and
- * triangle ids, SAMPLES interleaved per pixel). Reversed Z: larger is nearer;
- * strict '>' lets the earlier triangle keep a tie. `coverage`, when asked for,
- * counts every triangle that covers a sample (the overdraw pass, and the
- * watertightness tests' additive buffer). */
-static void rasterize_triangle(const KernelFrame *f, int32_t t, int tx0, int ty0, int tx1, int ty1,
+ * triangle ids, SAMPLES interleaved per pixel), one sample at a time, in
+ * exact 64-bit arithmetic: TESSERA_RASTER=scalar, and the block rasterizer's
+ * path for triangles too large for its 32-bit lanes (raster_blocks.c).
+ * Reversed Z: larger is nearer; strict '>' lets the earlier triangle keep a
+ * tie. `coverage`, when asked for, counts every triangle that covers a sample
+ * (the overdraw pass, and the watertightness tests' additive buffer). */
+__attribute__((optimize("fp-contract=off")))
+static void rasterize_triangle_scalar(const KernelFrame *f, int32_t t, int tx0, int ty0, int tx1, int ty1,
                                float *depth, int32_t *ids, int32_t *coverage, int64_t *stats)
 {
     const int32_t *xy = f->tri.xy + 6 * (int64_t)t;

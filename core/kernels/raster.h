@@ -15,9 +15,14 @@ typedef struct {
 
 static void edge_setup(const int32_t *xy, EdgeSetup *e);
 
+/* The lane layout of one frame's samples, made once per tile worker (free()
+ * it); NULL when out of memory. */
+typedef struct RasterLanes RasterLanes;
+static RasterLanes *raster_lanes_new(const KernelFrame *f);
+
 /* Screen triangle t into one tile's sample buffers, the build chosen at load
  * (choose_raster_build); every build writes the same buffers. */
-static void rasterize_triangle(const KernelFrame *f, int32_t t, int tx0, int ty0, int tx1, int ty1,
+static void rasterize_triangle(const KernelFrame *f, const RasterLanes *lanes, int32_t t, int tx0, int ty0, int tx1, int ty1,
                                float *depth, int32_t *ids, int32_t *coverage, int64_t *stats);
 static void rasterize_triangle_scalar(const KernelFrame *f, int32_t t, int tx0, int ty0, int tx1, int ty1,
                                       float *depth, int32_t *ids, int32_t *coverage, int64_t *stats);

@@ -12,10 +12,12 @@
 #include "raster.h"
 #include "resolve.h"
 
+/* This thread's CPU time: the raster and shade counters (raster_cpu_ms,
+ * shade_cpu_ms) leave out the time the thread waited for a core. */
 static int64_t now_ns(void)
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
 }
 
@@ -82,11 +84,12 @@ static void *tile_worker(void *arg)
     int32_t *ids = malloc(n * sizeof(int32_t));
     int32_t *coverage = f->ip[P_PASS_COVERAGE] ? malloc(n * sizeof(int32_t)) : NULL;
     PixelBatch *batch = malloc(sizeof(PixelBatch));
+    RasterLanes *lanes = raster_lanes_new(f);
     /* counted on this thread's stack and added once at the end: the job's
      * per-thread rows share cache lines, and every triangle updates them */
     int64_t stats[STATS_COUNT] = {0};
-    if (!depth || !ids || !batch || (f->ip[P_PASS_COVERAGE] && !coverage)) {
-        job->failed = 1; free(depth); free(ids); free(coverage); free(batch); return NULL;
+    if (!depth || !ids || !batch || !lanes || (f->ip[P_PASS_COVERAGE] && !coverage)) {
+        job->failed = 1; free(depth); free(ids); free(coverage); free(batch); free(lanes); return NULL;
     }
     for (;;) {
         int tile = atomic_fetch_add(&job->next_tile, 1);
@@ -104,7 +107,7 @@ static void *tile_worker(void *arg)
         for (size_t i = 0; i < n; i++) { depth[i] = -INFINITY; ids[i] = -1; }
         if (coverage) memset(coverage, 0, n * sizeof(int32_t));
         for (int32_t i = f->tile_offsets[tile]; i < f->tile_offsets[tile + 1]; i++)
-            rasterize_triangle(f, f->tile_triangles[i], tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
+            rasterize_triangle(f, lanes, f->tile_triangles[i], tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
         if (coverage)
             for (int py = ty0; py < ty1; py++)
                 memcpy(f->out_coverage + ((int64_t)(H - 1 - py) * W + tx0) * samples,
@@ -123,6 +126,7 @@ static void *tile_worker(void *arg)
     free(ids);
     free(coverage);
     free(batch);
+    free(lanes);
     return NULL;
 }
 

@@ -66,7 +66,13 @@ enum { TESSERA_FLOAT_PARAMS(TESSERA_ENUM_OFFSET) };
     X(P_PASS_MESH_INDEX)
 enum { TESSERA_INT_PARAMS(TESSERA_ENUM_NAME) INT_PARAMS };
 
-/* Statistics, int64, summed over threads. */
+/* Statistics, int64, summed over threads. S_SAMPLES_TESTED counts the
+ * samples whose inside test ran one by one: the scalar path's (the pixels of
+ * each row's span), the block rasterizer's lanes inside the box in blocks its
+ * block tests left partial (samples of accepted blocks are not tested one by
+ * one, and lanes of a partial block outside the triangle's span are); so it
+ * differs between raster builds. S_SAMPLES_WRITTEN (depth test passed) does
+ * not. S_RASTER_NS and S_SHADE_NS are the tile workers' thread CPU time. */
 #define TESSERA_STATS(X) \
     X(S_TRIANGLES_BINNED) X(S_SAMPLES_TESTED) X(S_SAMPLES_WRITTEN) X(S_PIXELS_SHADED) \
     X(S_SHADES) X(S_RASTER_NS) X(S_SHADE_NS) X(S_TILES)

@@ -223,10 +223,6 @@ ALWAYS_INLINE void rasterize_triangle_blocks_body(const KernelFrame *f, const Ra
     int y0 = bb[1] > ty0 ? bb[1] : ty0, y1 = bb[3] < ty1 ? bb[3] : ty1;
     if (x0 >= x1 || y0 >= y1) return;
 
-    if ((x1 - x0) * (y1 - y0) <= SCALAR_BOX_PIXELS) {
-        rasterize_triangle_scalar(f, t, tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
-        return;
-    }
     LaneTriangle r;
     edge_setup(xy, &r.e);
     for (int k = 0; k < 3; k++) {
@@ -331,8 +327,12 @@ static const char *raster_build_name(void)
 static void rasterize_triangle(const KernelFrame *f, const RasterLanes *l, int32_t t, int tx0, int ty0, int tx1, int ty1,
                                float *depth, int32_t *ids, int32_t *coverage, int64_t *stats)
 {
-    if (raster_build == RASTER_AVX2) rasterize_triangle_avx2(f, l, t, tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
-    else if (raster_build == RASTER_BASELINE)
-        rasterize_triangle_baseline(f, l, t, tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
-    else rasterize_triangle_scalar(f, t, tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
+    /* tiny boxes straight to the scalar path, which inlines here */
+    const int32_t *bb = f->tri.bbox + 4 * (int64_t)t;
+    int x0 = bb[0] > tx0 ? bb[0] : tx0, x1 = bb[2] < tx1 ? bb[2] : tx1;
+    int y0 = bb[1] > ty0 ? bb[1] : ty0, y1 = bb[3] < ty1 ? bb[3] : ty1;
+    if (raster_build == RASTER_SCALAR || (int64_t)(x1 - x0) * (y1 - y0) <= SCALAR_BOX_PIXELS)
+        rasterize_triangle_scalar(f, t, tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
+    else if (raster_build == RASTER_AVX2) rasterize_triangle_avx2(f, l, t, tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
+    else rasterize_triangle_baseline(f, l, t, tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
 }

@@ -19,20 +19,22 @@
  * still arrive in bin order, and the strict '>' keeps the earlier on a tie.
  *
  * Why 32-bit lanes cannot overflow. A block's lanes hold v_k = E_k(p) + bias_k
- * - o_k for sample points p of the block's rectangle R (its pixels, corners
- * included, in fixed point), with o_k = 0 for an edge partial in the block and
- * o_k = the edge's smallest value over the block's samples when every sample
- * is inside it. Let span_k = |a_k| w + |b_k| h, w and h R's sides in fixed
- * point: every value of E_k + bias_k on R lies within span_k of any other.
- * A partial edge takes a negative and a non-negative value on R, an accepted
- * edge takes the value o_k there, so |v_k| <= span_k + 1 either way. Blocks
- * are at most 16 pixels a side (w, h <= 2^12) and the block path takes only
- * triangles with |a_k| + |b_k| <= 2^18 (edges under 1024 pixels a side), so
- * |v_k| <= 2^30 + 1 < 2^31. Lane arithmetic is modulo 2^32 (unsigned), so
- * any intermediate sum may wrap: a lane's final value is the true one.
- * Larger triangles take the scalar path, whose int64 bound is limits.h's.
- * The depth weights are w_k = (double)v_k + (double)(o_k - bias_k) = E_k(p):
- * both terms are integers below 2^53, so the sum is exact, as the scalar
+ * - o_k for samples p of the block only (lanes of pixels outside the box are
+ * computed, then masked, but are still the block's samples), so v_k lies in
+ * [lo_k - o_k, hi_k - o_k], lo_k and hi_k the extremes classify_block finds.
+ * Those differ by at most span_k = (|a_k| + |b_k|) 2^8 16: a block is at most
+ * 16 pixels a side and a sample lies within its pixel. The block path takes
+ * only triangles with |a_k| + |b_k| <= 2^18 (edges under 1024 pixels a side),
+ * so span_k <= 2^30. o_k = 0 when the edge is partial in the block (lo_k < 0
+ * <= hi_k, so |v_k| <= span_k) or when hi_k <= 2^30; otherwise (every sample
+ * inside the edge, far from it) o_k = lo_k and v_k is in [0, span_k]. Either
+ * way |v_k| <= 2^30, and v_k - bias_k (bias_k is 0 or -1) fits too. Lane
+ * arithmetic is modulo 2^32 (unsigned), so an intermediate sum may wrap: a
+ * lane's final value is the true one. Larger triangles take the scalar path,
+ * whose int64 bound is limits.h's.
+ * The depth weights are w_k = (double)(v_k - bias_k) when every o_k is 0 and
+ * (double)v_k + (double)(o_k - bias_k) otherwise, both equal to E_k(p): the
+ * terms are integers below 2^53, so the sum is exact, as the scalar
  * path's (double)(e - bias) is. */
 #include <stdint.h>
 #include <stdlib.h>
@@ -54,14 +56,16 @@ typedef float f32x8 __attribute__((vector_size(32)));
 #define COARSE_BLOCK 16
 #define FINE_BLOCK_H 4
 #define LANE_EDGE_MAX (1 << 18)     /* |a_k| + |b_k| above this: the scalar path (see the bound above) */
+#define LANE_VALUE_MAX (1 << 30)
 
 /* Boxes of at most this many pixels take the scalar path: its setup is
  * cheaper, and a box of a few pixels leaves most of 8 lanes empty (the 1M
  * sphere: 104 against 153 ms of raster CPU time at MSAA 4). */
 #define SCALAR_BOX_PIXELS 16
-#ifndef SKIP_EMPTY
-#define SKIP_EMPTY 0
-#endif
+/* 1: a vector with no lane inside skips its depth keys. The branch costs
+ * more than it saves (fill 10k, raster CPU ms: 8.0 against 7.6 without AA,
+ * 18.5 against 17.3 at MSAA 4; the 9.8k sphere 9.1 against 7.7). */
+#define SKIP_EMPTY_VECTORS 0
 #define ALWAYS_INLINE static inline __attribute__((always_inline))
 
 /* One frame's lane geometry (raster.h). */
@@ -98,11 +102,12 @@ typedef struct {
     u32x8 offset[2][3];     /* lane j of vector h of a group: E_k + bias_k at its sample - E_k at the group's corner */
     u32x8 group_step[3];    /* a_k * group_px * ONE */
     f64x4 d[3], inv_area2;
-    i32x8 id;
+    i32x8 id, bias[3];
 } LaneTriangle;
 
 typedef struct {
-    i32x8 tested, written;  /* lane counts, each lane -1 per sample */
+    int64_t tested;         /* samples of partial blocks inside the box */
+    i32x8 written;          /* each lane -1 per sample written */
 } LaneCounts;
 
 /* The block [X0, X0 + w) x [Y0, Y0 + h) (pixels): 0 rejected, 1 accepted,
@@ -117,8 +122,8 @@ ALWAYS_INLINE int classify_block(const LaneTriangle *r, int64_t X0, int64_t Y0, 
         int64_t lo = corner + (dx < 0 ? dx : 0) + (dy < 0 ? dy : 0) + r->sample_lo[k];
         int64_t hi = corner + (dx > 0 ? dx : 0) + (dy > 0 ? dy : 0) + r->sample_hi[k];
         if (hi < 0) return 0;
-        if (lo >= 0) o[k] = lo;
-        else { o[k] = 0; partial = 1; }
+        if (lo < 0) partial = 1;
+        o[k] = lo >= 0 && hi > LANE_VALUE_MAX ? lo : 0;
     }
     return partial ? 2 : 1;
 }

@@ -4,13 +4,17 @@
  * of 4 lanes and its broadcasts (GCC's generic vector code does each in
  * several instructions where AVX2 has one). */
 
-/* The depth keys of 8 lanes: the scalar path's expression, 4 doubles at a time. */
-LANES_INLINE f32x8 LANES_NAME(lane_keys)(const LaneTriangle *r, const i32x8 v[3], const f64x4 base[3])
+/* The depth keys of 8 lanes: the scalar path's expression, 4 doubles at a
+ * time. The weights are E_k = v_k - bias_k (exact in int32: |v_k| <= 2^30),
+ * plus o_k when the block has offsets (`offsets`, a constant in each copy). */
+LANES_INLINE f32x8 LANES_NAME(lane_keys)(const LaneTriangle *r, const i32x8 v[3], const f64x4 base[3], const int offsets)
 {
     f64x4 lo[3], hi[3];
     for (int k = 0; k < 3; k++) {
-        lo[k] = LANES_TO_F64(low_half(v[k])) + base[k];
-        hi[k] = LANES_TO_F64(high_half(v[k])) + base[k];
+        i32x8 e = offsets ? v[k] : v[k] - r->bias[k];
+        lo[k] = LANES_TO_F64(low_half(e));
+        hi[k] = LANES_TO_F64(high_half(e));
+        if (offsets) { lo[k] += base[k]; hi[k] += base[k]; }
     }
     f32x4 a = __builtin_convertvector((lo[0] * r->d[0] + lo[1] * r->d[1] + lo[2] * r->d[2]) * r->inv_area2, f32x4);
     f32x4 b = __builtin_convertvector((hi[0] * r->d[0] + hi[1] * r->d[1] + hi[2] * r->d[2]) * r->inv_area2, f32x4);
@@ -21,7 +25,8 @@ LANES_INLINE f32x8 LANES_NAME(lane_keys)(const LaneTriangle *r, const i32x8 v[3]
  * (a multiple of group_px), only pixels in [x0, x1) written. */
 LANES_INLINE void LANES_NAME(run_block_vectors)(const RasterLanes *l, const LaneTriangle *r, int64_t X0, int w, int y0, int y1,
                                      int x0, int x1, const int64_t o[3], int partial, int tx0, int ty0,
-                                     float *depth, int32_t *ids, int32_t *coverage, LaneCounts *n, const int vectors)
+                                     float *depth, int32_t *ids, int32_t *coverage, LaneCounts *n, const int vectors,
+                                     const int offsets)
 {
     f64x4 base[3];
     int64_t corner[3];
@@ -30,7 +35,11 @@ LANES_INLINE void LANES_NAME(run_block_vectors)(const RasterLanes *l, const Lane
         corner[k] = r->e.a[k] * (X0 << SUBPIXEL_BITS) + r->e.b[k] * ((int64_t)y0 << SUBPIXEL_BITS) + r->e.c[k] - o[k];
     }
     const int groups = w >> l->group_shift, S = l->samples;
-    const i32x8 left = LANES_SPLAT_I32(x0), right = LANES_SPLAT_I32(x1);
+    const i32x8 before = LANES_SPLAT_I32(x0 - 1), after = LANES_SPLAT_I32(x1), outside = LANES_SPLAT_I32(-1);
+    if (partial) {
+        int c0 = x0 > X0 ? x0 : (int)X0, c1 = x1 < X0 + w ? x1 : (int)X0 + w;
+        n->tested += (int64_t)(y1 - y0) * (c1 - c0) * S;
+    }
     for (int py = y0; py < y1; py++) {
         u32x8 row[2][3];
         for (int k = 0; k < 3; k++) {
@@ -40,14 +49,13 @@ LANES_INLINE void LANES_NAME(run_block_vectors)(const RasterLanes *l, const Lane
         int64_t at = ((int64_t)(py - ty0) * TILE_SIZE + (X0 - tx0)) * S;
         for (int g = 0; g < groups; g++) {
             i32x8 px = LANES_SPLAT_I32((int32_t)X0 + g * l->group_px) + l->lane_px;
-            i32x8 columns = (px >= left) & (px < right);
+            i32x8 columns = (px > before) & (after > px);
             for (int h = 0; h < vectors; h++, at += LANES) {
                 i32x8 v[3] = {(i32x8)row[h][0], (i32x8)row[h][1], (i32x8)row[h][2]};
                 for (int k = 0; k < 3; k++) row[h][k] += r->group_step[k];
-                i32x8 inside = ((v[0] | v[1] | v[2]) >= LANES_SPLAT_I32(0)) & columns;
-                if (partial) n->tested += columns;
-                if (SKIP_EMPTY && !any_lane(inside)) continue;
-                f32x8 key = LANES_NAME(lane_keys)(r, v, base);
+                i32x8 inside = ((v[0] | v[1] | v[2]) > outside) & columns;
+                if (SKIP_EMPTY_VECTORS && !any_lane(inside)) continue;
+                f32x8 key = LANES_NAME(lane_keys)(r, v, base, offsets);
                 f32x8 old;
                 i32x8 old_id, cov;
                 memcpy(&old, depth + at, sizeof old);
@@ -73,8 +81,12 @@ LANES_INLINE void LANES_NAME(run_block)(const RasterLanes *l, const LaneTriangle
                              int x0, int x1, const int64_t o[3], int partial, int tx0, int ty0,
                              float *depth, int32_t *ids, int32_t *coverage, LaneCounts *n)
 {
-    if (l->group_vectors == 1) LANES_NAME(run_block_vectors)(l, r, X0, w, y0, y1, x0, x1, o, partial, tx0, ty0, depth, ids, coverage, n, 1);
-    else LANES_NAME(run_block_vectors)(l, r, X0, w, y0, y1, x0, x1, o, partial, tx0, ty0, depth, ids, coverage, n, 2);
+    const int offsets = (o[0] | o[1] | o[2]) != 0;
+#define RUN(vectors, offsets) \
+    LANES_NAME(run_block_vectors)(l, r, X0, w, y0, y1, x0, x1, o, partial, tx0, ty0, depth, ids, coverage, n, vectors, offsets)
+    if (l->group_vectors == 1) { if (offsets) RUN(1, 1); else RUN(1, 0); }
+    else { if (offsets) RUN(2, 1); else RUN(2, 0); }
+#undef RUN
 }
 
 
@@ -115,11 +127,12 @@ LANES_INLINE void LANES_NAME(rasterize_triangle_blocks_body)(const KernelFrame *
             r.offset[h][k] = (u32x8)(LANES_SPLAT_I32(a) * l->lane_x[h] + LANES_SPLAT_I32(b) * l->lane_y[h] + LANES_SPLAT_I32(bias));
         r.group_step[k] = LANES_SPLAT_U32((uint32_t)(a * (gp << SUBPIXEL_BITS)));
         r.d[k] = splat_f64(dz[k]);
+        r.bias[k] = LANES_SPLAT_I32(bias);
     }
     r.inv_area2 = splat_f64(r.e.inv_area2);
     r.id = LANES_SPLAT_I32(t);
 
-    LaneCounts n = {LANES_SPLAT_I32(0), LANES_SPLAT_I32(0)};
+    LaneCounts n = {0, LANES_SPLAT_I32(0)};
     int64_t o[3];
     /* columns of whole groups, counted from the tile buffer's first column */
     const int gx0 = tx0 + ((x0 - tx0) & -gp);
@@ -148,6 +161,6 @@ LANES_INLINE void LANES_NAME(rasterize_triangle_blocks_body)(const KernelFrame *
                 }
             }
     }
-    stats[S_SAMPLES_TESTED] -= lane_sum(n.tested);
+    stats[S_SAMPLES_TESTED] += n.tested;
     stats[S_SAMPLES_WRITTEN] -= lane_sum(n.written);
 }

@@ -58,9 +58,10 @@ typedef float f32x8 __attribute__((vector_size(32)));
 #define LANE_EDGE_MAX (1 << 18)     /* |a_k| + |b_k| above this: the scalar path (see the bound above) */
 #define LANE_VALUE_MAX (1 << 30)
 
-/* Boxes of at most this many pixels take the scalar path: its setup is
- * cheaper, and a box of a few pixels leaves most of 8 lanes empty (the 1M
- * sphere: 104 against 153 ms of raster CPU time at MSAA 4). */
+/* Boxes of at most this many pixels take the scalar path (rasterize_triangle
+ * decides): its setup is cheaper, and a box of a few pixels leaves most of 8
+ * lanes empty (the 1M sphere's raster CPU ms with every box in lanes: 94
+ * against 68 without AA, 119 against 100 at MSAA 4). */
 #define SCALAR_BOX_PIXELS 16
 /* 1: a vector with no lane inside skips its depth keys. The branch costs
  * more than it saves (fill 10k, raster CPU ms: 8.0 against 7.6 without AA,
@@ -154,12 +155,14 @@ ALWAYS_INLINE int64_t lane_sum(i32x8 v)
 #define LANES_TO_F64(q) ((f64x4)_mm256_cvtepi32_pd((__m128i)(q)))
 #define LANES_SPLAT_I32(x) ((i32x8)_mm256_set1_epi32(x))
 #define LANES_SPLAT_U32(x) ((u32x8)_mm256_set1_epi32((int32_t)(x)))
+#define LANES_SELECT(m, a, b) ((i32x8)_mm256_blendv_epi8((__m256i)(b), (__m256i)(a), (__m256i)(m)))
 #include "raster_lanes.h"
 #undef LANES_NAME
 #undef LANES_INLINE
 #undef LANES_TO_F64
 #undef LANES_SPLAT_I32
 #undef LANES_SPLAT_U32
+#undef LANES_SELECT
 
 /* ... and for the x86-64 baseline (each 8-lane operation in two SSE2 halves). */
 #define LANES_NAME(name) name##_baseline
@@ -167,6 +170,7 @@ ALWAYS_INLINE int64_t lane_sum(i32x8 v)
 #define LANES_TO_F64(q) __builtin_convertvector((q), f64x4)
 #define LANES_SPLAT_I32(x) splat_i32(x)
 #define LANES_SPLAT_U32(x) splat_u32(x)
+#define LANES_SELECT(m, a, b) (((a) & (m)) | ((b) & ~(m)))
 #include "raster_lanes.h"
 
 /* The two builds' entry points. */

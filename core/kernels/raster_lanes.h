@@ -1,8 +1,8 @@
 /* The block rasterizer's lane loops (raster_blocks.c), included once per
  * build: LANES_NAME(name) names this build's copy, LANES_INLINE carries its
  * target, LANES_TO_F64 and LANES_SPLAT_* are its int32 -> double conversion
- * of 4 lanes and its broadcasts (GCC's generic vector code does each in
- * several instructions where AVX2 has one). */
+ * of 4 lanes, its broadcasts and its select by mask (GCC's generic vector
+ * code does each in several instructions where AVX2 has one). */
 
 /* The depth keys of 8 lanes: the scalar path's expression, 4 doubles at a
  * time. The weights are E_k = v_k - bias_k (exact in int32: |v_k| <= 2^30),
@@ -61,8 +61,8 @@ LANES_INLINE void LANES_NAME(run_block_vectors)(const RasterLanes *l, const Lane
                 memcpy(&old, depth + at, sizeof old);
                 memcpy(&old_id, ids + at, sizeof old_id);
                 i32x8 nearer = (key > old) & inside;
-                i32x8 new_depth = ((i32x8)key & nearer) | ((i32x8)old & ~nearer);
-                i32x8 new_id = (r->id & nearer) | (old_id & ~nearer);
+                i32x8 new_depth = LANES_SELECT(nearer, (i32x8)key, (i32x8)old);
+                i32x8 new_id = LANES_SELECT(nearer, r->id, old_id);
                 memcpy(depth + at, &new_depth, sizeof new_depth);
                 memcpy(ids + at, &new_id, sizeof new_id);
                 n->written += nearer;

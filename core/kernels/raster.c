@@ -77,8 +77,8 @@ static void rasterize_triangle_scalar(const KernelFrame *f, int32_t t, int tx0, 
      * per-sample tests below decide coverage either way. */
     int64_t reach[3];
     for (int k = 0; k < 3; k++) {
-        reach[k] = sample_e[0][k];
-        for (int s = 1; s < samples; s++) reach[k] = sample_e[s][k] > reach[k] ? sample_e[s][k] : reach[k];
+        reach[k] = INT64_MIN;       /* samples >= 1: the largest offset replaces it */
+        for (int s = 0; s < samples; s++) reach[k] = sample_e[s][k] > reach[k] ? sample_e[s][k] : reach[k];
     }
 
     const int tile_w = TILE_SIZE;

@@ -34,6 +34,7 @@
 #include "clip.c"
 #include "transform.c"
 #include "raster.c"
+#include "raster_blocks.c"
 #include "interpolate.c"
 #include "texture.c"
 #include "shade.c"
@@ -402,9 +403,16 @@ static PyObject *py_lane_variant(PyObject *self, PyObject *args)
     return Py_BuildValue("(ss)", names[variant], lanes_use_avx2() ? "avx2" : "baseline");
 }
 
+static PyObject *py_raster_build(PyObject *self, PyObject *args)
+{
+    return PyUnicode_FromString(raster_build_name());
+}
+
 static PyMethodDef methods[] = {
     {"lane_variant", py_lane_variant, METH_VARARGS,
      "The shading variant (name, build) render_tiles runs in float32 lanes for (ip, materials)."},
+    {"raster_build", py_raster_build, METH_NOARGS,
+     "The rasterizer build chosen at load: 'avx2', 'baseline' (TESSERA_SIMD=0) or 'scalar' (TESSERA_RASTER=scalar)."},
     {"transform_vertices", py_transform_vertices, METH_VARARGS,
      "World (relative to the camera) and clip coordinates of one mesh's vertices."},
     {"assemble_mesh", py_assemble_mesh, METH_VARARGS,
@@ -432,6 +440,12 @@ PyMODINIT_FUNC PyInit__kernels(void)
     if (!m) return NULL;
     choose_lighting_build();
     choose_lanes_build();
+    const char *why = NULL;
+    if (choose_raster_build(&why) < 0) {
+        PyErr_SetString(PyExc_ImportError, why);
+        Py_DECREF(m);
+        return NULL;
+    }
     if (add_constants(m) < 0 || add_layouts(m) < 0) { Py_DECREF(m); return NULL; }
     return m;
 }

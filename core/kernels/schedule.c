@@ -13,10 +13,12 @@
 #include "resolve.h"
 #include "scratch.h"
 
+/* This thread's CPU time: the raster and shade counters (raster_cpu_ms,
+ * shade_cpu_ms) leave out the time the thread waited for a core. */
 static int64_t now_ns(void)
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
 }
 
@@ -134,7 +136,13 @@ static void *tile_worker(void *arg)
     const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT], tiles_x = f->ip[P_TILES_X];
     const size_t n = (size_t)TILE_SIZE * TILE_SIZE * samples;
     TileScratch *scratch = scratch_take(n);
-    if (!scratch) { job->failed = 1; return NULL; }
+    /* the lanes' sample layout (a few hundred bytes, made per frame: it depends on the samples) */
+    RasterLanes *lanes = scratch ? raster_lanes_new(f) : NULL;
+    if (!scratch || !lanes) {
+        job->failed = 1;
+        if (scratch) scratch_give(scratch);
+        return NULL;
+    }
     float *depth = scratch->depth;
     int32_t *ids = scratch->ids;
     int32_t *coverage = f->ip[P_PASS_COVERAGE] ? scratch->coverage : NULL;
@@ -159,7 +167,7 @@ static void *tile_worker(void *arg)
         for (size_t i = 0; i < n; i++) { depth[i] = -INFINITY; ids[i] = -1; }
         if (coverage) memset(coverage, 0, n * sizeof(int32_t));
         for (int32_t i = f->tile_offsets[tile]; i < f->tile_offsets[tile + 1]; i++)
-            rasterize_triangle(f, f->tile_triangles[i], tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
+            rasterize_triangle(f, lanes, f->tile_triangles[i], tx0, ty0, tx1, ty1, depth, ids, coverage, stats);
         if (coverage)
             for (int py = ty0; py < ty1; py++)
                 memcpy(f->out_coverage + ((int64_t)(H - 1 - py) * W + tx0) * samples,
@@ -175,6 +183,7 @@ static void *tile_worker(void *arg)
     }
     for (int i = 0; i < STATS_COUNT; i++) job->stats[w->index][i] = stats[i];
     scratch_give(scratch);
+    free(lanes);
     return NULL;
 }
 

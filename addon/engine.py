@@ -19,7 +19,7 @@ import bpy
 
 import tessera
 
-from . import taa_history
+from . import taa_history, timings
 from .export.texture_cache import TEXTURES
 from .properties import samples_for
 from .result import register_passes, write_frame
@@ -44,6 +44,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         from .export.budget import reworded  # noqa: PLC0415 - keeps registration light
 
         self._result_bytes = 0
+        self._timings = timings.start(depsgraph.view_layer.name, new_render=not hasattr(self, "_timings"))
         textures = TEXTURES.begin()   # what a failed or cancelled render read is not kept
         finished = False
         try:
@@ -64,6 +65,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
             self._fail(f"unexpected {type(e).__name__}: {e} (details in the console)")
         finally:
             textures.close()
+            self._timings.finished, self._timings.completed = time.perf_counter(), finished
             if not finished:   # a failed or cancelled frame breaks the sequence
                 taa_history.forget(depsgraph.scene, depsgraph.view_layer)
 
@@ -94,13 +96,17 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
                                              ("normal", view_layer.use_pass_normal),
                                              ("uv", view_layer.use_pass_uv)) if on)
         views = self._views(view_layer.name)
+        timed = self._timings
         self.update_stats("", f"Tessera | {view_layer.name} | checking the memory budget")
-        probe = _budget.probe_settings(scene, props, passes, samples_for(props.aa, props.aa_samples)[0])
-        budget = _budget.budget_bytes(props)
-        self._result_bytes = _budget.check_before_export(depsgraph, probe, budget, len(views))
+        with timed.phase("memory budget"):
+            probe = _budget.probe_settings(scene, props, passes, samples_for(props.aa, props.aa_samples)[0])
+            budget = _budget.budget_bytes(props)
+            self._result_bytes = _budget.check_before_export(depsgraph, probe, budget, len(views))
         self.update_stats("", f"Tessera | {view_layer.name} | exporting scene")
-        start = time.perf_counter()
-        exported = export_scene(depsgraph, cancel=self.test_break, status=lambda text: self.update_stats("", text))
+        with timed.phase("export"):
+            exported = export_scene(depsgraph, cancel=self.test_break,
+                                    status=lambda text: self.update_stats("", text))
+        timed.export_steps = dict(exported.timings)
         if self.test_break():
             return
         tscene, settings, note = render_settings(props, exported, passes, budget - self._result_bytes)
@@ -114,16 +120,20 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
                 scene_for_view.camera = view_camera(self, depsgraph, scene, exported.width, exported.height)
             shown = f" | view {view}" if view else ""
             self.update_stats("", f"Tessera | {view_layer.name}{shown} | rendering")
-            with taa_history.carried(scene, view_layer, settings, props, view) as history:
+            with taa_history.carried(scene, view_layer, settings, props, view) as history, \
+                    timed.phase("core render"):
                 frame = tessera.render(scene_for_view, settings, cancel=self.test_break, history=history,
                                        progress=lambda f, i=i: self.update_progress((i + f) / len(views)))
-            write_frame(self, frame, exported.region, layer=view_layer.name, view=view)
+            timed.add_core_report(frame.report)
+            with timed.phase("result write"):
+                write_frame(self, frame, exported.region, layer=view_layer.name, view=view)
             warnings += [w for w in frame.report.warnings if w not in warnings]
             reports.append(frame.report)
         for warning in warnings:
             self.report({'WARNING'}, f"Tessera: {warning}")
-        total = time.perf_counter() - start
-        self.update_stats("", f"Tessera | {total * 1e3:.0f} ms (export {exported.seconds * 1e3:.0f} ms)")
+        timed.finished = time.perf_counter()
+        self.update_stats("", f"Tessera | {view_layer.name} | {timed.summary()}")
+        print(f"Tessera: {view_layer.name}: {timed.summary()}")
         print(f"Tessera: exported in {exported.seconds * 1e3:.1f} ms; {'; '.join(exported.notes)}")
         for report in reports:
             print(report)

@@ -188,13 +188,24 @@ class Timings(dict):
 def _drop_non_finite(positions, triangles, loops, tri_face):
     """Triangles that use a vertex that is not a finite number, removed; such
     vertices (now unused) set to 0 so that core's validation passes. Returns
-    the kept arrays and the count dropped (0 and the inputs when all are finite)."""
-    finite = np.isfinite(positions).all(axis=1)
-    if finite.all():
+    the kept arrays and the count dropped (0 and the inputs when all are finite).
+    ``loops`` None: the corners are in triangle order (see extract)."""
+    if np.isfinite(positions).all():   # the common case, without a per-vertex mask
         return positions, triangles, loops, tri_face, 0
+    finite = np.isfinite(positions).all(axis=1)
     keep = finite[triangles].all(axis=1)
+    if loops is None:
+        loops = np.arange(3 * len(triangles), dtype=np.intp).reshape(-1, 3)
     positions = np.where(finite[:, None], positions, np.float32(0))
     return positions, triangles[keep], loops[keep], tri_face[keep], int(len(keep) - keep.sum())
+
+
+def _per_corner(corner_values, loops, n_tri: int, width: int) -> np.ndarray:
+    """(T, 3, width) values of the triangles' corners from Blender's per-corner array.
+    ``loops`` None (corners in triangle order): a view, no copy."""
+    if loops is None:
+        return corner_values.reshape(n_tri, 3, width)
+    return np.take(corner_values.reshape(-1, width), loops.reshape(-1), axis=0).reshape(n_tri, 3, width)
 
 
 def _repair_normals(normals, positions, triangles):
@@ -231,8 +242,15 @@ def extract(mesh, name: str, need_uv: bool, uv_name: Optional[str] = None,
     tri_face = np.empty(n_tri, np.int32)
     mesh.loop_triangle_polygons.foreach_get("value", tri_face)
     t = tm.lap("read topology", t)
-    loops = triangle_corners(mesh, tri_face, corner_verts, positions)
-    triangles = np.take(corner_verts, loops.reshape(-1)).reshape(n_tri, 3)
+    if len(corner_verts) == 3 * n_tri and np.array_equal(tri_face, np.arange(n_tri, dtype=np.int32)):
+        # Triangles only (one triangle a face, three corners a triangle): triangle t is
+        # corners 3t, 3t+1, 3t+2 in order, so every per-corner array is already per
+        # triangle corner (no gather, no copy).
+        loops = None
+        triangles = corner_verts.reshape(n_tri, 3)
+    else:
+        loops = triangle_corners(mesh, tri_face, corner_verts, positions)
+        triangles = np.take(corner_verts, loops.reshape(-1)).reshape(n_tri, 3)
     positions, triangles, loops, tri_face, dropped = _drop_non_finite(positions, triangles, loops, tri_face)
     if dropped:
         if warn is not None:
@@ -241,14 +259,13 @@ def extract(mesh, name: str, need_uv: bool, uv_name: Optional[str] = None,
         n_tri = len(triangles)
         if not n_tri:
             return None
-    flat = loops.reshape(-1)
     t = tm.lap("triangulate", t)
 
     n_corner = len(corner_verts)
     corner_normals = np.empty(n_corner * 3, np.float32)
     mesh.corner_normals.foreach_get("vector", corner_normals)
     t = tm.lap("normals: read", t)
-    normals = np.take(corner_normals.reshape(n_corner, 3), flat, axis=0).reshape(n_tri, 3, 3)
+    normals = _per_corner(corner_normals, loops, n_tri, 3)
     if dropped:
         normals = _repair_normals(normals, positions, triangles)
     t = tm.lap("normals: per corner", t)
@@ -258,8 +275,7 @@ def extract(mesh, name: str, need_uv: bool, uv_name: Optional[str] = None,
         layer = pick_uv_layer(mesh, uv_name)
         if layer is not None:
             layer_name = layer.name
-            corner_uv = _float_attribute(mesh, layer_name, 2, n_corner)
-            uvs = np.take(corner_uv, flat, axis=0).reshape(n_tri, 3, 2)
+            uvs = _per_corner(_float_attribute(mesh, layer_name, 2, n_corner), loops, n_tri, 2)
         t = tm.lap("uvs", t)
 
     n_slots = len(mesh.materials)

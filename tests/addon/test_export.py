@@ -350,6 +350,32 @@ def test_triangles_only_mesh(scene):
     assert np.array_equal(m.triangles, corner_verts_of(obj)[blender_loops(evaluated(obj))])
 
 
+def test_triangles_only_mesh_reads_blenders_corner_normals_and_uvs(scene):
+    # A Triangulate modifier makes the evaluated mesh triangles only: the export then takes
+    # Blender's per-corner arrays as they are, without gathering them through the loops.
+    obj = _random_mesh(scene, "TriGrid", n=16, tris=False)
+    me = obj.data
+    rng = np.random.default_rng(7)
+    layer = me.uv_layers.new(name="UVMap")
+    me.attributes[layer.name].data.foreach_set("vector", rng.uniform(0, 1, 2 * len(me.loops)).astype(np.float32))
+    sharp = rng.uniform(size=len(me.edges)) < 0.3      # split corner normals: each corner its own
+    me.edges.foreach_set("use_edge_sharp", sharp)
+    me.shade_smooth()
+    obj.modifiers.new("tri", "TRIANGULATE")
+    ev = evaluated(obj)
+    loops = blender_loops(ev)
+    assert np.array_equal(loops.ravel(), np.arange(len(ev.loops)))   # the triangles-only layout
+    normals = np.empty(3 * len(ev.loops), np.float32)
+    ev.corner_normals.foreach_get("vector", normals)
+    uv = np.empty(2 * len(ev.loops), np.float32)
+    ev.attributes["UVMap"].data.foreach_get("vector", uv)
+    m = mesh_named(export(uvs=True), "TriGrid")
+    assert np.array_equal(m.triangles, corner_verts_of(obj)[loops])
+    assert np.array_equal(m.normals, normals.reshape(-1, 3)[loops])
+    assert np.array_equal(m.uvs, uv.reshape(-1, 2)[loops])
+    assert len(np.unique(m.normals.reshape(-1, 3), axis=0)) > len(ev.vertices)   # normals were split
+
+
 def corner_verts_of(obj):
     return xmesh.read_corner_verts(evaluated(obj))
 

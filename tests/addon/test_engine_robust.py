@@ -302,20 +302,25 @@ def test_non_finite_vertices_drop_only_their_triangles(clean_scene, tmp_path, ca
 
 
 def test_frame_written_in_bands_is_the_same_image(clean_scene, tmp_path):
-    """Blender's foreach_set counts in a C int: large frames are written in bands of rows."""
+    """Frames are written in bands of rows (each flipped into a reused buffer): every pass,
+    with a border, the same whether a band is five rows or the whole frame."""
     add_cube(clean_scene)
-    clean_scene.view_layers[0].use_pass_z = True
+    layer = clean_scene.view_layers[0]
+    layer.use_pass_z = layer.use_pass_normal = layer.use_pass_uv = True
     clean_scene.render.use_border = True
     clean_scene.render.border_min_x, clean_scene.render.border_max_x = 0.1, 0.85
     clean_scene.render.border_min_y, clean_scene.render.border_max_y = 0.2, 0.9
     result = addon_module("result")
-    render_to(clean_scene, tmp_path / "whole.exr", "OPEN_EXR_MULTILAYER")
     saved = result.BAND_FLOATS
-    result.BAND_FLOATS = 4 * 96 * 5          # five rows a band
     try:
+        result.BAND_FLOATS = 4 * 96 * 5          # five rows a band
         render_to(clean_scene, tmp_path / "bands.exr", "OPEN_EXR_MULTILAYER")
+        result.BAND_FLOATS = 2**26               # the whole frame in one band
+        render_to(clean_scene, tmp_path / "whole.exr", "OPEN_EXR_MULTILAYER")
     finally:
         result.BAND_FLOATS = saved
-    whole, bands = read(tmp_path / "whole.exr")[0], read(tmp_path / "bands.exr")[0]
+    (whole, names), bands = read(tmp_path / "whole.exr"), read(tmp_path / "bands.exr")[0]
+    assert any(n.endswith("Depth.Z") for n in names) and any(n.endswith("UV.A") for n in names), names
+    assert any(n.endswith("Normal.X") for n in names), names
     assert np.array_equal(whole, bands)
     assert (whole[..., 3] > 0.5).sum() > 100

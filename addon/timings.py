@@ -8,6 +8,9 @@ renders and copies the frame into Blender's result. The engine fills a
 same process can place the engine's start and end among its own clocks, e.g.
 a ``render_pre`` handler's) and keeps the last render's records in ``LAST``;
 the split is also the render's final status line and one console line.
+Each phase also has its CPU time on the engine's thread: the export and the
+result write run there alone, so that figure holds on a loaded machine (the
+core's worker threads have their own counters in its report).
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ class RenderTimings:
     started: float = 0.0                              # perf_counter at RenderEngine.render's entry
     finished: float = 0.0                             # ... and at its exit (0 while it runs)
     phases: dict = field(default_factory=dict)        # seconds per PHASES entry, summed over views
+    phases_cpu: dict = field(default_factory=dict)    # the same in CPU seconds of the engine's thread
     export_steps: dict = field(default_factory=dict)  # export.Export.timings
     core_stages: dict = field(default_factory=dict)   # seconds per core report stage, summed over views
     completed: bool = False                           # False: failed or cancelled
@@ -33,11 +37,12 @@ class RenderTimings:
     def phase(self, name: str):
         if name not in PHASES:
             raise ValueError(f"unknown render phase {name!r}: expected one of {PHASES}")
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         try:
             yield
         finally:
             self.phases[name] = self.phases.get(name, 0.0) + (time.perf_counter() - start)
+            self.phases_cpu[name] = self.phases_cpu.get(name, 0.0) + (time.thread_time() - start_cpu)
 
     def add_core_report(self, report) -> None:
         for stage in report.stages:

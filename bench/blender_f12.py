@@ -65,8 +65,10 @@ ENGINES = ("TESSERA", "BLENDER_WORKBENCH")
 SAMPLES = sorted(glob.glob(os.path.join(REPO, "sample_blends", "*.blend")))
 BUILT = {"sphere": "1M-triangle sphere", "fill": "fill-bound plane (10k triangles)"}
 # The engine's phases and what surrounds them, in the order they run
-SPLIT = ("Blender before", "memory budget", "export", "core render", "result write", "engine other",
-         "Blender after")
+SPLIT = ("Blender before", "memory budget", "mesh evaluation", "export", "core render", "result write",
+         "engine other", "Blender after")
+# CPU seconds of the engine's thread: the add-on's own work, steady on a loaded machine
+CPU = ("export", "result write")
 
 
 # ------------------------------------------------------------------ scenes
@@ -165,6 +167,7 @@ def configure(scene, engine: str, aa: int):
 def render_once(scene, engine: str, aa: int, image_path: str) -> dict:
     """One ``render()``: its time, the engine's split (Tessera) and Blender's image write after it."""
     from tessera_addon import timings  # noqa: PLC0415
+    from tessera_addon.export import EVALUATION_STEP  # noqa: PLC0415
 
     configure(scene, engine, aa)
     with contextlib.redirect_stdout(io.StringIO()):   # the engine prints its render report
@@ -186,7 +189,12 @@ def render_once(scene, engine: str, aa: int, image_path: str) -> dict:
             split["Blender before"] += r.started - before
             for name, seconds in r.phases.items():
                 split[name] += seconds
+            evaluation = r.export_steps.get(EVALUATION_STEP, 0.0)   # Blender's, inside the export
+            split["mesh evaluation"] += evaluation
+            split["export"] -= evaluation
             split["engine other"] += r.seconds - sum(r.phases.values())
+            for name in CPU:
+                split[f"{name} CPU"] = split.get(f"{name} CPU", 0.0) + r.phases_cpu.get(name, 0.0)
             before = r.finished
         split["Blender after"] = end - before
         run.update(split)
@@ -233,7 +241,7 @@ def verdict(ratio: float) -> str:
 
 def format_row(row) -> str:
     t, w = row["tessera"], row["workbench"]
-    split = ", ".join(f"{k} {t[k] * 1e3:.0f}" for k in SPLIT)
+    split = ", ".join(f"{k} {t[k] * 1e3:.0f}" for k in SPLIT + tuple(f"{k} CPU" for k in CPU))
     return (f"  AA {aa_label(row['aa'])}: Tessera {t['total'] * 1e3:.0f} ms, Workbench {w['total'] * 1e3:.0f} ms, "
             f"ratio {row['ratio']:.3f} (target <= 1/3: {verdict(row['ratio'])}); Tessera's split (ms): {split}; "
             f"image write {t['image write'] * 1e3:.0f} / {w['image write'] * 1e3:.0f} ms; first renders "
@@ -271,15 +279,19 @@ def markdown(results: list, runs: int, info: str) -> str:
                       f"| {ms(row['workbench']['total'])} | {row['ratio']:.3f} | <= 0.333 | {verdict(row['ratio'])} |")
     md += ["", "## Where Tessera's render goes (ms, medians)", "",
            "Blender before: render set-up and the render depsgraph's build and evaluation, until the engine is "
-           "called; the engine's phases from its own record (`addon/timings.py`); engine other: its reports "
-           "and prints; Blender after: the result merge and freeing, until `render()` returns.", "",
-           "| scene | AA | " + " | ".join(SPLIT) + " | total |",
-           "| --- | --- |" + " ---: |" * (len(SPLIT) + 1)]
+           "called; the engine's phases from its own record (`addon/timings.py`); mesh evaluation: Blender's "
+           "modifier evaluation that it defers until the export first asks for a mesh (a last Subdivision "
+           "Surface, with GPU subdivision on), Blender's work though inside the export; export: the rest of "
+           "`addon/export`; engine other: its reports and prints; Blender after: the result merge and freeing, "
+           "until `render()` returns. Export and result write CPU: CPU time of the engine's thread in those "
+           "phases (they run there alone), the steady figure on a loaded machine.", "",
+           "| scene | AA | " + " | ".join(SPLIT) + " | total | " + " | ".join(f"{k} CPU" for k in CPU) + " |",
+           "| --- | --- |" + " ---: |" * (len(SPLIT) + 1 + len(CPU))]
     for res in results:
         for row in res["rows"]:
             t = row["tessera"]
             md.append(f"| {res['label']} | {aa_label(row['aa'])} | " + " | ".join(ms(t[k]) for k in SPLIT)
-                      + f" | {ms(t['total'])} |")
+                      + f" | {ms(t['total'])} | " + " | ".join(ms(t[f"{k} CPU"]) for k in CPU) + " |")
     md += ["", "## Blender's image write, apart (ms, medians)", "",
            "`Image.save_render` of the Render Result to an 8-bit RGBA PNG right after the render: what "
            "`render(write_still=True)` adds, Blender's work and the same for every engine.", "",

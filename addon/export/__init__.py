@@ -62,6 +62,10 @@ UNSUPPORTED_TYPES = {"POINTCLOUD": "point clouds", "VOLUME": "volumes", "CURVES"
                      "GPENCIL": "grease pencil objects", "GREASEPENCIL": "grease pencil objects"}
 
 
+# The export step that is Blender's own work (deferred modifier evaluation), not Tessera's.
+EVALUATION_STEP = "evaluated meshes (Blender)"
+
+
 class Log:
     """Warnings and notes, each message once, in order."""
 
@@ -213,7 +217,11 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
         if not getattr(obj, "visible_camera", True):
             log.note(f"object '{obj.name}' is invisible to the camera (Visibility > Ray Visibility): skipped")
             continue
+        # Blender defers a last Subdivision Surface modifier (GPU subdivision) until
+        # the mesh is first asked for: its evaluation is Blender's, timed apart.
+        t_mesh = time.perf_counter()
         me = obj.data
+        tm.lap(EVALUATION_STEP, t_mesh)
         if me is None:
             continue
         matrix = np.array(inst.matrix_world, np.float64)
@@ -235,6 +243,7 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
         shown = ", ".join(f"'{n}'" for n in sorted(names)[:5]) + (" ..." if len(names) > 5 else "")
         log.warn(f"{what} are not rendered: {len(names)} object{'s' if len(names) > 1 else ''} skipped ({shown})")
     t = tm.lap("instances, lights, materials", t)
+    tm["instances, lights, materials"] -= tm.get(EVALUATION_STEP, 0.0)
 
     meshes: list = []
     n_triangles = 0

@@ -32,6 +32,8 @@ def test_a_render_records_each_phase_on_the_callers_clock(clean_scene, timings, 
     assert before <= record.started < record.finished <= after
     assert tuple(record.phases) == timings.PHASES
     assert all(seconds > 0 for seconds in record.phases.values())
+    assert tuple(record.phases_cpu) == timings.PHASES and all(s >= 0 for s in record.phases_cpu.values())
+    assert record.phases_cpu["export"] > 0
     assert sum(record.phases.values()) <= record.seconds
     assert "read topology" in record.export_steps                 # the export's own steps
     assert "raster+shade" in record.core_stages                   # the core report's stages

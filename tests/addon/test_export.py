@@ -376,6 +376,17 @@ def test_triangles_only_mesh_reads_blenders_corner_normals_and_uvs(scene):
     assert len(np.unique(m.normals.reshape(-1, 3), axis=0)) > len(ev.vertices)   # normals were split
 
 
+def test_blenders_deferred_mesh_evaluation_is_an_export_step_of_its_own(scene):
+    obj = cube(scene, "Subdivided")
+    obj.modifiers.new("subsurf", "SUBSURF").levels = 2     # last: Blender may defer it until obj.data
+    ex = export()
+    steps = ex.timings
+    assert xexport.EVALUATION_STEP in steps
+    assert all(seconds >= 0 for seconds in steps.values()), steps   # taken out of the walk's step, not twice
+    assert sum(steps.values()) <= ex.seconds
+    assert len(mesh_named(ex, "Subdivided").triangles) == 6 * 16 * 2
+
+
 def corner_verts_of(obj):
     return xmesh.read_corner_verts(evaluated(obj))
 

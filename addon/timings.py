@@ -31,6 +31,7 @@ class RenderTimings:
     phases_cpu: dict = field(default_factory=dict)    # the same in CPU seconds of the engine's thread
     export_steps: dict = field(default_factory=dict)  # export.Export.timings
     core_stages: dict = field(default_factory=dict)   # seconds per core report stage, summed over views
+    core_counters: dict = field(default_factory=dict)  # the core report's counters (raster_cpu_ms, ...), summed
     completed: bool = False                           # False: failed or cancelled
 
     @contextmanager
@@ -48,6 +49,9 @@ class RenderTimings:
         for stage in report.stages:
             if stage.ran:
                 self.core_stages[stage.name] = self.core_stages.get(stage.name, 0.0) + stage.seconds
+        for name, value in report.counters.items():
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                self.core_counters[name] = self.core_counters.get(name, 0) + value
 
     @property
     def seconds(self) -> float:

@@ -195,6 +195,8 @@ def render_once(scene, engine: str, aa: int, image_path: str) -> dict:
             split["engine other"] += r.seconds - sum(r.phases.values())
             for name in CPU:
                 split[f"{name} CPU"] = split.get(f"{name} CPU", 0.0) + r.phases_cpu.get(name, 0.0)
+            split["core CPU"] = split.get("core CPU", 0.0) + sum(   # its worker threads' raster and shade
+                r.core_counters.get(k, 0.0) for k in ("raster_cpu_ms", "shade_cpu_ms")) / 1e3
             before = r.finished
         split["Blender after"] = end - before
         run.update(split)
@@ -241,7 +243,7 @@ def verdict(ratio: float) -> str:
 
 def format_row(row) -> str:
     t, w = row["tessera"], row["workbench"]
-    split = ", ".join(f"{k} {t[k] * 1e3:.0f}" for k in SPLIT + tuple(f"{k} CPU" for k in CPU))
+    split = ", ".join(f"{k} {t[k] * 1e3:.0f}" for k in SPLIT + tuple(f"{k} CPU" for k in CPU + ("core",)))
     return (f"  AA {aa_label(row['aa'])}: Tessera {t['total'] * 1e3:.0f} ms, Workbench {w['total'] * 1e3:.0f} ms, "
             f"ratio {row['ratio']:.3f} (target <= 1/3: {verdict(row['ratio'])}); Tessera's split (ms): {split}; "
             f"image write {t['image write'] * 1e3:.0f} / {w['image write'] * 1e3:.0f} ms; first renders "
@@ -284,14 +286,17 @@ def markdown(results: list, runs: int, info: str) -> str:
            "Surface, with GPU subdivision on), Blender's work though inside the export; export: the rest of "
            "`addon/export`; engine other: its reports and prints; Blender after: the result merge and freeing, "
            "until `render()` returns. Export and result write CPU: CPU time of the engine's thread in those "
-           "phases (they run there alone), the steady figure on a loaded machine.", "",
-           "| scene | AA | " + " | ".join(SPLIT) + " | total | " + " | ".join(f"{k} CPU" for k in CPU) + " |",
-           "| --- | --- |" + " ---: |" * (len(SPLIT) + 1 + len(CPU))]
+           "phases (they run there alone; the export's includes Blender's mesh evaluation on that thread), the "
+           "steady figure on a loaded machine; core CPU: the core's raster and shade CPU time summed over its "
+           "threads (its report's raster_cpu_ms + shade_cpu_ms).", "",
+           "| scene | AA | " + " | ".join(SPLIT) + " | total | " + " | ".join(f"{k} CPU" for k in CPU)
+           + " | core CPU |",
+           "| --- | --- |" + " ---: |" * (len(SPLIT) + 2 + len(CPU))]
     for res in results:
         for row in res["rows"]:
             t = row["tessera"]
             md.append(f"| {res['label']} | {aa_label(row['aa'])} | " + " | ".join(ms(t[k]) for k in SPLIT)
-                      + f" | {ms(t['total'])} | " + " | ".join(ms(t[f"{k} CPU"]) for k in CPU) + " |")
+                      + f" | {ms(t['total'])} | " + " | ".join(ms(t[f"{k} CPU"]) for k in CPU + ("core",)) + " |")
     md += ["", "## Blender's image write, apart (ms, medians)", "",
            "`Image.save_render` of the Render Result to an 8-bit RGBA PNG right after the render: what "
            "`render(write_still=True)` adds, Blender's work and the same for every engine.", "",

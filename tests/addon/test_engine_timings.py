@@ -38,6 +38,7 @@ def test_a_render_records_each_phase_on_the_callers_clock(clean_scene, timings, 
     assert "read topology" in record.export_steps                 # the export's own steps
     assert "raster+shade" in record.core_stages                   # the core report's stages
     assert sum(record.core_stages.values()) <= record.phases["core render"]
+    assert record.core_counters["triangles"] == 12 and record.core_counters["shade_cpu_ms"] >= 0
     out = capsys.readouterr().out
     assert f"Tessera: {record.layer}: " in out and "result write" in out
 

@@ -29,8 +29,8 @@ def _band_rows(width: int) -> int:
     return max(1, BAND_FLOATS // (4 * width))
 
 
-def _copy_depth(out, rows):
-    np.copyto(out, rows)
+def _copy_depth(out, band):
+    np.copyto(out, band)
     np.copyto(out, BACKGROUND_DEPTH, where=~np.isfinite(out))
 
 

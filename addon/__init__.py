@@ -11,6 +11,12 @@ import bpy
 from . import panels, properties, taa_history
 from .engine import TesseraRenderEngine
 from .export import texture_cache
+from .export.triangulation_cache import TRIANGULATIONS
+
+
+@bpy.app.handlers.persistent
+def drop_triangulations_on_load(*_args):
+    TRIANGULATIONS.clear()
 
 _classes = (
     properties.TesseraSceneSettings,
@@ -34,13 +40,16 @@ def register():
     bpy.types.Scene.tessera = bpy.props.PointerProperty(type=properties.TesseraSceneSettings)
     panels.add_compat_engine()
     texture_cache.register_handlers()
-    if taa_history.forget_on_load not in bpy.app.handlers.load_pre:
-        bpy.app.handlers.load_pre.append(taa_history.forget_on_load)
+    for handler in (taa_history.forget_on_load, drop_triangulations_on_load):
+        if handler not in bpy.app.handlers.load_pre:
+            bpy.app.handlers.load_pre.append(handler)
 
 
 def unregister():
-    if taa_history.forget_on_load in bpy.app.handlers.load_pre:
-        bpy.app.handlers.load_pre.remove(taa_history.forget_on_load)
+    for handler in (taa_history.forget_on_load, drop_triangulations_on_load):
+        if handler in bpy.app.handlers.load_pre:
+            bpy.app.handlers.load_pre.remove(handler)
+    TRIANGULATIONS.clear()
     texture_cache.unregister_handlers()
     panels.remove_compat_engine()
     del bpy.types.Scene.tessera

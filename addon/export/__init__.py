@@ -17,7 +17,9 @@
 * materials (material.py: Principled mapping; textures.py: images, sequence
   and movie frames; texture_cache.py: what is kept between renders),
 * missing UVs -> xatlas in a child process, cached; a box projection if it fails
-  (uv_unwrap.py).
+  (uv_unwrap.py),
+* the triangulation of quads and n-gons, kept between renders while the mesh's
+  positions and faces stay equal (triangulation_cache.py).
 
 Holdouts: an instance whose object (or, for an instance, its instancer) is a
 holdout in the view layer (a holdout collection, or Object > Visibility >
@@ -53,6 +55,7 @@ from . import mesh as _mesh
 from . import texture_cache as _texture_cache
 from . import uv_unwrap as _uv
 from . import world as _world
+from .triangulation_cache import TRIANGULATIONS
 from .uv_unwrap import TESSERA_OT_unwrap_xatlas, unwrap_mesh_with_xatlas
 
 __all__ = ["Export", "export_scene", "unwrap_mesh_with_xatlas", "TESSERA_OT_unwrap_xatlas", "clear_caches"]
@@ -110,9 +113,10 @@ class _Geometry:
 
 
 def clear_caches():
-    """Forget cached textures and xatlas unwraps."""
+    """Forget cached textures, xatlas unwraps and triangulations."""
     _texture_cache.TEXTURES.clear()
     _uv.CACHE.clear()
+    TRIANGULATIONS.clear()
 
 
 def _uv_pass_requested(depsgraph) -> bool:
@@ -284,7 +288,7 @@ def _extract(g: _Geometry, all_uvs: bool, log, tm=None, unwrap: Optional[dict] =
         log.warn(f"mesh '{g.name}': its materials name different UV maps {sorted(names)}; "
                  "the active render UV map is used for all")
     try:
-        arrays = _mesh.extract(g.mesh, g.name, g.need_uv or all_uvs, uv_name, tm, warn=log.warn)
+        arrays = _mesh.extract(g.mesh, g.name, g.need_uv or all_uvs, uv_name, tm, warn=log.warn, cache_key=g.name)
     except (RuntimeError, KeyError, TypeError) as e:
         raise ValueError(f"object '{g.name}': its mesh data cannot be read ({e})") from None
     if arrays is not None and g.need_uv and arrays.uvs is None:

@@ -38,6 +38,8 @@ from typing import Optional
 
 import numpy as np
 
+from .triangulation_cache import TRIANGULATIONS
+
 
 @dataclass
 class MeshArrays:
@@ -226,9 +228,11 @@ def _repair_normals(normals, positions, triangles):
 
 
 def extract(mesh, name: str, need_uv: bool, uv_name: Optional[str] = None,
-            timings: Optional[Timings] = None, warn=None) -> Optional[MeshArrays]:
+            timings: Optional[Timings] = None, warn=None, cache_key=None) -> Optional[MeshArrays]:
     """Arrays of an evaluated mesh; None when it has no faces (or none left).
-    ``warn(message)`` is told of triangles dropped for non-finite vertices."""
+    ``warn(message)`` is told of triangles dropped for non-finite vertices.
+    ``cache_key``: the triangulation of quads and n-gons is kept between renders
+    under this key (triangulation_cache.py); None builds it every time."""
     tm = timings if timings is not None else Timings()
     t = time.perf_counter()
     if not len(mesh.polygons) or not len(mesh.vertices):
@@ -249,7 +253,9 @@ def extract(mesh, name: str, need_uv: bool, uv_name: Optional[str] = None,
         loops = None
         triangles = corner_verts.reshape(n_tri, 3)
     else:
-        loops = triangle_corners(mesh, tri_face, corner_verts, positions)
+        build = lambda: triangle_corners(mesh, tri_face, corner_verts, positions)  # noqa: E731
+        loops = build() if cache_key is None else TRIANGULATIONS.loops(cache_key, positions, corner_verts,
+                                                                         tri_face, build)
         triangles = np.take(corner_verts, loops.reshape(-1)).reshape(n_tri, 3)
     positions, triangles, loops, tri_face, dropped = _drop_non_finite(positions, triangles, loops, tri_face)
     if dropped:

@@ -277,8 +277,9 @@ def markdown(results: list, runs: int, info: str) -> str:
           "| --- | ---: | --- | ---: | ---: | ---: | --- | --- |"]
     for res in results:
         for row in res["rows"]:
-            md.append(f"| {res['label']} | {res['triangles']:,} | {aa_label(row['aa'])} | {ms(row['tessera']['total'])} "
-                      f"| {ms(row['workbench']['total'])} | {row['ratio']:.3f} | <= 0.333 | {verdict(row['ratio'])} |")
+            md.append(f"| {res['label']} | {res['triangles']:,} | {aa_label(row['aa'])} "
+                      f"| {ms(row['tessera']['total'])} | {ms(row['workbench']['total'])} | {row['ratio']:.3f} "
+                      f"| <= 0.333 | {verdict(row['ratio'])} |")
     md += ["", "## Where Tessera's render goes (ms, medians)", "",
            "Blender before: render set-up and the render depsgraph's build and evaluation, until the engine is "
            "called; the engine's phases from its own record (`addon/timings.py`); mesh evaluation: Blender's "

@@ -17,7 +17,9 @@
 * materials (material.py: Principled mapping; textures.py: images, sequence
   and movie frames; texture_cache.py: what is kept between renders),
 * missing UVs -> xatlas in a child process, cached; a box projection if it fails
-  (uv_unwrap.py).
+  (uv_unwrap.py),
+* the triangulation of quads and n-gons, kept between renders while the mesh's
+  positions and faces stay equal (triangulation_cache.py).
 
 Holdouts: an instance whose object (or, for an instance, its instancer) is a
 holdout in the view layer (a holdout collection, or Object > Visibility >
@@ -53,6 +55,7 @@ from . import mesh as _mesh
 from . import texture_cache as _texture_cache
 from . import uv_unwrap as _uv
 from . import world as _world
+from .triangulation_cache import TRIANGULATIONS
 from .uv_unwrap import TESSERA_OT_unwrap_xatlas, unwrap_mesh_with_xatlas
 
 __all__ = ["Export", "export_scene", "unwrap_mesh_with_xatlas", "TESSERA_OT_unwrap_xatlas", "clear_caches"]
@@ -60,6 +63,10 @@ __all__ = ["Export", "export_scene", "unwrap_mesh_with_xatlas", "TESSERA_OT_unwr
 # Object types that evaluate to geometry Tessera does not draw (Blender's type -> what to call it).
 UNSUPPORTED_TYPES = {"POINTCLOUD": "point clouds", "VOLUME": "volumes", "CURVES": "hair curves",
                      "GPENCIL": "grease pencil objects", "GREASEPENCIL": "grease pencil objects"}
+
+
+# The export step that is Blender's own work (deferred modifier evaluation), not Tessera's.
+EVALUATION_STEP = "evaluated meshes (Blender)"
 
 
 class Log:
@@ -106,9 +113,10 @@ class _Geometry:
 
 
 def clear_caches():
-    """Forget cached textures and xatlas unwraps."""
+    """Forget cached textures, xatlas unwraps and triangulations."""
     _texture_cache.TEXTURES.clear()
     _uv.CACHE.clear()
+    TRIANGULATIONS.clear()
 
 
 def _uv_pass_requested(depsgraph) -> bool:
@@ -213,7 +221,11 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
         if not getattr(obj, "visible_camera", True):
             log.note(f"object '{obj.name}' is invisible to the camera (Visibility > Ray Visibility): skipped")
             continue
+        # Blender defers a last Subdivision Surface modifier (GPU subdivision) until
+        # the mesh is first asked for: its evaluation is Blender's, timed apart.
+        t_mesh = time.perf_counter()
         me = obj.data
+        tm.lap(EVALUATION_STEP, t_mesh)
         if me is None:
             continue
         matrix = np.array(inst.matrix_world, np.float64)
@@ -235,6 +247,7 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
         shown = ", ".join(f"'{n}'" for n in sorted(names)[:5]) + (" ..." if len(names) > 5 else "")
         log.warn(f"{what} are not rendered: {len(names)} object{'s' if len(names) > 1 else ''} skipped ({shown})")
     t = tm.lap("instances, lights, materials", t)
+    tm["instances, lights, materials"] -= tm.get(EVALUATION_STEP, 0.0)
 
     meshes: list = []
     n_triangles = 0
@@ -275,7 +288,7 @@ def _extract(g: _Geometry, all_uvs: bool, log, tm=None, unwrap: Optional[dict] =
         log.warn(f"mesh '{g.name}': its materials name different UV maps {sorted(names)}; "
                  "the active render UV map is used for all")
     try:
-        arrays = _mesh.extract(g.mesh, g.name, g.need_uv or all_uvs, uv_name, tm, warn=log.warn)
+        arrays = _mesh.extract(g.mesh, g.name, g.need_uv or all_uvs, uv_name, tm, warn=log.warn, cache_key=g.name)
     except (RuntimeError, KeyError, TypeError) as e:
         raise ValueError(f"object '{g.name}': its mesh data cannot be read ({e})") from None
     if arrays is not None and g.need_uv and arrays.uvs is None:

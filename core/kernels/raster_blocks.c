@@ -104,7 +104,7 @@ typedef struct {
     u32x8 group_step[3];    /* a_k * group_px * ONE */
     f64x4 d[3], inv_area2;
     i32x8 id, bias[3];
-} LaneTriangle;
+} BlockTriangle;
 
 typedef struct {
     int64_t tested;         /* samples of partial blocks inside the box */
@@ -113,7 +113,7 @@ typedef struct {
 
 /* The block [X0, X0 + w) x [Y0, Y0 + h) (pixels): 0 rejected, 1 accepted,
  * 2 partial, and each edge's o_k (see the bound above). Exact int64. */
-ALWAYS_INLINE int classify_block(const LaneTriangle *r, int64_t X0, int64_t Y0, int w, int h, int64_t o[3])
+ALWAYS_INLINE int classify_block(const BlockTriangle *r, int64_t X0, int64_t Y0, int w, int h, int64_t o[3])
 {
     int partial = 0;
     for (int k = 0; k < 3; k++) {

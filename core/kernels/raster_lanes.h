@@ -7,7 +7,7 @@
 /* The depth keys of 8 lanes: the scalar path's expression, 4 doubles at a
  * time. The weights are E_k = v_k - bias_k (exact in int32: |v_k| <= 2^30),
  * plus o_k when the block has offsets (`offsets`, a constant in each copy). */
-LANES_INLINE f32x8 LANES_NAME(lane_keys)(const LaneTriangle *r, const i32x8 v[3], const f64x4 base[3], const int offsets)
+LANES_INLINE f32x8 LANES_NAME(lane_keys)(const BlockTriangle *r, const i32x8 v[3], const f64x4 base[3], const int offsets)
 {
     f64x4 lo[3], hi[3];
     for (int k = 0; k < 3; k++) {
@@ -23,7 +23,7 @@ LANES_INLINE f32x8 LANES_NAME(lane_keys)(const LaneTriangle *r, const i32x8 v[3]
 
 /* Rows [y0, y1) of the block whose pixel columns start at X0 and span `w`
  * (a multiple of group_px), only pixels in [x0, x1) written. */
-LANES_INLINE void LANES_NAME(run_block_vectors)(const RasterLanes *l, const LaneTriangle *r, int64_t X0, int w, int y0, int y1,
+LANES_INLINE void LANES_NAME(run_block_vectors)(const RasterLanes *l, const BlockTriangle *r, int64_t X0, int w, int y0, int y1,
                                      int x0, int x1, const int64_t o[3], int partial, int tx0, int ty0,
                                      float *depth, int32_t *ids, int32_t *coverage, LaneCounts *n, const int vectors,
                                      const int offsets)
@@ -77,7 +77,7 @@ LANES_INLINE void LANES_NAME(run_block_vectors)(const RasterLanes *l, const Lane
 }
 
 /* run_block_vectors with the vectors per group a constant in each copy. */
-LANES_INLINE void LANES_NAME(run_block)(const RasterLanes *l, const LaneTriangle *r, int64_t X0, int w, int y0, int y1,
+LANES_INLINE void LANES_NAME(run_block)(const RasterLanes *l, const BlockTriangle *r, int64_t X0, int w, int y0, int y1,
                              int x0, int x1, const int64_t o[3], int partial, int tx0, int ty0,
                              float *depth, int32_t *ids, int32_t *coverage, LaneCounts *n)
 {
@@ -101,7 +101,7 @@ LANES_INLINE void LANES_NAME(rasterize_triangle_blocks_body)(const KernelFrame *
     int y0 = bb[1] > ty0 ? bb[1] : ty0, y1 = bb[3] < ty1 ? bb[3] : ty1;
     if (x0 >= x1 || y0 >= y1) return;
 
-    LaneTriangle r;
+    BlockTriangle r;
     edge_setup(xy, &r.e);
     for (int k = 0; k < 3; k++) {
         int64_t a = r.e.a[k] < 0 ? -r.e.a[k] : r.e.a[k], b = r.e.b[k] < 0 ? -r.e.b[k] : r.e.b[k];

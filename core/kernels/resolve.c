@@ -231,6 +231,11 @@ static void shade_queue(const KernelFrame *f, PixelBatch *pb, LaneQueue *q, int 
 {
     if (!q->n) return;
     shade_lane_queue(f, variant, pb->lane_cache, q);
+    if (!memchr(q->general, 1, (size_t)q->n)) {   /* the usual case: the lanes shaded every pixel */
+        *lane_pixels += q->n;
+        q->n = 0;
+        return;
+    }
     const int samples = f->ip[P_SAMPLES];
     const int zero[1] = {0};
     for (int i = 0; i < q->n; i++) {

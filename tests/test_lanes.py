@@ -88,6 +88,12 @@ def case(name):
         return _soup(), tessera.RenderSettings(64, 64, shading=shading, passes=PASSES)
     if name == "extreme":
         return _extreme(), tessera.RenderSettings(64, 64, passes=PASSES)
+    if name == "dense":   # triangles of a pixel or two: their boxes are below LANE_MIN_BOX_PIXELS
+        p, t, _ = uv_sphere(160, 80)
+        cam = tessera.Camera(tessera.look_at((0, -3, 1), (0, 0, 0)), tessera.perspective(0.9, 1.0, 0.1, 10))
+        return (tessera.Scene([tessera.Mesh(p, t)], [tessera.Material("s", kd=(0.6, 0.5, 0.4), ks=(0.3, 0.3, 0.3))],
+                              [tessera.PointLight((1, -2, 2), 6.0)], cam),
+                tessera.RenderSettings(64, 64, passes=PASSES))
     if name == "unlit":
         return _sphere_unlit(), tessera.RenderSettings(64, 64, lighting="UNLIT", passes=PASSES)
     raise ValueError(name)
@@ -95,7 +101,7 @@ def case(name):
 
 CASES = ([f"demo-{s}-{a}" for s in ("FLAT", "GOURAUD", "PHONG") for a in (1, 4)]
          + [f"textured-{w}-{f}" for w in ("REPEAT", "MIRROR", "CLIP") for f in ("NEAREST", "TRILINEAR", "ANISOTROPIC")]
-         + ["ortho", "soup-PHONG", "soup-GOURAUD", "extreme", "unlit"])
+         + ["ortho", "soup-PHONG", "soup-GOURAUD", "extreme", "unlit", "dense"])
 
 
 def render_in_child(tmp_path, names, **env):
@@ -152,10 +158,11 @@ def test_avx2_and_baseline_builds_are_bit_identical(renders, name):
 
 
 def test_most_pixels_run_in_lanes_and_the_extreme_triangles_do_not(renders):
-    """The report's share; the uv-1e6 triangle and the sliver leave their pixels
-    to the general path, so those pixels equal it exactly."""
+    """The report's share; the triangle whose uvs exceed LANE_MAX_UV and the
+    sliver leave their pixels to the general path, so those pixels equal it exactly."""
     share = {name: float(str(r["variant"]).split(":")[1].split("%")[0]) for name, r in renders["lanes"].items()}
-    assert share["demo-PHONG-1"] > 95 and share["textured-REPEAT-TRILINEAR"] > 95
+    assert share["demo-PHONG-1"] > 85 and share["textured-REPEAT-TRILINEAR"] > 85
+    assert share["dense"] < 5   # a dense mesh's tiny triangles cost less on the general path
     assert share["demo-PHONG-4"] < share["demo-PHONG-1"]   # edge pixels of MSAA on the general path
     lanes, general = renders["lanes"]["extreme"], renders["general"]["extreme"]
     scene, _ = case("extreme")

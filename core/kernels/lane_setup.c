@@ -117,6 +117,8 @@ static void lane_triangle_setup(const KernelFrame *f, int32_t t, LaneTriangle *r
     r->t = t;
     r->queued = 0;
     r->usable = 1;
+    const int32_t *box = f->tri.bbox + 4 * (int64_t)t;
+    if ((int64_t)(box[2] - box[0]) * (box[3] - box[1]) <= LANE_MIN_BOX_PIXELS) { r->usable = 0; return; }
     const int first = canonical_first_vertex(f->tri.xy + 6 * (int64_t)t);
     double xy[6];
     float inv_w[3];

@@ -43,6 +43,10 @@
  * than 1 / LANE_POSITION_RATIO (the shaded point would move by more than
  * 2^-13 of that distance). */
 #define LANES 8
+/* A triangle of a dense mesh covers a pixel or two: its record would cost
+ * more than its pixels save, and its lanes would all gather (bounding boxes,
+ * widened by a pixel each way, of at most this many pixels: general path). */
+#define LANE_MIN_BOX_PIXELS 36
 #define LANE_MIN_HEIGHT 0.25
 #define LANE_MAX_UV 64.0
 #define LANE_MAX_TEXEL_SPAN 4096.0
@@ -55,6 +59,6 @@
 #define TESSERA_LIMITS(X, F) \
     X(SUBPIXEL_BITS) X(SUBPIXEL_ONE) X(GUARD_BAND) X(TILE_SIZE) X(MAX_SAMPLES) X(MAX_THREADS) \
     X(MAX_ANISOTROPY) F(LIGHT_MIN_DISTANCE) F(COLOR_MAX) \
-    X(LANES) F(LANE_MIN_HEIGHT) F(LANE_MAX_UV) F(LANE_MAX_TEXEL_SPAN) F(LANE_POSITION_RATIO)
+    X(LANES) X(LANE_MIN_BOX_PIXELS) F(LANE_MIN_HEIGHT) F(LANE_MAX_UV) F(LANE_MAX_TEXEL_SPAN) F(LANE_POSITION_RATIO)
 
 #endif

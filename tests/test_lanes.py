@@ -6,8 +6,8 @@ lanes run are chosen once when the kernels load (TESSERA_SIMD=0: the baseline
 build; TESSERA_LANES=0: every pixel on the general path). The lanes agree
 with the general path to the tolerances of test_kernel_reference.py (texture
 colour to 1e-3 of the brightest value, see its docstring), and the AVX2 and
-baseline builds agree bit for bit: both use only IEEE basic operations and no
-fused multiply-add.
+baseline builds agree bit for bit: both use only correctly rounded operations
+(the AVX2 build's fused multiply-adds are libm's exact fmaf on the baseline).
 """
 import os
 import subprocess

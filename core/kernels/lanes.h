@@ -1,11 +1,11 @@
 /* Eight float32 lanes in GCC's vector extensions, and the few functions the
  * lane shading needs on them.
  *
- * Only IEEE basic operations (+ - * /, sqrt, floor, compares) are used, and
- * no fused multiply-add (the module is compiled with -std=c11, which keeps
- * fp-contract off), so the AVX2 build and the baseline build (two SSE halves)
- * give bit-identical results. The helpers are always inlined, so each build
- * compiles them for its own target. */
+ * Only correctly rounded operations are used (+ - * /, sqrt, floor, compares,
+ * and fused multiply-add written out as f8_fma; -std=c11 keeps the compiler
+ * from contracting anything else), so the AVX2 + FMA build and the baseline
+ * build (two SSE halves, fmaf from libm) give bit-identical results. The
+ * helpers are always inlined, so each build compiles them for its own target. */
 #ifndef TESSERA_LANES_H
 #define TESSERA_LANES_H
 
@@ -25,6 +25,14 @@ LANE_INLINE f8 f8_select(i8 mask, f8 a, f8 b) { return (f8)(((i8)a & mask) | ((i
 /* min and max as x86's minps/maxps define them: the second operand where either is NaN */
 LANE_INLINE f8 f8_min(f8 a, f8 b) { return f8_select(a < b, a, b); }
 LANE_INLINE f8 f8_max(f8 a, f8 b) { return f8_select(a > b, a, b); }
+
+/* a b + c rounded once: one instruction with FMA, libm's exact fmaf without */
+LANE_INLINE f8 f8_fma(f8 a, f8 b, f8 c)
+{
+    f8 r;
+    for (int i = 0; i < 8; i++) r[i] = __builtin_fmaf(a[i], b[i], c[i]);
+    return r;
+}
 
 LANE_INLINE f8 f8_sqrt(f8 a)
 {
@@ -77,11 +85,11 @@ LANE_INLINE f8 f8_log(f8 x)
     f8 e = __builtin_convertvector(exponent - big, f8);   /* big is -1 where true */
     f8 s = (m - f8_set(1.0f)) / (m + f8_set(1.0f)), s2 = s * s;
     f8 p = f8_set(1.0f / 11);
-    p = p * s2 + f8_set(1.0f / 9);
-    p = p * s2 + f8_set(1.0f / 7);
-    p = p * s2 + f8_set(1.0f / 5);
-    p = p * s2 + f8_set(1.0f / 3);
-    p = p * s2 + f8_set(1.0f);
+    p = f8_fma(p, s2, f8_set(1.0f / 9));
+    p = f8_fma(p, s2, f8_set(1.0f / 7));
+    p = f8_fma(p, s2, f8_set(1.0f / 5));
+    p = f8_fma(p, s2, f8_set(1.0f / 3));
+    p = f8_fma(p, s2, f8_set(1.0f));
     return f8_set(2.0f) * s * p + e * f8_set(0.693147181f);
 }
 
@@ -94,14 +102,14 @@ LANE_INLINE f8 f8_exp(f8 y)
     f8 k = f8_floor(y * f8_set(1.44269504f) + f8_set(0.5f));
     f8 r = (y - k * f8_set(0.693359375f)) - k * f8_set(-2.12194440e-4f);
     f8 p = f8_set(1.0f / 40320);
-    p = p * r + f8_set(1.0f / 5040);
-    p = p * r + f8_set(1.0f / 720);
-    p = p * r + f8_set(1.0f / 120);
-    p = p * r + f8_set(1.0f / 24);
-    p = p * r + f8_set(1.0f / 6);
-    p = p * r + f8_set(0.5f);
-    p = p * r + f8_set(1.0f);
-    p = p * r + f8_set(1.0f);
+    p = f8_fma(p, r, f8_set(1.0f / 5040));
+    p = f8_fma(p, r, f8_set(1.0f / 720));
+    p = f8_fma(p, r, f8_set(1.0f / 120));
+    p = f8_fma(p, r, f8_set(1.0f / 24));
+    p = f8_fma(p, r, f8_set(1.0f / 6));
+    p = f8_fma(p, r, f8_set(0.5f));
+    p = f8_fma(p, r, f8_set(1.0f));
+    p = f8_fma(p, r, f8_set(1.0f));
     i8 scale = (__builtin_convertvector(k, i8) + 127) << 23;
     return f8_select(zero, f8_set(0.0f), p * (f8)scale);
 }

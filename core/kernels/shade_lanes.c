@@ -39,11 +39,14 @@ LANE_INLINE f8 lane_field(const LaneRecords *lr, size_t off, const int uniform)
 }
 #define LANE_FIELD(name) lane_field(lr, offsetof(LaneTriangle, name), uniform)
 /* sum_k w_k field[k][c] */
-#define INTERPOLATE(w, field, c) ((w)[0] * LANE_FIELD(field[0][c]) + (w)[1] * LANE_FIELD(field[1][c]) + (w)[2] * LANE_FIELD(field[2][c]))
+#define INTERPOLATE(w, field, c) \
+    f8_fma((w)[2], LANE_FIELD(field[2][c]), f8_fma((w)[1], LANE_FIELD(field[1][c]), (w)[0] * LANE_FIELD(field[0][c])))
+/* a . b of three-vectors */
+#define DOT3(a, b) f8_fma((a)[2], (b)[2], f8_fma((a)[1], (b)[1], (a)[0] * (b)[0]))
 
 LANE_INLINE void normalize_or(f8 v[3], const f8 fallback[3])
 {
-    f8 len2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+    f8 len2 = DOT3(v, v);
     i8 ok = (len2 > f8_set(0.0f)) & (len2 <= f8_set(3.0e38f));
     f8 inv = f8_set(1.0f) / f8_sqrt(f8_select(ok, len2, f8_set(1.0f)));
     for (int c = 0; c < 3; c++) v[c] = f8_select(ok, v[c] * inv, fallback[c]);
@@ -73,7 +76,7 @@ LANE_INLINE void light_lanes(const KernelFrame *f, const LaneFrame *lf, const f8
             scale = one;
         } else {
             for (int c = 0; c < 3; c++) l[c] = f8_set(L[LIGHT_POSITION + c]) - P[c];
-            f8 r2 = l[0] * l[0] + l[1] * l[1] + l[2] * l[2];
+            f8 r2 = DOT3(l, l);
             i8 ok = (r2 > zero) & (r2 <= f8_set(3.0e38f));
             f8 inv_r = one / f8_sqrt(f8_select(ok, r2, one));
             for (int c = 0; c < 3; c++) l[c] = f8_select(ok, l[c] * inv_r, n[c]);   /* a light on the surface shines head-on */
@@ -91,20 +94,20 @@ LANE_INLINE void light_lanes(const KernelFrame *f, const LaneFrame *lf, const f8
                 }
             }
         }
-        f8 ndl = n[0] * l[0] + n[1] * l[1] + n[2] * l[2];
+        f8 ndl = DOT3(n, l);
         f8 kd_factor = f8_select(ndl > zero, ndl * scale, zero);
-        for (int c = 0; c < 3; c++) diffuse[c] += f8_set(L[LIGHT_INTENSITY + c]) * kd_factor;
+        for (int c = 0; c < 3; c++) diffuse[c] = f8_fma(f8_set(L[LIGHT_INTENSITY + c]), kd_factor, diffuse[c]);
         if (!with_specular) continue;
         f8 h[3] = {l[0] + v[0], l[1] + v[1], l[2] + v[2]};
-        f8 h2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
+        f8 h2 = DOT3(h, h);
         i8 hok = (h2 > zero) & (h2 <= f8_set(3.0e38f));
         f8 hinv = one / f8_sqrt(f8_select(hok, h2, one));
-        f8 ndh = f8_select(hok, (n[0] * h[0] + n[1] * h[1] + n[2] * h[2]) * hinv, one);   /* h falls back to n */
+        f8 ndh = f8_select(hok, DOT3(n, h) * hinv, one);   /* h falls back to n */
         i8 lit = ndh > zero;
         f8 power = f8_exp(shininess * f8_log(f8_select(lit, ndh, one)));
         power = f8_select(lit, power, f8_select(shininess == zero, one, zero));
         f8 ks_factor = power * scale * want_specular;
-        for (int c = 0; c < 3; c++) specular[c] += f8_set(L[LIGHT_INTENSITY + c]) * ks_factor;
+        for (int c = 0; c < 3; c++) specular[c] = f8_fma(f8_set(L[LIGHT_INTENSITY + c]), ks_factor, specular[c]);
     }
 }
 
@@ -120,7 +123,7 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
     __builtin_memcpy(&y, q->cy + g, sizeof y);
     f8 dx = x - LANE_FIELD(rx), dy = y - LANE_FIELD(ry);
     f8 lam[3];
-    for (int k = 0; k < 3; k++) lam[k] = LANE_FIELD(l0[k]) + LANE_FIELD(lx[k]) * dx + LANE_FIELD(ly[k]) * dy;
+    for (int k = 0; k < 3; k++) lam[k] = f8_fma(LANE_FIELD(ly[k]), dy, f8_fma(LANE_FIELD(lx[k]), dx, LANE_FIELD(l0[k])));
     /* Coverage is decided on the snapped triangle: a centre just outside the
      * exact one is left to the general path, which moves it onto the edge. */
     const f8 margin = f8_set(-1e-6f);
@@ -205,8 +208,8 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
         i8 follows = LANE_FIELD(ka_follows_kd) != zero;
         for (int c = 0; c < 3; c++) {
             f8 base = f8_select(follows, kd[c] * f8_set(lf->ambient[c]), LANE_FIELD(ka_ambient[c])) + LANE_FIELD(emission[c]);
-            color[c] = base + kd[c] * diffuse[c];
-            if (lighting == LIGHT_KIND_PRELIT || with_specular) color[c] += LANE_FIELD(ks[c]) * specular[c];
+            color[c] = f8_fma(kd[c], diffuse[c], base);
+            if (lighting == LIGHT_KIND_PRELIT || with_specular) color[c] = f8_fma(LANE_FIELD(ks[c]), specular[c], color[c]);
         }
     }
     f8 alpha = LANE_FIELD(alpha), rgba[4];
@@ -304,7 +307,7 @@ LANE_INLINE void shade_queue_body(const KernelFrame *f, const LaneTriangle *cach
     case LANES_PHONG_TEXTURED: shade_queue_body(f, cache, q, LIGHT_KIND_PHONG, 1, 1); break; \
     }
 
-__attribute__((target("avx2")))
+__attribute__((target("avx2,fma")))
 static void shade_lane_queue_avx2(const KernelFrame *f, int variant, const LaneTriangle *cache, LaneQueue *q)
 {
     LANE_VARIANT_CASES
@@ -321,7 +324,7 @@ static void choose_lanes_build(void)
 {
     const char *simd = getenv("TESSERA_SIMD"), *lanes = getenv("TESSERA_LANES");
     __builtin_cpu_init();
-    lanes_avx2 = !(simd && simd[0] == '0') && __builtin_cpu_supports("avx2");
+    lanes_avx2 = !(simd && simd[0] == '0') && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
     lanes_enabled = !(lanes && lanes[0] == '0');
 }
 

@@ -37,8 +37,9 @@
  * LANE_MIN_HEIGHT pixels (steep barycentrics; the snapped coverage lets
  * centres fall outside it), its uvs exceed LANE_MAX_UV after whole periods
  * are taken out (float32 keeps 2^-18 of a unit there), it spans more than
- * LANE_MAX_TEXEL_SPAN level-0 texels (float32 weights, 2^-24 relative, would
- * place a texel to worse than 1/1000), or its largest camera-relative corner
+ * LANE_MAX_TEXEL_SPAN level-0 texels (float32 weights, 2^-24 relative, place
+ * a texel to about 2^-22 of the span: within 1/256 texel up to this span, the
+ * sub-texel precision of GPUs' 8 fraction bits), or its largest camera-relative corner
  * exceeds its distance from the camera or from a point or spot light by more
  * than 1 / LANE_POSITION_RATIO (the shaded point would move by more than
  * 2^-13 of that distance). */
@@ -49,7 +50,7 @@
 #define LANE_MIN_BOX_PIXELS 36
 #define LANE_MIN_HEIGHT 0.25
 #define LANE_MAX_UV 64.0
-#define LANE_MAX_TEXEL_SPAN 4096.0
+#define LANE_MAX_TEXEL_SPAN 16384.0
 #define LANE_POSITION_RATIO (1.0 / 1024)
 
 /* Colours are clamped to this so that huge intensities never produce inf. */

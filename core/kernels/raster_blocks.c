@@ -41,6 +41,7 @@
 #include <string.h>
 #include <immintrin.h>
 #include "raster.h"
+#include "dispatch.h"
 
 /* 32-byte vectors in the baseline build are passed only between inlined functions */
 #pragma GCC diagnostic ignored "-Wpsabi"
@@ -193,14 +194,13 @@ static int raster_build = RASTER_BASELINE;
 
 static int choose_raster_build(const char **why)
 {
-    const char *mode = getenv("TESSERA_RASTER"), *simd = getenv("TESSERA_SIMD");
+    const char *mode = getenv("TESSERA_RASTER");
     if (mode && mode[0] && strcmp(mode, "scalar") != 0 && strcmp(mode, "blocks") != 0) {
         *why = "TESSERA_RASTER must be 'scalar' (the per-sample path) or 'blocks' (the default)";
         return -1;
     }
-    __builtin_cpu_init();
     if (mode && strcmp(mode, "scalar") == 0) raster_build = RASTER_SCALAR;
-    else if (!(simd && simd[0] == '0') && __builtin_cpu_supports("avx2")) raster_build = RASTER_AVX2;
+    else if (avx2_build_allowed(0)) raster_build = RASTER_AVX2;
     else raster_build = RASTER_BASELINE;
     return 0;
 }

@@ -4,9 +4,9 @@
  * same code lights pixels (Phong), vertices (Gouraud) and face centroids (flat). */
 #include <math.h>
 #include <stdint.h>
-#include <stdlib.h>
 #include <string.h>
 #include "shade.h"
+#include "dispatch.h"
 
 static inline uint64_t bits_of(double x) { uint64_t b; memcpy(&b, &x, 8); return b; }
 static inline double double_of(uint64_t b) { double x; memcpy(&x, &b, 8); return x; }
@@ -143,9 +143,7 @@ static int lighting_uses_avx2 = 0;
  * the baseline (the tests compare the two). */
 static void choose_lighting_build(void)
 {
-    const char *env = getenv("TESSERA_SIMD");
-    __builtin_cpu_init();
-    lighting_uses_avx2 = !(env && env[0] == '0') && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    lighting_uses_avx2 = avx2_build_allowed(1);
 }
 
 static void light_terms_batch(const KernelFrame *f, LightBatch *lb)

@@ -11,6 +11,7 @@
 #include <stddef.h>
 #include <stdlib.h>
 #include "shade_lanes.h"
+#include "dispatch.h"
 #include "lanes.h"
 #include "shade.h"
 #include "texture.h"
@@ -322,9 +323,8 @@ static int lanes_avx2 = 0, lanes_enabled = 1;
 
 static void choose_lanes_build(void)
 {
-    const char *simd = getenv("TESSERA_SIMD"), *lanes = getenv("TESSERA_LANES");
-    __builtin_cpu_init();
-    lanes_avx2 = !(simd && simd[0] == '0') && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    const char *lanes = getenv("TESSERA_LANES");
+    lanes_avx2 = avx2_build_allowed(1);
     lanes_enabled = !(lanes && lanes[0] == '0');
 }
 

@@ -433,9 +433,10 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
             }
             continue;
         }
+        int general_until = tx0;   /* the rest of a run whose triangle the lanes do not take */
         for (int px = tx0; px < tx1; px++) {
             const int32_t *pid = ids + ((py - ty0) * TILE_SIZE + (px - tx0)) * samples;
-            if (variant != LANES_OFF && pid[0] >= 0) {
+            if (variant != LANES_OFF && pid[0] >= 0 && px >= general_until) {
                 /* the run of pixels from here whose every sample shows pid[0]'s triangle */
                 const int32_t t = pid[0];
                 int end = px;
@@ -450,6 +451,7 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
                     px = end - 1;
                     continue;
                 }
+                general_until = end;
             }
             int32_t uniq[MAX_SAMPLES];
             int count[MAX_SAMPLES], sum_x[MAX_SAMPLES], sum_y[MAX_SAMPLES], n_uniq = 0, covered = 0;

@@ -21,7 +21,7 @@ enum { LIGHT_KIND_UNLIT, LIGHT_KIND_PRELIT, LIGHT_KIND_PHONG };
 
 /* What every group of a frame shares. */
 typedef struct {
-    float ambient[3], eye[3], back[3], view_row_z[4], background[4], lod_bias;
+    float ambient[3], eye[3], back[3], view_row_z[4], lod_bias;
     int ortho, flat, n_lights, colors, pass_depth, pass_normal, pass_uv, pass_mesh, W, H;
 } LaneFrame;
 
@@ -265,7 +265,7 @@ LANE_INLINE void shade_queue_body(const KernelFrame *f, const LaneTriangle *cach
         lf.eye[c] = f->fp[F_EYE + c];
         lf.back[c] = -f->fp[F_FORWARD + c];
     }
-    for (int c = 0; c < 4; c++) { lf.view_row_z[c] = f->fp[F_VIEW_ROW_Z + c]; lf.background[c] = f->fp[F_BACKGROUND + c]; }
+    for (int c = 0; c < 4; c++) lf.view_row_z[c] = f->fp[F_VIEW_ROW_Z + c];
     lf.lod_bias = f->fp[F_LOD_BIAS];
     lf.ortho = f->ip[P_ORTHOGRAPHIC];
     lf.flat = f->ip[P_SHADING] == SHADING_FLAT;

@@ -255,16 +255,37 @@ static void pixel_batch_init(PixelBatch *pb)
     pb->lanes.n = pb->uniform_group.n = pb->edge_points.n = 0;
 }
 
-/* The queues that point at cached records: the mixed one (each lane its own
- * triangle) and the edge points. */
+/* The queues that point at cached records: whole groups of one triangle, the
+ * mixed one (each lane its own triangle) and the edge points. */
 static void flush_mixed(const KernelFrame *f, PixelBatch *pb, int variant, int64_t *lane_pixels)
 {
     for (int i = 0; i < pb->lanes.n; i++) pb->lane_cache[pb->lanes.slot[i]].queued = 0;
     for (int i = 0; i < pb->edge_points.n; i++) pb->lane_cache[pb->edge_points.slot[i]].queued = 0;
+    for (int i = 0; i < pb->uniform_group.n; i += LANES) pb->lane_cache[pb->uniform_group.slot[i]].queued = 0;
+    shade_queue(f, pb, &pb->uniform_group, variant, lane_pixels);
     shade_queue(f, pb, &pb->lanes, variant, lane_pixels);
     if (pb->edge_points.n) {
         shade_lane_queue(f, variant, pb->lane_cache, &pb->edge_points);
         pb->edge_points.n = 0;
+    }
+}
+
+/* Eight pixels of one triangle as one group of the uniform queue, shaded
+ * once the queue is full (one call for eight groups, not one a group). */
+static inline void push_uniform_group(const KernelFrame *f, PixelBatch *pb, int slot, const int32_t *px,
+                                      const int32_t *py, int variant, int64_t *lane_pixels)
+{
+    LaneQueue *q = &pb->uniform_group;
+    for (int i = 0; i < LANES; i++) {
+        q->slot[q->n + i] = slot; q->px[q->n + i] = px[i]; q->py[q->n + i] = py[i];
+        q->cx[q->n + i] = px[i] + 0.5f; q->cy[q->n + i] = py[i] + 0.5f;
+        q->general[q->n + i] = 0;
+    }
+    q->n += LANES;
+    pb->lane_cache[slot].queued += LANES;
+    if (q->n == LANE_QUEUE) {
+        for (int i = 0; i < q->n; i += LANES) pb->lane_cache[q->slot[i]].queued -= LANES;
+        shade_queue(f, pb, q, variant, lane_pixels);
     }
 }
 
@@ -372,20 +393,20 @@ static inline int queue_run_for_lanes(const KernelFrame *f, PixelBatch *pb, int 
     int slot = t & (LANE_CACHE - 1);
     LaneTriangle *rec = lane_record(f, pb, variant, t, lane_pixels);
     if (!rec->usable) return 0;
-    LaneQueue *q = &pb->uniform_group;
     int px = px0;
+    int32_t run_x[LANES], run_y[LANES];
+    for (int i = 0; i < LANES; i++) run_y[i] = py;
     for (; px + LANES <= px1; px += LANES) {
-        for (int i = 0; i < LANES; i++) push_lane(q, slot, px + i, py);
-        shade_queue(f, pb, q, variant, lane_pixels);
+        for (int i = 0; i < LANES; i++) run_x[i] = px + i;
+        push_uniform_group(f, pb, slot, run_x, run_y, variant, lane_pixels);
     }
     LanePending *pend = &pb->lane_pending[slot];
     for (; px < px1; px++) {
         pend->px[pend->n] = px;
         pend->py[pend->n] = py;
         if (++pend->n == LANES) {
-            for (int i = 0; i < LANES; i++) push_lane(q, slot, pend->px[i], pend->py[i]);
             pend->n = 0;
-            shade_queue(f, pb, q, variant, lane_pixels);
+            push_uniform_group(f, pb, slot, pend->px, pend->py, variant, lane_pixels);
         }
     }
     return 1;

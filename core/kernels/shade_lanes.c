@@ -239,6 +239,7 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
     int run = n == LANES && !outside && !q->accumulate;
     for (int i = 1; i < LANES && run; i++) run = py[i] == py[0] && px[i] == px[0] + i;
     if (!q->accumulate) f8_store_rgba(rgba, run ? f->out_color + 4 * (row0 + px[0]) : quads);
+    if (run && !(lf->pass_depth | lf->pass_normal | lf->pass_uv | lf->pass_mesh)) return;   /* nothing more to write */
     for (int i = 0; i < n; i++) {
         if ((outside >> i) & 1) continue;
         int64_t o = (int64_t)(lf->H - 1 - py[i]) * lf->W + px[i];

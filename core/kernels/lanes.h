@@ -83,13 +83,12 @@ LANE_INLINE f8 f8_log(f8 x)
     i8 big = m > f8_set(1.41421356f);
     m = f8_select(big, m * f8_set(0.5f), m);
     f8 e = __builtin_convertvector(exponent - big, f8);   /* big is -1 where true */
-    f8 s = (m - f8_set(1.0f)) / (m + f8_set(1.0f)), s2 = s * s;
-    f8 p = f8_set(1.0f / 11);
-    p = f8_fma(p, s2, f8_set(1.0f / 9));
-    p = f8_fma(p, s2, f8_set(1.0f / 7));
-    p = f8_fma(p, s2, f8_set(1.0f / 5));
-    p = f8_fma(p, s2, f8_set(1.0f / 3));
-    p = f8_fma(p, s2, f8_set(1.0f));
+    f8 s = (m - f8_set(1.0f)) / (m + f8_set(1.0f)), s2 = s * s, s4 = s2 * s2, s8 = s4 * s4;
+    /* Estrin's scheme: three levels of FMAs instead of Horner's five in a row */
+    f8 p01 = f8_fma(s2, f8_set(1.0f / 3), f8_set(1.0f));
+    f8 p23 = f8_fma(s2, f8_set(1.0f / 7), f8_set(1.0f / 5));
+    f8 p45 = f8_fma(s2, f8_set(1.0f / 11), f8_set(1.0f / 9));
+    f8 p = f8_fma(s8, p45, f8_fma(s4, p23, p01));
     return f8_set(2.0f) * s * p + e * f8_set(0.693147181f);
 }
 
@@ -101,15 +100,12 @@ LANE_INLINE f8 f8_exp(f8 y)
     y = f8_min(f8_max(y, f8_set(-87.0f)), f8_set(88.0f));
     f8 k = f8_floor(y * f8_set(1.44269504f) + f8_set(0.5f));
     f8 r = (y - k * f8_set(0.693359375f)) - k * f8_set(-2.12194440e-4f);
-    f8 p = f8_set(1.0f / 40320);
-    p = f8_fma(p, r, f8_set(1.0f / 5040));
-    p = f8_fma(p, r, f8_set(1.0f / 720));
-    p = f8_fma(p, r, f8_set(1.0f / 120));
-    p = f8_fma(p, r, f8_set(1.0f / 24));
-    p = f8_fma(p, r, f8_set(1.0f / 6));
-    p = f8_fma(p, r, f8_set(0.5f));
-    p = f8_fma(p, r, f8_set(1.0f));
-    p = f8_fma(p, r, f8_set(1.0f));
+    /* Estrin's scheme: four levels of FMAs instead of Horner's eight in a row */
+    f8 r2 = r * r, r4 = r2 * r2, r8 = r4 * r4;
+    f8 p01 = f8_fma(r, f8_set(1.0f), f8_set(1.0f)), p23 = f8_fma(r, f8_set(1.0f / 6), f8_set(0.5f));
+    f8 p45 = f8_fma(r, f8_set(1.0f / 120), f8_set(1.0f / 24)), p67 = f8_fma(r, f8_set(1.0f / 5040), f8_set(1.0f / 720));
+    f8 p03 = f8_fma(r2, p23, p01), p47 = f8_fma(r2, p67, p45);
+    f8 p = f8_fma(r8, f8_set(1.0f / 40320), f8_fma(r4, p47, p03));
     i8 scale = (__builtin_convertvector(k, i8) + 127) << 23;
     return f8_select(zero, f8_set(0.0f), p * (f8)scale);
 }

@@ -53,72 +53,78 @@ LANE_INLINE void normalize_or(f8 v[3], const f8 fallback[3])
     for (int c = 0; c < 3; c++) v[c] = f8_select(ok, v[c] * inv, fallback[c]);
 }
 
-/* Diffuse and specular sums of the frame's lights at points P with unit normals n. */
-LANE_INLINE void light_lanes(const KernelFrame *f, const LaneFrame *lf, const f8 P[3], const f8 n[3],
-                             f8 shininess, f8 want_specular, f8 diffuse[3], f8 specular[3], const int with_specular)
+/* One group between the stages: stage 1 (surface_lanes) reads the records
+ * and leaves what the lights need, stage 2 (light_lanes) adds one light's
+ * terms, stage 3 (finish_lanes) combines and writes. A queue's groups go
+ * through each stage in turn, so a stage's long chains of divisions and
+ * square roots in one group overlap with those of the next (one group's
+ * chain from interpolation to (n.h)^p is a few hundred cycles of latency). */
+typedef struct {
+    f8 P[3], N[3], v[3];                   /* position, unit normal, unit view vector */
+    f8 kd[3], base[3], ks[3];              /* base: ambient and emission */
+    f8 shininess, want_specular, alpha, depth, uv[2];
+    f8 diffuse[3], specular[3];            /* the lights' sums */
+    f8 color[3];                           /* unlit: the final colour */
+    unsigned outside;                      /* lanes left to the general path */
+    int n, skip;                           /* queued lanes; skip: every lane left */
+} LaneSurface;
+
+/* Stage 2: light li's diffuse and specular terms added at the group's points. */
+LANE_INLINE void light_lanes(const KernelFrame *f, int li, LaneSurface *s, const int with_specular)
 {
     const f8 zero = f8_set(0.0f), one = f8_set(1.0f);
-    f8 v[3];
-    if (lf->ortho) {
-        for (int c = 0; c < 3; c++) v[c] = f8_set(lf->back[c]);
-    } else {
-        f8 back[3];
-        for (int c = 0; c < 3; c++) { v[c] = f8_set(lf->eye[c]) - P[c]; back[c] = f8_set(lf->back[c]); }
-        normalize_or(v, back);   /* the view axis where the eye is on the point */
-    }
-    for (int c = 0; c < 3; c++) diffuse[c] = specular[c] = zero;
     const float r2_min = LIGHT_MIN_DISTANCE * LIGHT_MIN_DISTANCE;
-    for (int li = 0; li < lf->n_lights; li++) {
-        const float *L = f->lights + (int64_t)LIGHT_STRIDE * li;
-        const int type = (int)L[LIGHT_TYPE];
-        f8 l[3], scale;
-        if (type == LIGHT_SUN) {
-            for (int c = 0; c < 3; c++) l[c] = f8_set(-L[LIGHT_DIRECTION + c]);
-            scale = one;
-        } else {
-            for (int c = 0; c < 3; c++) l[c] = f8_set(L[LIGHT_POSITION + c]) - P[c];
-            f8 r2 = DOT3(l, l);
-            i8 ok = (r2 > zero) & (r2 <= f8_set(3.0e38f));
-            f8 inv_r = one / f8_sqrt(f8_select(ok, r2, one));
-            for (int c = 0; c < 3; c++) l[c] = f8_select(ok, l[c] * inv_r, n[c]);   /* a light on the surface shines head-on */
-            /* I / r^2 from the same 1 / r: one division, not two */
-            scale = f8_select(r2 > f8_set(r2_min), f8_select(ok, inv_r * inv_r, zero), f8_set(1.0f / r2_min));
-            if (type == LIGHT_SPOT) {
-                const float outer = L[LIGHT_COS_OUTER], inner = L[LIGHT_COS_INNER];
-                f8 cos_angle = -(l[0] * L[LIGHT_DIRECTION] + l[1] * L[LIGHT_DIRECTION + 1] + l[2] * L[LIGHT_DIRECTION + 2]);
-                if (inner > outer) {
-                    f8 t = (cos_angle - f8_set(outer)) * f8_set(1.0f / (inner - outer));
-                    t = f8_min(f8_max(t, zero), one);
-                    scale = scale * (t * t * (f8_set(3.0f) - f8_set(2.0f) * t));
-                } else {
-                    scale = f8_select(cos_angle >= f8_set(outer), scale, zero);
-                }
+    const float *L = f->lights + (int64_t)LIGHT_STRIDE * li;
+    const int type = (int)L[LIGHT_TYPE];
+    const f8 *n = s->N;
+    f8 l[3], scale;
+    if (type == LIGHT_SUN) {
+        for (int c = 0; c < 3; c++) l[c] = f8_set(-L[LIGHT_DIRECTION + c]);
+        scale = one;
+    } else {
+        for (int c = 0; c < 3; c++) l[c] = f8_set(L[LIGHT_POSITION + c]) - s->P[c];
+        f8 r2 = DOT3(l, l);
+        i8 ok = (r2 > zero) & (r2 <= f8_set(3.0e38f));
+        f8 inv_r = one / f8_sqrt(f8_select(ok, r2, one));
+        for (int c = 0; c < 3; c++) l[c] = f8_select(ok, l[c] * inv_r, n[c]);   /* a light on the surface shines head-on */
+        /* I / r^2 from the same 1 / r: one division, not two */
+        scale = f8_select(r2 > f8_set(r2_min), f8_select(ok, inv_r * inv_r, zero), f8_set(1.0f / r2_min));
+        if (type == LIGHT_SPOT) {
+            const float outer = L[LIGHT_COS_OUTER], inner = L[LIGHT_COS_INNER];
+            f8 cos_angle = -(l[0] * L[LIGHT_DIRECTION] + l[1] * L[LIGHT_DIRECTION + 1] + l[2] * L[LIGHT_DIRECTION + 2]);
+            if (inner > outer) {
+                f8 t = (cos_angle - f8_set(outer)) * f8_set(1.0f / (inner - outer));
+                t = f8_min(f8_max(t, zero), one);
+                scale = scale * (t * t * (f8_set(3.0f) - f8_set(2.0f) * t));
+            } else {
+                scale = f8_select(cos_angle >= f8_set(outer), scale, zero);
             }
         }
-        f8 ndl = DOT3(n, l);
-        f8 kd_factor = f8_select(ndl > zero, ndl * scale, zero);
-        for (int c = 0; c < 3; c++) diffuse[c] = f8_fma(f8_set(L[LIGHT_INTENSITY + c]), kd_factor, diffuse[c]);
-        if (!with_specular) continue;
-        f8 h[3] = {l[0] + v[0], l[1] + v[1], l[2] + v[2]};
-        f8 h2 = DOT3(h, h);
-        i8 hok = (h2 > zero) & (h2 <= f8_set(3.0e38f));
-        f8 hinv = one / f8_sqrt(f8_select(hok, h2, one));
-        f8 ndh = f8_select(hok, DOT3(n, h) * hinv, one);   /* h falls back to n */
-        i8 lit = ndh > zero;
-        f8 power = f8_exp(shininess * f8_log(f8_select(lit, ndh, one)));
-        power = f8_select(lit, power, f8_select(shininess == zero, one, zero));
-        f8 ks_factor = power * scale * want_specular;
-        for (int c = 0; c < 3; c++) specular[c] = f8_fma(f8_set(L[LIGHT_INTENSITY + c]), ks_factor, specular[c]);
     }
+    f8 ndl = DOT3(n, l);
+    f8 kd_factor = f8_select(ndl > zero, ndl * scale, zero);
+    for (int c = 0; c < 3; c++) s->diffuse[c] = f8_fma(f8_set(L[LIGHT_INTENSITY + c]), kd_factor, s->diffuse[c]);
+    if (!with_specular) return;
+    f8 h[3] = {l[0] + s->v[0], l[1] + s->v[1], l[2] + s->v[2]};
+    /* (n.h)^p = exp(p/2 ln((n.h)^2 / h.h)): h is never normalized, which
+     * takes a square root off the longest chain of the group */
+    f8 h2 = DOT3(h, h), nh = DOT3(n, h);
+    i8 hok = (h2 > zero) & (h2 <= f8_set(3.0e38f));
+    i8 lit = f8_select(hok, nh, one) > zero;   /* h falls back to n */
+    f8 cos2 = f8_min(f8_select(hok, nh * nh / f8_select(hok, h2, one), one), one);
+    f8 power = f8_exp(f8_set(0.5f) * s->shininess * f8_log(f8_select(lit, cos2, one)));
+    power = f8_select(lit, power, f8_select(s->shininess == zero, one, zero));
+    f8 ks_factor = power * scale * s->want_specular;
+    for (int c = 0; c < 3; c++) s->specular[c] = f8_fma(f8_set(L[LIGHT_INTENSITY + c]), ks_factor, s->specular[c]);
 }
 
-/* One group: n <= LANES queued pixels, lanes past n repeat the last one. */
-LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, const LaneRecords *lr,
-                                  const LaneQueue *q, int g, int n, uint8_t *general, const int uniform,
-                                  const int lighting, const int textured, const int with_specular)
+/* Stage 1 for one group: n <= LANES queued pixels, lanes past n repeat the last one. */
+LANE_INLINE void surface_lanes(const KernelFrame *f, const LaneFrame *lf, const LaneRecords *lr,
+                               const LaneQueue *q, int g, int n, uint8_t *general, LaneSurface *s, const int uniform,
+                               const int lighting, const int textured)
 {
     const f8 zero = f8_set(0.0f), one = f8_set(1.0f);
-    const int32_t *px = q->px + g, *py = q->py + g;
+    s->n = n;
     f8 x, y;   /* the queue is padded to whole groups: lanes past n repeat a valid pixel */
     __builtin_memcpy(&x, q->cx + g, sizeof x);
     __builtin_memcpy(&y, q->cy + g, sizeof y);
@@ -132,28 +138,31 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
     if (q->accumulate) outside = 0;   /* resolve.c checked these centroids with this same float expression */
     if (outside)
         for (int i = 0; i < n; i++) general[i] = (outside >> i) & 1;
-    if (outside == (1u << n) - 1) return;
+    s->outside = outside;
+    s->skip = outside == (1u << n) - 1;
+    if (s->skip) return;
 
-    f8 s[3], w[3];
-    for (int k = 0; k < 3; k++) s[k] = lam[k] * LANE_FIELD(inv_w[k]);
-    f8 inv_den = one / (s[0] + s[1] + s[2]);
-    for (int k = 0; k < 3; k++) w[k] = s[k] * inv_den;
+    f8 sw[3], w[3];
+    for (int k = 0; k < 3; k++) sw[k] = lam[k] * LANE_FIELD(inv_w[k]);
+    f8 inv_den = one / (sw[0] + sw[1] + sw[2]);
+    for (int k = 0; k < 3; k++) w[k] = sw[k] * inv_den;
 
     const int need_position = lighting == LIGHT_KIND_PHONG || lf->pass_depth;
     const int need_normal = lighting == LIGHT_KIND_PHONG || lf->pass_normal;
     const int need_uv = textured || lf->pass_uv;
-    f8 P[3] = {zero, zero, zero}, N[3] = {zero, zero, zero}, uv[2] = {zero, zero};
+    for (int c = 0; c < 3; c++) s->P[c] = s->N[c] = zero;
+    s->uv[0] = s->uv[1] = zero;
     if (need_position)
-        for (int c = 0; c < 3; c++) P[c] = INTERPOLATE(w, position, c);
+        for (int c = 0; c < 3; c++) s->P[c] = INTERPOLATE(w, position, c);
     if (need_normal) {
         f8 face[3];
-        for (int c = 0; c < 3; c++) { N[c] = INTERPOLATE(w, normal, c); face[c] = LANE_FIELD(face_normal[c]); }
-        normalize_or(N, face);
+        for (int c = 0; c < 3; c++) { s->N[c] = INTERPOLATE(w, normal, c); face[c] = LANE_FIELD(face_normal[c]); }
+        normalize_or(s->N, face);
     }
     if (need_uv)
-        for (int c = 0; c < 2; c++) uv[c] = INTERPOLATE(w, uv, c);
+        for (int c = 0; c < 2; c++) s->uv[c] = INTERPOLATE(w, uv, c);
 
-    f8 kd[3];
+    f8 *kd = s->kd;
     for (int c = 0; c < 3; c++) kd[c] = LANE_FIELD(kd[c]);
     if (lf->colors)
         for (int c = 0; c < 3; c++) kd[c] = kd[c] * INTERPOLATE(w, color, c);
@@ -169,6 +178,7 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
             duv[c] = INTERPOLATE(dwdx, uv, c);
             duv[2 + c] = INTERPOLATE(dwdy, uv, c);
         }
+        const f8 *uv = s->uv;
         f8 texel[3] = {one, one, one};
         const unsigned active = ((1u << n) - 1) & ~outside;
         int shared = 1;   /* one texture, filter and wrap in every active lane */
@@ -192,46 +202,70 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
         for (int c = 0; c < 3; c++) kd[c] = kd[c] * texel[c];
     }
 
-    f8 color[3];
     if (lighting == LIGHT_KIND_UNLIT) {
-        for (int c = 0; c < 3; c++) color[c] = kd[c] + LANE_FIELD(emission[c]);
+        for (int c = 0; c < 3; c++) s->color[c] = kd[c] + LANE_FIELD(emission[c]);
     } else {
-        f8 diffuse[3], specular[3];
+        i8 follows = LANE_FIELD(ka_follows_kd) != zero;
+        for (int c = 0; c < 3; c++) {
+            s->base[c] = f8_select(follows, kd[c] * f8_set(lf->ambient[c]), LANE_FIELD(ka_ambient[c])) + LANE_FIELD(emission[c]);
+            s->ks[c] = LANE_FIELD(ks[c]);
+        }
         if (lighting == LIGHT_KIND_PHONG) {
-            light_lanes(f, lf, P, N, LANE_FIELD(shininess), LANE_FIELD(want_specular), diffuse, specular, with_specular);
+            s->shininess = LANE_FIELD(shininess);
+            s->want_specular = LANE_FIELD(want_specular);
+            for (int c = 0; c < 3; c++) s->diffuse[c] = s->specular[c] = zero;
+            if (lf->ortho) {
+                for (int c = 0; c < 3; c++) s->v[c] = f8_set(lf->back[c]);
+            } else {
+                const f8 back[3] = {f8_set(lf->back[0]), f8_set(lf->back[1]), f8_set(lf->back[2])};
+                for (int c = 0; c < 3; c++) s->v[c] = f8_set(lf->eye[c]) - s->P[c];
+                normalize_or(s->v, back);   /* the view axis where the eye is on the point */
+            }
         } else {
             for (int c = 0; c < 3; c++) {
                 /* flat: the face's one colour; Gouraud: the corners' light, interpolated */
-                diffuse[c] = lf->flat ? LANE_FIELD(light[0][c]) : INTERPOLATE(w, light, c);
-                specular[c] = lf->flat ? LANE_FIELD(light[0][3 + c]) : INTERPOLATE(w, light, 3 + c);
+                s->diffuse[c] = lf->flat ? LANE_FIELD(light[0][c]) : INTERPOLATE(w, light, c);
+                s->specular[c] = lf->flat ? LANE_FIELD(light[0][3 + c]) : INTERPOLATE(w, light, 3 + c);
             }
         }
-        i8 follows = LANE_FIELD(ka_follows_kd) != zero;
-        for (int c = 0; c < 3; c++) {
-            f8 base = f8_select(follows, kd[c] * f8_set(lf->ambient[c]), LANE_FIELD(ka_ambient[c])) + LANE_FIELD(emission[c]);
-            color[c] = f8_fma(kd[c], diffuse[c], base);
-            if (lighting == LIGHT_KIND_PRELIT || with_specular) color[c] = f8_fma(LANE_FIELD(ks[c]), specular[c], color[c]);
-        }
     }
-    f8 alpha = LANE_FIELD(alpha), rgba[4];
-    f8 depth = zero;
+    s->alpha = LANE_FIELD(alpha);
+    s->depth = zero;
     if (lf->pass_depth) {
         const float *rz = lf->view_row_z;
-        depth = -(f8_set(rz[0]) * P[0] + f8_set(rz[1]) * P[1] + f8_set(rz[2]) * P[2] + f8_set(rz[3]));
+        s->depth = -(f8_set(rz[0]) * s->P[0] + f8_set(rz[1]) * s->P[1] + f8_set(rz[2]) * s->P[2] + f8_set(rz[3]));
     }
+}
+
+/* Stage 3: the group's colour from its terms, and its writes. */
+LANE_INLINE void finish_lanes(const KernelFrame *f, const LaneFrame *lf, const LaneRecords *lr, const LaneQueue *q,
+                              int g, const LaneSurface *s, const int lighting, const int with_specular)
+{
+    const int n = s->n;
+    const unsigned outside = s->outside;
+    const int32_t *px = q->px + g, *py = q->py + g;
+    f8 color[3];
+    for (int c = 0; c < 3; c++) {
+        if (lighting == LIGHT_KIND_UNLIT) {
+            color[c] = s->color[c];
+            continue;
+        }
+        color[c] = f8_fma(s->kd[c], s->diffuse[c], s->base[c]);
+        if (lighting == LIGHT_KIND_PRELIT || with_specular) color[c] = f8_fma(s->ks[c], s->specular[c], color[c]);
+    }
+    f8 rgba[4];
     if (q->accumulate) {
         /* an edge pixel's share: premultiplied colour times its coverage; clamped once the pixel is whole */
         for (int i = 0; i < n; i++) {
-            if ((outside >> i) & 1) continue;
             float *cell = q->accumulate + 4 * q->cell[g + i];
-            float share = q->weight[g + i] * alpha[i];
+            float share = q->weight[g + i] * s->alpha[i];
             for (int c = 0; c < 3; c++) cell[c] += share * color[c][i];
             cell[3] += share;
         }
     } else {
         /* a fully covered pixel: its colour times the material's alpha (0 for a holdout) */
-        for (int c = 0; c < 3; c++) rgba[c] = f8_clamp_color(color[c] * alpha, COLOR_MAX);
-        rgba[3] = f8_clamp_color(alpha, COLOR_MAX);
+        for (int c = 0; c < 3; c++) rgba[c] = f8_clamp_color(color[c] * s->alpha, COLOR_MAX);
+        rgba[3] = f8_clamp_color(s->alpha, COLOR_MAX);
     }
     float quads[4 * LANES];
     const int64_t row0 = (int64_t)(lf->H - 1 - py[0]) * lf->W;
@@ -248,11 +282,11 @@ LANE_INLINE void shade_lane_group(const KernelFrame *f, const LaneFrame *lf, con
         } else if (!run) {
             __builtin_memcpy(f->out_color + 4 * o, quads + 4 * i, 4 * sizeof(float));
         }
-        if (lf->pass_depth) f->out_depth[o] = depth[i];
+        if (lf->pass_depth) f->out_depth[o] = s->depth[i];
         if (lf->pass_normal)
-            for (int c = 0; c < 3; c++) f->out_normal[3 * o + c] = N[c][i];
+            for (int c = 0; c < 3; c++) f->out_normal[3 * o + c] = s->N[c][i];
         if (lf->pass_uv)
-            for (int c = 0; c < 2; c++) f->out_uv[2 * o + c] = uv[c][i] + lr->rec[i]->uv_shift[c];
+            for (int c = 0; c < 2; c++) f->out_uv[2 * o + c] = s->uv[c][i] + lr->rec[i]->uv_shift[c];
         if (lf->pass_mesh) f->out_mesh_index[o] = lr->rec[i]->mesh;
     }
 }
@@ -284,17 +318,26 @@ LANE_INLINE void shade_queue_body(const KernelFrame *f, const LaneTriangle *cach
         q->px[i] = q->px[q->n - 1]; q->py[i] = q->py[q->n - 1];
         q->cx[i] = q->cx[q->n - 1]; q->cy[i] = q->cy[q->n - 1];
     }
-    for (int g = 0; g < q->n; g += LANES) {
-        int n = q->n - g < LANES ? q->n - g : LANES;
-        LaneRecords lr;
+    LaneSurface surface[LANE_QUEUE / LANES];
+    LaneRecords records[LANE_QUEUE / LANES];
+    const int groups = (q->n + LANES - 1) / LANES;
+    for (int j = 0; j < groups; j++) {
+        const int g = j * LANES, n = q->n - g < LANES ? q->n - g : LANES;
+        LaneRecords *lr = &records[j];
         int uniform = 1;
         for (int i = 0; i < LANES; i++) {
-            lr.rec[i] = cache + q->slot[g + i];
-            uniform &= lr.rec[i] == lr.rec[0];
+            lr->rec[i] = cache + q->slot[g + i];
+            uniform &= lr->rec[i] == lr->rec[0];
         }
-        if (uniform) shade_lane_group(f, &lf, &lr, q, g, n, q->general + g, 1, lighting, textured, with_specular);
-        else shade_lane_group(f, &lf, &lr, q, g, n, q->general + g, 0, lighting, textured, with_specular);
+        if (uniform) surface_lanes(f, &lf, lr, q, g, n, q->general + g, &surface[j], 1, lighting, textured);
+        else surface_lanes(f, &lf, lr, q, g, n, q->general + g, &surface[j], 0, lighting, textured);
     }
+    if (lighting == LIGHT_KIND_PHONG)
+        for (int li = 0; li < lf.n_lights; li++)
+            for (int j = 0; j < groups; j++)
+                if (!surface[j].skip) light_lanes(f, li, &surface[j], with_specular);
+    for (int j = 0; j < groups; j++)
+        if (!surface[j].skip) finish_lanes(f, &lf, &records[j], q, j * LANES, &surface[j], lighting, with_specular);
 }
 
 #define LANE_VARIANT_CASES \

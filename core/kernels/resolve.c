@@ -187,18 +187,24 @@ static void resolve_batch(const KernelFrame *f, PixelBatch *pb)
     pb->first[0] = 0;
 }
 
-/* A pixel no triangle covers: the background, and the passes' empty values. */
-static void write_background(const KernelFrame *f, int px, int py)
+/* Pixels [px0, px1) of row py, which no triangle covers: the background, and
+ * the passes' empty values (a quarter of a typical frame or more: one colour
+ * clamped once and copied, not a pixel at a time through the clamp). */
+static void write_background(const KernelFrame *f, int px0, int px1, int py)
 {
     const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT];
-    int64_t o = (int64_t)(H - 1 - py) * W + px;
-    for (int k = 0; k < 4; k++) f->out_color[4 * o + k] = clamp_color(f->fp[F_BACKGROUND + k]);
-    if (f->ip[P_PASS_DEPTH]) f->out_depth[o] = INFINITY;
-    if (f->ip[P_PASS_NORMAL])
-        for (int k = 0; k < 3; k++) f->out_normal[3 * o + k] = 0.0f;
-    if (f->ip[P_PASS_UV])
-        for (int k = 0; k < 2; k++) f->out_uv[2 * o + k] = 0.0f;
-    if (f->ip[P_PASS_MESH_INDEX]) f->out_mesh_index[o] = MESH_NONE;
+    const int64_t o = (int64_t)(H - 1 - py) * W + px0;
+    const int n = px1 - px0;
+    float bg[4];
+    for (int k = 0; k < 4; k++) bg[k] = clamp_color(f->fp[F_BACKGROUND + k]);
+    float *color = f->out_color + 4 * o;
+    for (int i = 0; i < n; i++) __builtin_memcpy(color + 4 * i, bg, sizeof bg);
+    if (f->ip[P_PASS_DEPTH])
+        for (int i = 0; i < n; i++) f->out_depth[o + i] = INFINITY;
+    if (f->ip[P_PASS_NORMAL]) memset(f->out_normal + 3 * o, 0, (size_t)n * 3 * sizeof(float));
+    if (f->ip[P_PASS_UV]) memset(f->out_uv + 2 * o, 0, (size_t)n * 2 * sizeof(float));
+    if (f->ip[P_PASS_MESH_INDEX])
+        for (int i = 0; i < n; i++) f->out_mesh_index[o + i] = MESH_NONE;
 }
 
 /* Queue pixel (px, py) on the general path: its n_uniq triangles, each shaded
@@ -441,7 +447,8 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
                 int end = px + 1;
                 while (end < tx1 && row[end] == t) end++;
                 if (t < 0) {
-                    for (; px < end; px++) write_background(f, px, py);
+                    write_background(f, px, end, py);
+                    px = end;
                     continue;
                 }
                 shades += end - px;
@@ -457,6 +464,20 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
         int general_until = tx0;   /* the rest of a run whose triangle the lanes do not take */
         for (int px = tx0; px < tx1; px++) {
             const int32_t *pid = ids + ((py - ty0) * TILE_SIZE + (px - tx0)) * samples;
+            if (pid[0] < 0) {
+                /* the run of pixels from here that no sample of which is covered */
+                int end = px;
+                for (const int32_t *q = pid; end < tx1; end++, q += samples) {
+                    int empty = 1;
+                    for (int s = 0; s < samples; s++) empty &= q[s] < 0;
+                    if (!empty) break;
+                }
+                if (end > px) {
+                    write_background(f, px, end, py);
+                    px = end - 1;
+                    continue;
+                }
+            }
             if (variant != LANES_OFF && pid[0] >= 0 && px >= general_until) {
                 /* the run of pixels from here whose every sample shows pid[0]'s triangle */
                 const int32_t t = pid[0];
@@ -487,7 +508,7 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
                 sum_x[u] += f->sample_xy[2 * s];
                 sum_y[u] += f->sample_xy[2 * s + 1];
             }
-            if (!covered) { write_background(f, px, py); continue; }
+            if (!covered) { write_background(f, px, px + 1, py); continue; }
             shades += n_uniq;
             pixels++;
             if (variant != LANES_OFF && queue_edge_pixel(f, pb, variant, px, py, tx0, ty0, n_uniq, uniq, count, sum_x,

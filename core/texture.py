@@ -103,9 +103,10 @@ class Texture:
         The levels are views of it, so writing into a level shows at once; if
         the list of levels was replaced, the buffer is packed again from it."""
         packed, at = self._packed, 0
+        owner = packed if packed.base is None else packed.base   # a shared pack's part is a view
         for level in self.levels:
             n = level.shape[0] * level.shape[1]
-            in_place = (level.base is packed and level.flags.c_contiguous and level.ndim == 3
+            in_place = (level.base is owner and level.flags.c_contiguous and level.ndim == 3
                         and level.shape[2] == 4 and at + n <= len(packed)
                         and level.ctypes.data == packed[at:].ctypes.data)
             if not in_place:
@@ -341,15 +342,46 @@ def pack_textures(textures):
         # a lone texture's pyramid, packed once and kept with it (a texture's
         # levels do not change after it is made): no copy per frame
         texels = textures[0].packed_levels()
+    elif not textures:
+        texels = np.zeros((1, 4), np.float32)
     else:
-        from .workspace import WORKSPACE  # noqa: PLC0415
-        texels = WORKSPACE.empty("texels", (max(offset, 1), 4), np.float32)
-        if not offset:
-            texels[:] = 0
-        for (start, width, height, _), level in zip(level_rows, levels):
-            texels[start:start + width * height] = level.reshape(-1, 4)
+        texels = _shared_pack(textures, offset)
     texture_table = np.array(texture_rows, dtype=np.int32).reshape(-1, 2)
     return texels, level_table, texture_table
+
+
+def _shared_pack(textures, total: int) -> np.ndarray:
+    """One buffer holding every texture's pyramid, one after the other.
+
+    The first frame copies them into it and makes each texture's levels views
+    of its part (as ``Texture._repack`` does), so later frames that draw the
+    same textures in the same order find them in place and copy nothing (2
+    textures of 1024 x 512 took 9 ms a frame to copy). A texture drawn in
+    another set is copied out again into that set's buffer."""
+    first = textures[0].packed_levels()
+    shared = first.base if first.base is not None else first
+    at = 0
+    for texture in textures:
+        packed = texture.packed_levels()
+        n = len(packed)
+        if not (packed.base is shared and shared.ndim == 2 and at + n <= len(shared)
+                and packed.ctypes.data == shared[at:].ctypes.data):
+            break
+        at += n
+    else:
+        if at == total and len(shared) == total:
+            return shared
+    shared = np.empty((total, 4), np.float32)
+    at = 0
+    for texture in textures:
+        packed = texture.packed_levels()
+        n = len(packed)
+        part = shared[at:at + n]
+        part[...] = packed
+        sizes = [level.shape[:2] for level in texture.levels]
+        texture._packed, texture.levels = part, _level_views(part, sizes)
+        at += n
+    return shared
 
 
 def _check_mode(value, allowed, kind):

@@ -444,6 +444,29 @@ def test_pack_layout_and_round_trip():
     assert texels.shape[0] == expected_offset
 
 
+def test_a_set_of_textures_is_packed_once_and_stays_live():
+    """Several textures are copied into one buffer on the first frame and their
+    levels become views of it: the next frame with the same set copies nothing,
+    and a write into a level after that is what the kernel reads."""
+    a, b = (Texture(random_level(h, w, seed=w), name=f"t{w}") for w, h in [(16, 8), (5, 3)])
+    first, level_table, _ = pack_textures([a, b])
+    again, _, _ = pack_textures([a, b])
+    assert again is first
+    a.levels[0][2, 3] = (0.25, 0.5, 0.75, 1.0)
+    b.levels[1][0, 1] = (1.0, 2.0, 3.0, 4.0)
+    texels, level_table, _ = pack_textures([a, b])
+    assert texels is first
+    np.testing.assert_array_equal(texels[level_table[0, 0] + 2 * 16 + 3], (0.25, 0.5, 0.75, 1.0))
+    offset, width = level_table[a.level_count + 1, :2]
+    np.testing.assert_array_equal(texels[offset + 1], (1.0, 2.0, 3.0, 4.0))
+    # another order is another buffer, with the written texels carried over
+    swapped, swapped_table, _ = pack_textures([b, a])
+    assert swapped is not first
+    np.testing.assert_array_equal(swapped[swapped_table[b.level_count, 0] + 2 * 16 + 3], (0.25, 0.5, 0.75, 1.0))
+    alone, _, _ = pack_textures([a])
+    np.testing.assert_array_equal(alone[2 * 16 + 3], (0.25, 0.5, 0.75, 1.0))
+
+
 def test_pack_empty_has_one_dummy_texel():
     texels, level_table, texture_table = pack_textures([])
     assert texels.shape == (1, 4) and not texels.any()

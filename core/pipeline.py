@@ -314,6 +314,14 @@ def shading_variant_detail(buffers: dict, stats: np.ndarray) -> str:
             f"{covered} covered pixels; the rest (anti-aliased edges, slivers, large uvs) on the general path (double)")
 
 
+def threads_detail(threads: int) -> str:
+    """How the frame's threads were had (the report line)."""
+    pool = _kernels.pool_counts()
+    if not pool["pooled"]:
+        return f"{threads} per frame, started per call (TESSERA_POOL=0)"
+    return f"{threads} per frame: the calling one and pooled workers ({pool['workers']} kept between frames)"
+
+
 def render_pass(scene: Scene, settings: RenderSettings, *,
                 progress: Optional[Callable[[float], None]] = None,
                 cancel: Optional[Callable[[], bool]] = None,
@@ -358,9 +366,9 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
             _kernels.render_tiles(buffers, 0, ntiles)
         else:
             # Tiles in batches between polls, sized to take about BATCH_SECONDS
-            # each: a few tiles a call would start the threads a hundred times a
-            # frame and leave one idle at every batch's end; the first batch
-            # measures how long a tile takes.
+            # each: a few tiles a call would wake the pool's workers a hundred
+            # times a frame and leave one idle at every batch's end; the first
+            # batch measures how long a tile takes.
             begin, batch = 0, max(threads * 2, 1)
             while begin < ntiles:
                 if cancel is not None and cancel():
@@ -376,6 +384,7 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
         st.detail = (f"{threads} threads, {settings.samples} sample(s)/pixel, "
                      f"{stats[L.S_SHADES]} shades for {stats[L.S_PIXELS_SHADED]} covered pixels")
     report.mark("shading variant", shading_variant_detail(buffers, stats))
+    report.mark("threads", threads_detail(threads))
     if settings.samples == 1:
         report.skip("per-sample buffers", "anti-aliasing off: one sample per pixel, shaded in place")
     for name in ("depth", "normal", "uv", "coverage"):

@@ -15,6 +15,7 @@ frame's scratch, not the largest scene ever rendered.
 """
 from __future__ import annotations
 
+import os
 import sys
 import threading
 
@@ -107,6 +108,11 @@ class Workspace:
         with self._lock:
             self._pool.clear()
 
+    def _after_fork_in_child(self) -> None:
+        # A thread that held the lock when another one forked is not in the
+        # child, and the lock would stay taken there for good.
+        self._lock = threading.Lock()
+
 
 def _free_refs() -> int:
     """sys.getrefcount of a buffer nobody else holds, seen as Workspace.empty
@@ -125,3 +131,4 @@ def _view(base, offset, size, shape, dtype):
 
 
 WORKSPACE = Workspace()
+os.register_at_fork(after_in_child=WORKSPACE._after_fork_in_child)

@@ -22,6 +22,9 @@
 #define TILE_SIZE 64
 #define MAX_SAMPLES 16
 #define MAX_THREADS 64
+/* The pool's workers (pool.c), kept between frames: as many as the most
+ * threads a job has asked for, less the calling thread, which works too. */
+#define POOL_MAX_WORKERS (MAX_THREADS - 1)
 
 /* Anisotropic filtering takes at most this many trilinear probes along the
  * footprint's major axis; beyond it the level rises instead (blur, no alias). */
@@ -59,7 +62,7 @@
 /* The exported limits: X(name) for integers, F(name) for floats. */
 #define TESSERA_LIMITS(X, F) \
     X(SUBPIXEL_BITS) X(SUBPIXEL_ONE) X(GUARD_BAND) X(TILE_SIZE) X(MAX_SAMPLES) X(MAX_THREADS) \
-    X(MAX_ANISOTROPY) F(LIGHT_MIN_DISTANCE) F(COLOR_MAX) \
+    X(POOL_MAX_WORKERS) X(MAX_ANISOTROPY) F(LIGHT_MIN_DISTANCE) F(COLOR_MAX) \
     X(LANES) X(LANE_MIN_BOX_PIXELS) F(LANE_MIN_HEIGHT) F(LANE_MAX_UV) F(LANE_MAX_TEXEL_SPAN) F(LANE_POSITION_RATIO)
 
 #endif

@@ -27,6 +27,7 @@
 #include "kernel_frame.h"
 #include "buffers.h"
 #include "schedule.h"
+#include "pool.h"
 #include "render_buffers.h"
 #include "exports.h"
 #include "bin.c"
@@ -44,6 +45,7 @@
 #include "resolve.c"
 #include "scratch.c"
 #include "post.c"
+#include "pool.c"
 #include "schedule.c"
 #include "render_buffers.c"
 #include "exports.c"
@@ -408,9 +410,21 @@ static PyObject *py_raster_build(PyObject *self, PyObject *args)
     return PyUnicode_FromString(raster_build_name());
 }
 
+/* The thread pool's state: whether it is on (TESSERA_POOL), its workers and
+ * every thread the kernels have started, for tests and bench/thread_pool.py. */
+static PyObject *py_pool_counts(PyObject *self, PyObject *args)
+{
+    PoolCounts c = pool_counts();
+    return Py_BuildValue("{s:O,s:i,s:L,s:L}", "pooled", c.pooled ? Py_True : Py_False, "workers", c.workers,
+                         "threads_started", (long long)c.threads_started, "jobs", (long long)c.jobs);
+}
+
 static PyMethodDef methods[] = {
     {"lane_variant", py_lane_variant, METH_VARARGS,
      "The shading variant (name, build) render_tiles runs in float32 lanes for (ip, materials)."},
+    {"pool_counts", py_pool_counts, METH_NOARGS,
+     "The thread pool: {'pooled': False under TESSERA_POOL=0, 'workers': alive, 'threads_started', 'jobs'"
+     " (on more than one thread): since load}."},
     {"raster_build", py_raster_build, METH_NOARGS,
      "The rasterizer build chosen at load: 'avx2', 'baseline' (TESSERA_SIMD=0) or 'scalar' (TESSERA_RASTER=scalar)."},
     {"transform_vertices", py_transform_vertices, METH_VARARGS,
@@ -440,6 +454,7 @@ PyMODINIT_FUNC PyInit__kernels(void)
     if (!m) return NULL;
     choose_lighting_build();
     choose_lanes_build();
+    pool_init();
     const char *why = NULL;
     if (choose_raster_build(&why) < 0) {
         PyErr_SetString(PyExc_ImportError, why);

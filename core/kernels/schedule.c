@@ -1,5 +1,6 @@
 /* The schedulers: parallel loops over triangles (setup, transform, binning)
- * and the tile workers of render_tiles (raster, shade, resolve per tile). */
+ * and the tile workers of render_tiles (raster, shade, resolve per tile),
+ * both run as jobs of the thread pool (pool.c). */
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L   /* clock_gettime under -std=c11 (Python.h sets it in module.c) */
 #endif
@@ -12,6 +13,7 @@
 #include "raster.h"
 #include "resolve.h"
 #include "scratch.h"
+#include "pool.h"
 
 /* This thread's CPU time: the raster and shade counters (raster_cpu_ms,
  * shade_cpu_ms) leave out the time the thread waited for a core. */
@@ -24,46 +26,20 @@ static int64_t now_ns(void)
 
 /* ---- parallel loops over triangles --------------------------------------- */
 
-/* One parallel loop's shared state, on the heap: a thread the OS starts only
- * after the loop is over still reads it (finds no chunk left, and leaves). */
 typedef struct {
     RangeFn fn;
     void *ctx;
     int64_t n;
     int chunks;
-    atomic_int next, done, refs;
-    pthread_mutex_t lock;
-    pthread_cond_t finished;
 } ParallelLoop;
 
-static void loop_release(ParallelLoop *p)
+static void loop_task(PoolJob *job, void *ctx, int seat, int64_t chunk)
 {
-    if (atomic_fetch_sub(&p->refs, 1) != 1) return;
-    pthread_mutex_destroy(&p->lock);
-    pthread_cond_destroy(&p->finished);
-    free(p);
-}
-
-/* Chunks claimed one at a time until none is left. */
-static void loop_run(ParallelLoop *p)
-{
-    for (;;) {
-        int c = atomic_fetch_add(&p->next, 1);
-        if (c >= p->chunks) return;
-        p->fn(p->ctx, c, p->n * c / p->chunks, p->n * (c + 1) / p->chunks);
-        if (atomic_fetch_add(&p->done, 1) + 1 == p->chunks) {
-            pthread_mutex_lock(&p->lock);
-            pthread_cond_signal(&p->finished);
-            pthread_mutex_unlock(&p->lock);
-        }
-    }
-}
-
-static void *loop_worker(void *arg)
-{
-    loop_run(arg);
-    loop_release(arg);
-    return NULL;
+    const ParallelLoop *p = ctx;
+    int64_t done = 0;
+    for (; chunk >= 0; chunk = pool_claim(job), done++)
+        p->fn(p->ctx, (int)chunk, p->n * chunk / p->chunks, p->n * (chunk + 1) / p->chunks);
+    pool_finish(job, done);
 }
 
 /* How many chunks parallel_for splits n items into. */
@@ -76,61 +52,38 @@ static int parallel_chunks(int threads, int64_t n)
 
 /* fn over [0, n) in parallel_chunks(threads, n) contiguous chunks, chunk c
  * as fn(ctx, c, ...), each exactly once, all done on return. The calling
- * thread claims chunks as the started ones do, so the loop never waits for a
- * thread the OS has not run yet (on a loaded machine that wait was a time
- * slice, milliseconds, per loop: 8 ms for the two of setup_triangles on the
- * 9.8k sphere, 0.3 ms on one thread); threads are detached, and one starting
- * late finds every chunk taken. Small jobs stay on one thread (a spawn costs
- * tens of microseconds). */
+ * thread claims chunks as the pool's do (pool.h), so the loop never waits
+ * for a thread the OS has not run yet (on a loaded machine that wait was a
+ * time slice, milliseconds, per loop: 8 ms for the two of setup_triangles on
+ * the 9.8k sphere, 0.3 ms on one thread). Small jobs stay on one thread
+ * (waking a worker costs microseconds). */
 static void parallel_for(int threads, int64_t n, RangeFn fn, void *ctx)
 {
-    int chunks = parallel_chunks(threads, n);
-    ParallelLoop *p = chunks > 1 ? malloc(sizeof(ParallelLoop)) : NULL;
-    if (!p || pthread_mutex_init(&p->lock, NULL) != 0) {
-        free(p);
-        for (int c = 0; c < chunks; c++) fn(ctx, c, n * c / chunks, n * (c + 1) / chunks);
-        return;
-    }
-    pthread_cond_init(&p->finished, NULL);
-    p->fn = fn; p->ctx = ctx; p->n = n; p->chunks = chunks;
-    atomic_init(&p->next, 0);
-    atomic_init(&p->done, 0);
-    atomic_init(&p->refs, 1);
-    pthread_attr_t attr;
-    int detached = pthread_attr_init(&attr) == 0;
-    if (detached) pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
-    for (int i = 0; i < chunks - 1 && detached; i++) {
-        pthread_t handle;
-        atomic_fetch_add(&p->refs, 1);
-        if (pthread_create(&handle, &attr, loop_worker, p) != 0) {
-            atomic_fetch_sub(&p->refs, 1);   /* this thread takes its chunks */
-            break;
-        }
-    }
-    if (detached) pthread_attr_destroy(&attr);
-    loop_run(p);
-    pthread_mutex_lock(&p->lock);
-    while (atomic_load(&p->done) < chunks) pthread_cond_wait(&p->finished, &p->lock);
-    pthread_mutex_unlock(&p->lock);
-    loop_release(p);
+    ParallelLoop loop = {fn, ctx, n, parallel_chunks(threads, n)};
+    pool_run(loop.chunks, loop.chunks, loop_task, &loop, SPAWN_DETACHED);
 }
 
 /* ---- tile workers ------------------------------------------------------- */
 
 typedef struct {
     const KernelFrame *frame;
-    atomic_int next_tile;
-    int tile_end;
-    int64_t stats[MAX_THREADS][STATS_COUNT];
-    int failed;
+    int tile_begin;
+    int64_t stats[MAX_THREADS][STATS_COUNT];   /* a row per seat */
+    atomic_int failed;
 } TileJob;
 
-typedef struct { TileJob *job; int index; } Worker;
-
-static void *tile_worker(void *arg)
+/* Every remaining tile claimed and reported undone: the render fails, and
+ * the job must still end. */
+static int64_t drain_tiles(PoolJob *pool_job)
 {
-    Worker *w = (Worker *)arg;
-    TileJob *job = w->job;
+    int64_t claimed = 0;
+    while (pool_claim(pool_job) >= 0) claimed++;
+    return claimed;
+}
+
+static void tile_task(PoolJob *pool_job, void *ctx, int seat, int64_t first)
+{
+    TileJob *job = ctx;
     const KernelFrame *f = job->frame;
     const int samples = f->ip[P_SAMPLES];
     const int W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT], tiles_x = f->ip[P_TILES_X];
@@ -139,21 +92,22 @@ static void *tile_worker(void *arg)
     /* the lanes' sample layout (a few hundred bytes, made per frame: it depends on the samples) */
     RasterLanes *lanes = scratch ? raster_lanes_new(f) : NULL;
     if (!scratch || !lanes) {
-        job->failed = 1;
+        atomic_store(&job->failed, 1);
         if (scratch) scratch_give(scratch);
-        return NULL;
+        pool_finish(pool_job, 1 + drain_tiles(pool_job));
+        return;
     }
     float *depth = scratch->depth;
     int32_t *ids = scratch->ids;
     int32_t *coverage = f->ip[P_PASS_COVERAGE] ? scratch->coverage : NULL;
     PixelBatch *batch = scratch->batch;
     /* counted on this thread's stack and added once at the end: the job's
-     * per-thread rows share cache lines, and every triangle updates them */
+     * per-seat rows share cache lines, and every triangle updates them */
     int64_t stats[STATS_COUNT] = {0};
     const int variant = lane_variant(f);
-    for (;;) {
-        int tile = atomic_fetch_add(&job->next_tile, 1);
-        if (tile >= job->tile_end) break;
+    int64_t done = 0;
+    for (int64_t item = first; item >= 0; item = pool_claim(pool_job), done++) {
+        int tile = job->tile_begin + (int)item;
         int tx0 = (tile % tiles_x) * TILE_SIZE, ty0 = (tile / tiles_x) * TILE_SIZE;
         int tx1 = tx0 + TILE_SIZE < W ? tx0 + TILE_SIZE : W;
         int ty1 = ty0 + TILE_SIZE < H ? ty0 + TILE_SIZE : H;
@@ -181,10 +135,10 @@ static void *tile_worker(void *arg)
         stats[S_SHADE_NS] += t2 - t1;
         stats[S_TILES]++;
     }
-    for (int i = 0; i < STATS_COUNT; i++) job->stats[w->index][i] = stats[i];
+    for (int i = 0; i < STATS_COUNT; i++) job->stats[seat][i] = stats[i];
+    pool_finish(pool_job, done);      /* the last touch of the job: the caller may return now */
     scratch_give(scratch);
     free(lanes);
-    return NULL;
 }
 
 /* Tiles [tile_begin, tile_end) of f on f->ip[P_THREADS] threads, the calling
@@ -194,30 +148,15 @@ static int run_tiles(const KernelFrame *f, int tile_begin, int tile_end)
 {
     int threads = f->ip[P_THREADS];
     if (threads < 1) threads = 1;
-    if (threads > MAX_THREADS) threads = MAX_THREADS;
     TileJob *job = calloc(1, sizeof(TileJob));
-    Worker workers[MAX_THREADS];
-    pthread_t handles[MAX_THREADS];
     if (!job) return -1;
     job->frame = f;
-    atomic_init(&job->next_tile, tile_begin);
-    job->tile_end = tile_end;
-
-    int started = 0;
-    for (int i = 0; i < threads; i++) {
-        workers[i].job = job;
-        workers[i].index = i;
-        if (i == threads - 1 || pthread_create(&handles[i], NULL, tile_worker, &workers[i]) != 0) {
-            tile_worker(&workers[i]);  /* last worker (or a failed spawn) runs on this thread */
-            break;
-        }
-        started++;
-    }
-    for (int i = 0; i < started; i++) pthread_join(handles[i], NULL);
-
-    for (int i = 0; i < threads; i++)
+    job->tile_begin = tile_begin;
+    atomic_init(&job->failed, 0);
+    pool_run(threads, tile_end - tile_begin, tile_task, job, SPAWN_JOINED);
+    for (int i = 0; i < MAX_THREADS; i++)
         for (int s = 0; s < STATS_COUNT; s++) f->stats[s] += job->stats[i][s];
-    int failed = job->failed;
+    int failed = atomic_load(&job->failed);
     free(job);
     return failed ? -1 : 0;
 }

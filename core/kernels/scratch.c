@@ -10,8 +10,20 @@
 static pthread_mutex_t scratch_lock = PTHREAD_MUTEX_INITIALIZER;
 static TileScratch *scratch_free = NULL;
 
+/* A fork while another thread holds the lock would leave it locked in the
+ * child, whose only thread is the forking one; held across the fork, it is
+ * free on both sides (the sets other threads had are lost to the child). */
+static void scratch_lock_for_fork(void) { pthread_mutex_lock(&scratch_lock); }
+static void scratch_unlock_after_fork(void) { pthread_mutex_unlock(&scratch_lock); }
+static void scratch_register_fork_handlers(void)
+{
+    pthread_atfork(scratch_lock_for_fork, scratch_unlock_after_fork, scratch_unlock_after_fork);
+}
+
 static TileScratch *scratch_take(size_t samples)
 {
+    static pthread_once_t once = PTHREAD_ONCE_INIT;
+    pthread_once(&once, scratch_register_fork_handlers);
     pthread_mutex_lock(&scratch_lock);
     TileScratch *s = scratch_free;
     if (s) scratch_free = s->next;

@@ -187,8 +187,11 @@ static void pool_run(int threads, int64_t items, PoolTask task, void *ctx, Spawn
         pthread_mutex_lock(&pool.lock);
         pool_grow(threads - 1);
         queue_append(job);
-        for (int i = 0; i < threads - 1 && i < pool.sleeping; i++) pthread_cond_signal(&pool.wake);
+        int wake = threads - 1 < pool.sleeping ? threads - 1 : pool.sleeping;
         pthread_mutex_unlock(&pool.lock);
+        /* after the unlock, so that a woken worker does not block on the lock
+         * at once; one that sleeps after the unlock has seen the job first */
+        for (int i = 0; i < wake; i++) pthread_cond_signal(&pool.wake);
     } else {
         for (int i = 1; i < threads; i++) {
             atomic_fetch_add(&job->refs, 1);

@@ -54,6 +54,17 @@ def load_base(path: str):
     return module
 
 
+class WithFallback:
+    """A build's functions, and the checkout's for those it does not have yet
+    (a function added since the saved build, e.g. a counter the report reads)."""
+
+    def __init__(self, build, fallback):
+        self._build, self._fallback = build, fallback
+
+    def __getattr__(self, name):
+        return getattr(self._build if hasattr(self._build, name) else self._fallback, name)
+
+
 def use(kernels) -> None:
     for module in KERNEL_USERS:
         module._kernels = kernels
@@ -98,7 +109,7 @@ def main() -> None:
     unknown = [key for key in args.cases if key not in CASES]
     if unknown:
         parser.error(f"unknown case(s) {', '.join(unknown)}; known: {', '.join(sorted(CASES))}")
-    builds = {"base": load_base(args.base), "new": pipeline._kernels}
+    builds = {"base": WithFallback(load_base(args.base), pipeline._kernels), "new": pipeline._kernels}
     print("raster+shade CPU ms, minimum / median of", args.rounds, "renders each, interleaved")
     for key in args.cases:
         compare(key, builds, args.rounds, args.threads)

@@ -46,6 +46,8 @@ typedef struct {
     float edge_accumulate[TILE_SIZE * TILE_SIZE * 4];
 } PixelBatch;
 
+/* Pixels [px0, px1) of row py, which no triangle covers: the background and the passes' empty values. */
+static void write_background(const KernelFrame *f, int px0, int px1, int py);
 /* Once per PixelBatch, before its first tile. */
 static void pixel_batch_init(PixelBatch *pb);
 /* Shade and resolve one tile's pixels from its triangle ids (scratch: batch),

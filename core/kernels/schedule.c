@@ -118,6 +118,19 @@ static void tile_task(PoolJob *pool_job, void *ctx, int seat, int64_t first)
         if (ty1 > f->ip[P_REGION_Y1]) ty1 = f->ip[P_REGION_Y1];
         if (tx0 >= tx1 || ty0 >= ty1) continue;
         int64_t t0 = now_ns();
+        if (f->tile_offsets[tile] == f->tile_offsets[tile + 1]) {
+            /* no triangle touches the tile (sky, the frame around an object):
+             * its background, without clearing and scanning its samples */
+            for (int py = ty0; py < ty1; py++) {
+                write_background(f, tx0, tx1, py);
+                if (coverage)
+                    memset(f->out_coverage + ((int64_t)(H - 1 - py) * W + tx0) * samples, 0,
+                           (size_t)(tx1 - tx0) * samples * sizeof(int32_t));
+            }
+            stats[S_SHADE_NS] += now_ns() - t0;
+            stats[S_TILES]++;
+            continue;
+        }
         for (size_t i = 0; i < n; i++) { depth[i] = -INFINITY; ids[i] = -1; }
         if (coverage) memset(coverage, 0, n * sizeof(int32_t));
         for (int32_t i = f->tile_offsets[tile]; i < f->tile_offsets[tile + 1]; i++)

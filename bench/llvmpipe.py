@@ -1,6 +1,6 @@
 """Tessera against Mesa's llvmpipe (through moderngl), on the same work, in one run, with issue 12's targets.
 
-    .venv/bin/python bench/llvmpipe.py [--quick] [--out docs/perf] [--runs N]
+    .venv/bin/python bench/llvmpipe.py [--quick] [--out docs/perf] [--runs N] [--only KEY[,KEY]]
 
 Every scenario is rendered by Tessera's core (``tessera.render``) and by
 llvmpipe (``moderngl.create_standalone_context(backend='egl')``) from the same
@@ -57,6 +57,9 @@ Also: scaling in triangles (10k -> 4M at 1080p) and pixels (640x360 ->
 peak RSS in a child process at 3840x2160 with 4x MSAA.
 ``bpy.ops.render.render()`` against Workbench (the Blender side of F12) has
 moved out of this benchmark to bench/blender_f12.py.
+
+``--only e,ea`` measures only the target rows of those keys (a, b, c1, c4, d,
+e, ea, s, g1, g4): no scaling, thread, memory or floor sections, no --out.
 
 ``--out DIR`` writes DIR/results.md and DIR/scaling.png, and rewrites the
 README's performance section (between its perf:begin / perf:end markers) from
@@ -131,20 +134,20 @@ def warm_up(gl) -> None:
 
 
 def scenarios(quick: bool, gl) -> list:
-    """The cases of the target rows, in the order they are measured (builders called lazily)."""
+    """(key, builder) of the target rows, in the order they are measured (builders called lazily)."""
     d_rings = 707 if quick else 1000
-    cases = [lambda: sphere_case(key="a", label="(a) sphere 1M, no AA", rings=500),
-             lambda: sphere_case(key="b", label="(b) sphere 1M, MSAA 4", rings=500, samples=4),
-             lambda: fill_case(key="c1", label="(c) fill 10k, no AA", samples=1),
-             lambda: fill_case(key="c4", label="(c) fill 10k, MSAA 4", samples=4),
-             lambda: sphere_case(key="d", label=f"(d) sphere {'2M' if quick else '4M'}, no AA", rings=d_rings),
-             lambda: textured_case(key="e", label="(e) trilinear checker floor, no AA")]
+    cases = [("a", lambda: sphere_case(key="a", label="(a) sphere 1M, no AA", rings=500)),
+             ("b", lambda: sphere_case(key="b", label="(b) sphere 1M, MSAA 4", rings=500, samples=4)),
+             ("c1", lambda: fill_case(key="c1", label="(c) fill 10k, no AA", samples=1)),
+             ("c4", lambda: fill_case(key="c4", label="(c) fill 10k, MSAA 4", samples=4)),
+             ("d", lambda: sphere_case(key="d", label=f"(d) sphere {'2M' if quick else '4M'}, no AA", rings=d_rings)),
+             ("e", lambda: textured_case(key="e", label="(e) trilinear checker floor, no AA"))]
     if gl.max_anisotropy > 1.0:
-        cases.append(lambda: textured_case(key="ea", label=f"(e) anisotropic {gl.anisotropy:g}x floor, no AA",
-                                           texture_filter="ANISOTROPIC"))
-    cases += [lambda: sphere_case(key="s", label="9.8k-triangle sphere, no AA", rings=50),
-              lambda: donut_case(key="g1", label="(g) donut 51k, no AA"),
-              lambda: donut_case(key="g4", label="(g) donut 51k, MSAA 4", samples=4)]
+        cases.append(("ea", lambda: textured_case(key="ea", label=f"(e) anisotropic {gl.anisotropy:g}x floor, no AA",
+                                                  texture_filter="ANISOTROPIC")))
+    cases += [("s", lambda: sphere_case(key="s", label="9.8k-triangle sphere, no AA", rings=50)),
+              ("g1", lambda: donut_case(key="g1", label="(g) donut 51k, no AA")),
+              ("g4", lambda: donut_case(key="g4", label="(g) donut 51k, MSAA 4", samples=4))]
     return cases
 
 
@@ -194,6 +197,9 @@ def main(argv=None):
     parser.add_argument("--readme", default=os.path.join(REPO, "README.md"),
                         help="the README whose performance section --out rewrites (default: the checkout's)")
     parser.add_argument("--runs", type=int, help="timed runs per measurement (default 5, --quick 3)")
+    parser.add_argument("--only", metavar="KEY[,KEY]",
+                        help="measure only these target rows (keys: " + ", ".join(targets.ROW_ORDER) + "); "
+                             "the scaling, thread, memory and floor sections are left out")
     parser.add_argument("--memory-child", metavar="NPZ", help=argparse.SUPPRESS)
     parser.add_argument("--gl-server", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -201,6 +207,13 @@ def main(argv=None):
         return memory_child(args.memory_child)
     if args.gl_server:
         return serve()
+    only = set(args.only.split(",")) if args.only else None
+    if only is not None:
+        unknown = only - set(targets.ROW_ORDER)
+        if unknown:
+            parser.error(f"--only: unknown keys {sorted(unknown)} (known: {', '.join(targets.ROW_ORDER)})")
+        if args.out:
+            parser.error("--only measures part of the targets: it cannot write --out")
 
     t_start = time.perf_counter()
     quick = args.quick
@@ -231,12 +244,21 @@ def main(argv=None):
           "llvmpipe includes the read-back (shown apart); PSNR in dB on sRGB\n")
     print(HEADER)
     warm_up(gl)
-    results = [measure(make(), gl, runs, fmt=format_result) for make in scenarios(quick, gl)]
+    results = [measure(make(), gl, runs, fmt=format_result) for key, make in scenarios(quick, gl)
+               if only is None or key in only]
     by_key = {r.case.key: r for r in results}
     if "ea" in by_key:
         aniso_note = (f"llvmpipe's GL_MAX_TEXTURE_MAX_ANISOTROPY is {gl.max_anisotropy:g}; the row gives both "
                       f"{gl.anisotropy:g}x (Mesa filters with an elliptical weighted average, Tessera with "
                       f"trilinear probes along the major axis: PSNR {by_key['ea'].psnr:.1f} dB between them).")
+
+    if only is not None:
+        gl.release()
+        rows = [r for r in targets.target_rows(by_key, {}, [], aniso_note) if r.ok is not None]
+        print("\ntargets (issue 12), the rows of --only")
+        print(targets.format_text(rows))
+        print(f"  {targets.summary(rows)}; whole run {time.perf_counter() - t_start:.0f} s")
+        return None
 
     print("\n(f) scaling")
     tri_series, px_series, exps = scaling(by_key, gl, runs, quick)

@@ -454,6 +454,7 @@ PyMODINIT_FUNC PyInit__kernels(void)
     if (!m) return NULL;
     choose_lighting_build();
     choose_lanes_build();
+    choose_texture_lanes_build();
     pool_init();
     const char *why = NULL;
     if (choose_raster_build(&why) < 0) {

@@ -70,6 +70,26 @@ def _sphere_unlit():
                          [], cam)
 
 
+def _grazing_floor(wrap, texture):
+    """A floor seen at a grazing angle: footprints from magnified to far minified, anisotropy
+    ratios past MAX_ANISOTROPY, uvs over the texture's borders on every side."""
+    p, t, uv = grid_plane(6.0, 4, uv_repeat=3.0)
+    mesh = tessera.Mesh(p, t, uvs=uv - 1.1)
+    cam = tessera.Camera(tessera.look_at((0.3, -3.2, 0.35), (0, 0, 0.05)), tessera.perspective(1.1, 1.5, 0.05, 20))
+    return tessera.Scene([mesh], [tessera.Material("floor", kd=texture, ks=(0.2, 0.2, 0.2), shininess=20, wrap=wrap)],
+                         [tessera.PointLight((0.5, -1.0, 2.0), 6.0)], cam, ambient=(0.1, 0.1, 0.1))
+
+
+def _texture(kind):
+    if kind == "npot":   # 37 x 23 noise: odd level sizes down to 1 x 1, no two neighbours alike
+        pixels = np.random.default_rng(3).uniform(0, 1, (23, 37, 3)).astype(np.float32)
+    elif kind == "one":  # 1 x 1: one level, every tap the same texel
+        pixels = np.float32([[[0.8, 0.4, 0.1]]])
+    else:                # a checker: hard edges, where a probe's position shows most
+        pixels = checker(64, 8)
+    return tessera.Texture.from_array(pixels, colorspace="linear")
+
+
 def case(name):
     """(scene, settings) of the named comparison case."""
     if name.startswith("demo"):
@@ -86,6 +106,9 @@ def case(name):
     if name.startswith("soup"):
         shading = name.split("-")[1]
         return _soup(), tessera.RenderSettings(64, 64, shading=shading, passes=PASSES)
+    if name.startswith("grazing"):
+        _, kind, wrap, filt = name.split("-")
+        return _grazing_floor(wrap, _texture(kind)), tessera.RenderSettings(72, 48, texture_filter=filt, passes=PASSES)
     if name == "extreme":
         return _extreme(), tessera.RenderSettings(64, 64, passes=PASSES)
     if name == "dense":   # triangles of a pixel or two: their boxes are below LANE_MIN_BOX_PIXELS
@@ -99,8 +122,13 @@ def case(name):
     raise ValueError(name)
 
 
+WRAPS = ("REPEAT", "EXTEND", "MIRROR", "CLIP")
+FILTERS = ("NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC")
 CASES = ([f"demo-{s}-{a}" for s in ("FLAT", "GOURAUD", "PHONG") for a in (1, 4)]
          + [f"textured-{w}-{f}" for w in ("REPEAT", "MIRROR", "CLIP") for f in ("NEAREST", "TRILINEAR", "ANISOTROPIC")]
+         + [f"grazing-npot-{w}-{f}" for w in WRAPS for f in FILTERS]
+         + [f"grazing-checker-{w}-ANISOTROPIC" for w in WRAPS]
+         + [f"grazing-one-{w}-{f}" for w in ("REPEAT", "CLIP") for f in FILTERS]
          + ["ortho", "soup-PHONG", "soup-GOURAUD", "extreme", "unlit", "dense"])
 
 

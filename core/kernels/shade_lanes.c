@@ -187,7 +187,7 @@ LANE_INLINE void surface_lanes(const KernelFrame *f, const LaneFrame *lf, const 
             const LaneTriangle *r = lr->rec[i];
             shared = !((active >> i) & 1) || (r->texture == r0->texture && r->filter == r0->filter && r->wrap == r0->wrap);
         }
-        if (shared && r0->texture >= 0 && r0->filter != FILTER_ANISOTROPIC) {
+        if (shared && r0->texture >= 0) {
             sample_texture_lanes(&f->textures, r0->texture, r0->filter, r0->wrap, uv[0], uv[1], duv, lf->lod_bias,
                                  active, texel);
         } else {

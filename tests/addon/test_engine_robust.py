@@ -6,7 +6,6 @@ import math
 import os
 import re
 import signal
-import threading
 
 import bpy
 import numpy as np
@@ -257,25 +256,31 @@ def test_switching_the_mode_moves_samples_to_a_valid_count(tessera_addon):
     assert props.aa_samples == 9
 
 
-def test_ctrl_c_is_a_cancel_without_traceback_or_file(clean_scene, tmp_path, capfd):
-    bpy.ops.mesh.primitive_uv_sphere_add(segments=256, ring_count=128, location=(0, 0, 1))
+def test_ctrl_c_is_a_cancel_without_traceback_or_file(clean_scene, tmp_path, capfd, monkeypatch):
+    """A real SIGINT in the middle of the core's render, sent from its first
+    progress report (between two batches of tiles): a timer a fixed time after
+    render_pre raced the render, which now often ends sooner, and its signal
+    then arrived in Blender's image write, after the engine had returned."""
+    import tessera
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=64, ring_count=32, location=(0, 0, 1))
     clean_scene.render.resolution_x, clean_scene.render.resolution_y = 1920, 1080
     clean_scene.tessera.aa, clean_scene.tessera.aa_samples = "MSAA", 16
-    timers = []
+    real_render, sent = tessera.render, []
 
-    def interrupt_soon(*_args):
-        timers.append(threading.Timer(0.1, lambda: os.kill(os.getpid(), signal.SIGINT)))
-        timers[-1].start()
+    def render_with_ctrl_c(*args, progress=None, **kwargs):
+        def progress_then_ctrl_c(fraction):
+            if progress is not None:
+                progress(fraction)
+            if not sent:
+                sent.append(fraction)
+                os.kill(os.getpid(), signal.SIGINT)   # what a terminal's Ctrl-C sends
+        return real_render(*args, progress=progress_then_ctrl_c, **kwargs)
 
-    bpy.app.handlers.render_pre.append(interrupt_soon)
+    monkeypatch.setattr(tessera, "render", render_with_ctrl_c)
     capfd.readouterr()
-    try:
-        with pytest.raises(RuntimeError, match="interrupted"):
-            render_to(clean_scene, tmp_path / "i.png")
-    finally:
-        bpy.app.handlers.render_pre.remove(interrupt_soon)
-        for timer in timers:
-            timer.cancel()
+    with pytest.raises(RuntimeError, match="interrupted"):
+        render_to(clean_scene, tmp_path / "i.png")
+    assert sent and sent[0] < 1, f"the interrupt was not sent mid-render: {sent}"
     assert not (tmp_path / "i.png").exists()
     assert not messages(capfd, "Traceback")
 

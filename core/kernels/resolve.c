@@ -276,31 +276,26 @@ static void flush_mixed(const KernelFrame *f, PixelBatch *pb, int variant, int64
     }
 }
 
-/* Eight pixels of one triangle as one group of the uniform queue, shaded
- * once the queue is full (one call for eight groups, not one a group). */
-static inline void push_uniform_group(const KernelFrame *f, PixelBatch *pb, int slot, const int32_t *px,
-                                      const int32_t *py, int variant, int64_t *lane_pixels)
-{
-    LaneQueue *q = &pb->uniform_group;
-    for (int i = 0; i < LANES; i++) {
-        q->slot[q->n + i] = slot; q->px[q->n + i] = px[i]; q->py[q->n + i] = py[i];
-        q->cx[q->n + i] = px[i] + 0.5f; q->cy[q->n + i] = py[i] + 0.5f;
-        q->general[q->n + i] = 0;
-    }
-    q->n += LANES;
-    pb->lane_cache[slot].queued += LANES;
-    if (q->n == LANE_QUEUE) {
-        for (int i = 0; i < q->n; i += LANES) pb->lane_cache[q->slot[i]].queued -= LANES;
-        shade_queue(f, pb, q, variant, lane_pixels);
-    }
-}
-
 static void push_lane(LaneQueue *q, int slot, int px, int py)
 {
     q->slot[q->n] = slot; q->px[q->n] = px; q->py[q->n] = py;
     q->cx[q->n] = px + 0.5f; q->cy[q->n] = py + 0.5f;
     q->general[q->n] = 0;
     q->n++;
+}
+
+/* Eight pixels of one triangle as one group of the uniform queue, shaded
+ * once the queue is full (one call for eight groups, not one a group). */
+static inline void push_uniform_group(const KernelFrame *f, PixelBatch *pb, int slot, const int32_t *px,
+                                      const int32_t *py, int variant, int64_t *lane_pixels)
+{
+    LaneQueue *q = &pb->uniform_group;
+    for (int i = 0; i < LANES; i++) push_lane(q, slot, px[i], py[i]);
+    pb->lane_cache[slot].queued += LANES;
+    if (q->n == LANE_QUEUE) {
+        for (int i = 0; i < q->n; i += LANES) pb->lane_cache[q->slot[i]].queued -= LANES;
+        shade_queue(f, pb, q, variant, lane_pixels);
+    }
 }
 
 /* Slot `slot`'s waiting pixels into the mixed queue. */
@@ -426,6 +421,19 @@ static void flush_lanes(const KernelFrame *f, PixelBatch *pb, int variant, int64
     flush_mixed(f, pb, variant, lane_pixels);
 }
 
+/* The end (at most end_max) of the run of pixels from px whose every sample
+ * shows triangle t (-1: no triangle); pid is px's first sample. */
+static inline int run_of(const int32_t *pid, int px, int end_max, int samples, int32_t t)
+{
+    int end = px;
+    for (const int32_t *q = pid; end < end_max; end++, q += samples) {
+        int same = 1;
+        for (int s = 0; s < samples; s++) same &= q[s] == t;
+        if (!same) break;
+    }
+    return end;
+}
+
 /* Shade and resolve one tile's pixels into the frame's outputs. */
 static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
                        const int32_t *ids, int64_t *stats, PixelBatch *pb, int variant)
@@ -466,12 +474,7 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
             const int32_t *pid = ids + ((py - ty0) * TILE_SIZE + (px - tx0)) * samples;
             if (pid[0] < 0) {
                 /* the run of pixels from here that no sample of which is covered */
-                int end = px;
-                for (const int32_t *q = pid; end < tx1; end++, q += samples) {
-                    int empty = 1;
-                    for (int s = 0; s < samples; s++) empty &= q[s] < 0;
-                    if (!empty) break;
-                }
+                int end = run_of(pid, px, tx1, samples, -1);
                 if (end > px) {
                     write_background(f, px, end, py);
                     px = end - 1;
@@ -481,12 +484,7 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
             if (variant != LANES_OFF && pid[0] >= 0 && px >= general_until) {
                 /* the run of pixels from here whose every sample shows pid[0]'s triangle */
                 const int32_t t = pid[0];
-                int end = px;
-                for (const int32_t *q = pid; end < tx1; end++, q += samples) {
-                    int same = 1;
-                    for (int s = 0; s < samples; s++) same &= q[s] == t;
-                    if (!same) break;
-                }
+                int end = run_of(pid, px, tx1, samples, t);
                 if (end > px && queue_run_for_lanes(f, pb, variant, t, px, end, py, &lane_pixels)) {
                     shades += end - px;
                     pixels += end - px;

@@ -12,6 +12,7 @@ from . import panels, properties, taa_history
 from .engine import TesseraRenderEngine
 from .export import texture_cache
 from .export.triangulation_cache import TRIANGULATIONS
+from .viewport import sync as viewport_sync
 
 
 @bpy.app.handlers.persistent
@@ -40,6 +41,7 @@ def register():
     bpy.types.Scene.tessera = bpy.props.PointerProperty(type=properties.TesseraSceneSettings)
     panels.add_compat_engine()
     texture_cache.register_handlers()
+    viewport_sync.register_handlers()
     for handler in (taa_history.forget_on_load, drop_triangulations_on_load):
         if handler not in bpy.app.handlers.load_pre:
             bpy.app.handlers.load_pre.append(handler)
@@ -51,6 +53,7 @@ def unregister():
             bpy.app.handlers.load_pre.remove(handler)
     TRIANGULATIONS.clear()
     texture_cache.unregister_handlers()
+    viewport_sync.unregister_handlers()
     panels.remove_compat_engine()
     del bpy.types.Scene.tessera
     for cls in reversed(_classes + _operator_classes()):

@@ -35,10 +35,42 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
     bl_label = "Tessera"
     bl_use_preview = False
     bl_use_postprocess = True
-    # Material and world node trees are Blender's own; Material Preview
-    # shading in the viewport uses Eevee.
+    # Material and world node trees are Blender's own. Material Preview shading
+    # uses Eevee (that is all bl_use_eevee_viewport means); Rendered shading is
+    # Tessera's own, through view_update and view_draw.
     bl_use_shading_nodes_custom = False
     bl_use_eevee_viewport = True
+
+    # From Blender 4.4 the engine must pass its arguments on; 4.2 accepts the same.
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._viewport = None
+
+    def __del__(self):
+        # Blender frees the engine when the view leaves Rendered mode, the area
+        # closes or the file changes: the worker stops at its next cancel point.
+        viewport = getattr(self, "_viewport", None)
+        if viewport is not None:
+            viewport.close()
+
+    def view_update(self, context, depsgraph):
+        try:
+            if self._viewport is None:
+                from .viewport.session import ViewportSession  # noqa: PLC0415 - keeps registration light
+                self._viewport = ViewportSession()
+            self._viewport.update(depsgraph)
+        except Exception as e:  # noqa: BLE001 - the UI must never see a traceback
+            traceback.print_exc()
+            self.update_stats("", f"Tessera: unexpected {type(e).__name__}: {e} (details in the console)")
+
+    def view_draw(self, context, depsgraph):
+        try:
+            if self._viewport is None:
+                self.view_update(context, depsgraph)
+            self._viewport.draw(self, context, depsgraph)
+        except Exception as e:  # noqa: BLE001
+            traceback.print_exc()
+            self.update_stats("", f"Tessera: unexpected {type(e).__name__}: {e} (details in the console)")
 
     def render(self, depsgraph):
         from .export.budget import reworded  # noqa: PLC0415 - keeps registration light

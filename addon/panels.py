@@ -94,6 +94,18 @@ class TESSERA_PT_sampling(TesseraPanel, bpy.types.Panel):
         row.prop(props, "taa_carry_history")
 
 
+class TESSERA_PT_viewport(TesseraPanel, bpy.types.Panel):
+    bl_label = "Viewport"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        props = context.scene.tessera
+        layout.prop(props, "viewport_samples")
+        layout.prop(props, "viewport_resolution_scale")
+        layout.prop(props, "viewport_navigation")
+
+
 class TESSERA_PT_textures(TesseraPanel, bpy.types.Panel):
     bl_label = "Textures"
 
@@ -131,4 +143,4 @@ class TESSERA_PT_passes(TesseraPanel, bpy.types.Panel):
         col.prop(view_layer, "use_pass_uv")
 
 
-classes = (TESSERA_PT_shading, TESSERA_PT_sampling, TESSERA_PT_textures, TESSERA_PT_performance, TESSERA_PT_passes)
+classes = (TESSERA_PT_shading, TESSERA_PT_sampling, TESSERA_PT_viewport, TESSERA_PT_textures, TESSERA_PT_performance, TESSERA_PT_passes)

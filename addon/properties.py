@@ -88,3 +88,20 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
     two_sided: BoolProperty(
         name="Two-Sided Lighting", description="Light back faces with the flipped normal, as Eevee does",
         default=True)
+    viewport_samples: IntProperty(
+        name="Viewport Samples",
+        description="3D view in Rendered mode: jittered sub-frames accumulated (TAA) once the view rests; "
+                    "1 = one frame, no anti-aliasing",
+        default=16, min=1, max=TAA_MAX_SUBFRAMES)
+    viewport_resolution_scale: FloatProperty(
+        name="Resolution Scale",
+        description="3D view in Rendered mode: fraction of the region's pixels rendered (on top of Blender's "
+                    "viewport pixel size); the image is scaled up to the region",
+        default=1.0, min=0.1, max=1.0, subtype="FACTOR")
+    viewport_navigation: EnumProperty(
+        name="Navigation Pixel Size",
+        description="3D view in Rendered mode: while the view moves, each change is shown first at this "
+                    "fraction of the resolution",
+        items=(("1", "1x", "Full resolution"), ("2", "2x", "Half resolution"),
+               ("4", "4x", "Quarter resolution"), ("8", "8x", "One eighth")),
+        default="2")

@@ -6,12 +6,14 @@ the transform (transform.py), camera/viewport (camera.py), clipping
 (depth.py), perspective-correct interpolation (interpolate.py), Blinn-Phong
 shading (shade.py), texture mapping with mipmaps (texture.py), sample
 positions (samples.py), anti-aliasing (aa.py; TAA in temporal.py), the entry
-point (renderer.py) and output (post.py); docs/architecture.md has the map.
+point (renderer.py), progressive rendering for a live view (progressive.py)
+and output (post.py); docs/architecture.md has the map.
 This package never imports bpy; the Blender add-on lives in addon/.
 """
 from . import _kernels  # noqa: F401 - the compiled kernels, loaded first
 from .camera import look_at, orthographic, perspective, viewport_matrix
 from .frame import Frame, RenderCancelled
+from .progressive import ProgressiveRenderer, ViewFrame
 from .pipeline import MemoryBudgetError, check_budget, estimate_memory, frame_memory
 from .renderer import render
 from .report import RenderReport
@@ -23,7 +25,7 @@ from . import aa, post  # noqa: F401  (tessera.aa.TemporalHistory, tessera.post.
 __version__ = "0.1.0"
 
 __all__ = [
-    "Camera", "Frame", "Material", "MemoryBudgetError", "Mesh", "PointLight", "RenderCancelled", "RenderReport",
-    "RenderSettings", "Scene", "SpotLight", "SunLight", "Texture", "check_budget", "default_memory_budget",
+    "Camera", "Frame", "Material", "MemoryBudgetError", "Mesh", "PointLight", "ProgressiveRenderer", "RenderCancelled", "RenderReport",
+    "RenderSettings", "Scene", "SpotLight", "SunLight", "Texture", "ViewFrame", "check_budget", "default_memory_budget",
     "estimate_memory", "frame_memory", "look_at", "orthographic", "perspective", "render", "viewport_matrix",
 ]

@@ -265,6 +265,15 @@ def history_samples(r: Reprojection) -> np.ndarray:
     return np.where(r.valid, HISTORY_SAMPLES / (1 + 2 * r.motion), 0.0)
 
 
+def subframe_settings(settings, count: int, passes=None):
+    """The settings of one of ``count`` jittered sub-frames: no AA of its own,
+    and its mip level lowered by 0.5 log2 N, since N jittered sub-frames sample
+    each pixel N times (each sub-frame's texture footprint is 1/sqrt(N) of the
+    pixel's; without the bias the mip prefilter and the jitter box blur twice)."""
+    return _replace(settings, aa="NONE", passes=tuple(settings.passes if passes is None else passes),
+                    lod_bias=settings.lod_bias - 0.5 * np.log2(count))
+
+
 def render_temporal(scene, settings, *, progress=None, cancel=None, history: TemporalHistory = None):
     """TAA: aa_samples sub-frames with Halton(2, 3) jitter of the projection,
     averaged (weight 1/n): without a history, or with one that does not fit
@@ -279,12 +288,8 @@ def render_temporal(scene, settings, *, progress=None, cancel=None, history: Tem
     moved (taa_blend)."""
     count = settings.aa_samples
     passes = tuple(settings.passes)
-    # N jittered sub-frames sample each pixel N times: each sub-frame's texture
-    # footprint is 1/sqrt(N) of the pixel's, so its mip level drops by 0.5 log2 N
-    # (otherwise the mip prefilter and the jitter box blur twice).
-    lod_bias = settings.lod_bias - 0.5 * np.log2(count)
     wanted = passes + tuple(p for p in ("depth", "mesh_index") if p not in passes and history is not None)
-    single = _replace(settings, aa="NONE", passes=wanted, lod_bias=lod_bias)
+    single = subframe_settings(settings, count, wanted)
     reprojected = history is not None and history.valid_for(settings)
     start = history.samples if reprojected else 0
     frame, total, other, first_jitter = None, None, None, None

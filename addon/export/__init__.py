@@ -102,7 +102,7 @@ class Export:
 
 
 class _Geometry:
-    __slots__ = ("mesh", "name", "rest", "need_uv", "uv_maps", "uses")
+    __slots__ = ("mesh", "name", "rest", "need_uv", "uv_maps", "uses", "owners")
 
     def __init__(self, mesh, name, rest=None):
         self.mesh, self.name = mesh, name
@@ -110,6 +110,7 @@ class _Geometry:
         self.need_uv = False
         self.uv_maps: set = set()
         self.uses: list = []
+        self.owners: set = set()      # original objects (and instancers) whose change changes it
 
 
 def clear_caches():
@@ -147,59 +148,44 @@ def _instance_key(inst, obj) -> tuple:
     return (parent, obj.name, tuple(inst.persistent_id))
 
 
-def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Callable[[], bool]] = None,
-                 status: Optional[Callable[[str], None]] = None) -> Export:
-    """Translate an evaluated depsgraph into a tessera scene.
+class MaterialTable:
+    """The scene's materials in the order meshes index them, each converted once
+    (``cache``: name -> MaterialInfo kept from an earlier export, reused as is)."""
 
-    ``uvs``: export UV layers for every mesh (True), only for meshes whose
-    materials sample an image (False), or also when the view layer's UV pass
-    is enabled (None, the default). ``cancel()`` is polled during an xatlas
-    unwrap (True raises tessera.RenderCancelled), ``status(text)`` hears its
-    progress."""
-    t0 = time.perf_counter()
-    tm = _mesh.Timings()
-    log = Log()
-    scene = getattr(depsgraph, "scene_eval", None) or depsgraph.scene
-    render = scene.render
-    width, height = _camera.render_size(render)
-    if width < 1 or height < 1:
-        raise ValueError(f"scene '{scene.name}': render size {width}x{height} has no pixels")
-    region = _camera.render_region(render, width, height)
-    camera = _camera.export_camera(depsgraph, scene, width, height, log)
-    radiance = _world.world_radiance(scene.world, log)
-    background = (0.0, 0.0, 0.0, 0.0) if render.film_transparent else (*(float(c) for c in radiance), 1.0)
-    all_uvs = _uv_pass_requested(depsgraph) if uvs is None else bool(uvs)
-    if render.use_motion_blur:
-        log.warn("motion blur is not rendered (Render Properties > Motion Blur is on): the frame shows one instant")
-    view_layer = depsgraph.view_layer
-    t = tm.lap("camera, world", t0)
+    def __init__(self, converter, cache: Optional[dict] = None):
+        self.converter = converter
+        self.cache = cache
+        self.materials: list = []
+        self.infos: list = []
+        self._index: dict = {}
+        self._holdout = None
 
-    _texture_cache.TEXTURES.drop_removed_images()
-    converter = _material.MaterialConverter(log, frame=scene.frame_current)
-    materials: list = []
-    infos: list = []
-    index: dict = {}
-
-    def material_index(bl_material) -> int:
+    def index(self, bl_material) -> int:
         key = None if bl_material is None else bl_material.name_full
-        i = index.get(key)
+        i = self._index.get(key)
         if i is None:
-            info = converter.default() if bl_material is None else converter.convert(bl_material)
-            i = index[key] = len(materials)
-            materials.append(info.material)
-            infos.append(info)
+            info = None if self.cache is None else self.cache.get(key)
+            if info is None:
+                info = self.converter.default() if bl_material is None else self.converter.convert(bl_material)
+                if self.cache is not None:
+                    self.cache[key] = info
+            i = self._index[key] = len(self.materials)
+            self.materials.append(info.material)
+            self.infos.append(info)
         return i
 
-    holdout_index = None
+    def holdout(self) -> int:
+        if self._holdout is None:
+            self._holdout = len(self.materials)
+            self.materials.append(tessera.Material("holdout", kd=(0, 0, 0), holdout=True))
+            self.infos.append(_material.MaterialInfo(self.materials[-1]))
+        return self._holdout
 
-    def holdout_material() -> int:
-        nonlocal holdout_index
-        if holdout_index is None:
-            holdout_index = len(materials)
-            materials.append(tessera.Material("holdout", kd=(0, 0, 0), holdout=True))
-            infos.append(_material.MaterialInfo(materials[-1]))
-        return holdout_index
 
+def walk_instances(depsgraph, table: MaterialTable, log, tm=None):
+    """One pass over ``depsgraph.object_instances``: ({evaluated mesh pointer:
+    _Geometry with its uses}, [tessera lights]); materials land in ``table``."""
+    view_layer = depsgraph.view_layer
     geometries: dict = {}
     lights: list = []
     unsupported: dict = {}
@@ -225,42 +211,96 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
         # the mesh is first asked for: its evaluation is Blender's, timed apart.
         t_mesh = time.perf_counter()
         me = obj.data
-        tm.lap(EVALUATION_STEP, t_mesh)
+        if tm is not None:
+            tm.lap(EVALUATION_STEP, t_mesh)
         if me is None:
             continue
         matrix = np.array(inst.matrix_world, np.float64)
         name = _instance_name(inst, obj)
-        lut = tuple(material_index(m) for m in _mesh.slot_materials(obj, me))
+        lut = tuple(table.index(m) for m in _mesh.slot_materials(obj, me))
         if _is_holdout(inst, obj, view_layer):
-            lut = (holdout_material(),) * len(lut)
+            lut = (table.holdout(),) * len(lut)
         key = me.as_pointer()
         g = geometries.get(key)
         if g is None:
             g = geometries[key] = _Geometry(me, name, _uv.rest_mesh(obj))
+        g.owners.add(obj.original.name if obj.original is not None else obj.name)
+        if inst.is_instance and inst.parent is not None:
+            g.owners.add(inst.parent.original.name if inst.parent.original is not None else inst.parent.name)
         for i in set(lut):
-            if infos[i].textured:
+            if table.infos[i].textured:
                 g.need_uv = True
-                g.uv_maps.add(infos[i].uv_map)
+                g.uv_maps.add(table.infos[i].uv_map)
         g.uses.append((matrix, lut, name, _instance_key(inst, obj)))
 
     for what, names in sorted(unsupported.items()):
         shown = ", ".join(f"'{n}'" for n in sorted(names)[:5]) + (" ..." if len(names) > 5 else "")
         log.warn(f"{what} are not rendered: {len(names)} object{'s' if len(names) > 1 else ''} skipped ({shown})")
-    t = tm.lap("instances, lights, materials", t)
-    tm["instances, lights, materials"] -= tm.get(EVALUATION_STEP, 0.0)
+    return geometries, lights
 
+
+def build_meshes(geometries: dict, all_uvs: bool, log, tm, unwrap: Optional[dict] = None,
+                 cache: Optional[dict] = None):
+    """([tessera.Mesh], triangle count): one mesh per use of each geometry.
+
+    ``cache`` (geometry key -> (arrays, base tessera.Mesh)), kept by the
+    caller between exports, skips reading and validating a geometry again:
+    the caller drops the entries whose geometry changed."""
     meshes: list = []
     n_triangles = 0
-    unwrap = {"time_limit": _uv.time_limit_of(depsgraph.scene), "cancel": cancel, "progress": status}
-    for g in geometries.values():
-        arrays = _extract(g, all_uvs, log, tm, unwrap)
+    for key, g in geometries.items():
+        cached = None if cache is None else cache.get((key, g.mesh.name_full, g.need_uv or all_uvs))
+        if cached is None:
+            arrays = _extract(g, all_uvs, log, tm, unwrap)
+            base = None
+        else:
+            arrays, base = cached
         t = time.perf_counter()
         if arrays is None:
             continue
-        made = _instances(g, arrays, log)
+        made, base = _instances(g, arrays, log, base)
+        if cache is not None and base is not None:
+            cache[(key, g.mesh.name_full, g.need_uv or all_uvs)] = (arrays, base)
         n_triangles += len(arrays.triangles) * len(made)
         meshes.extend(made)
-        t = tm.lap("tessera.Mesh", t)
+        tm.lap("tessera.Mesh", t)
+    return meshes, n_triangles
+
+
+def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Callable[[], bool]] = None,
+                 status: Optional[Callable[[str], None]] = None) -> Export:
+    """Translate an evaluated depsgraph into a tessera scene.
+
+    ``uvs``: export UV layers for every mesh (True), only for meshes whose
+    materials sample an image (False), or also when the view layer's UV pass
+    is enabled (None, the default). ``cancel()`` is polled during an xatlas
+    unwrap (True raises tessera.RenderCancelled), ``status(text)`` hears its
+    progress."""
+    t0 = time.perf_counter()
+    tm = _mesh.Timings()
+    log = Log()
+    scene = getattr(depsgraph, "scene_eval", None) or depsgraph.scene
+    render = scene.render
+    width, height = _camera.render_size(render)
+    if width < 1 or height < 1:
+        raise ValueError(f"scene '{scene.name}': render size {width}x{height} has no pixels")
+    region = _camera.render_region(render, width, height)
+    camera = _camera.export_camera(depsgraph, scene, width, height, log)
+    radiance = _world.world_radiance(scene.world, log)
+    background = (0.0, 0.0, 0.0, 0.0) if render.film_transparent else (*(float(c) for c in radiance), 1.0)
+    all_uvs = _uv_pass_requested(depsgraph) if uvs is None else bool(uvs)
+    if render.use_motion_blur:
+        log.warn("motion blur is not rendered (Render Properties > Motion Blur is on): the frame shows one instant")
+    t = tm.lap("camera, world", t0)
+
+    _texture_cache.TEXTURES.drop_removed_images()
+    table = MaterialTable(_material.MaterialConverter(log, frame=scene.frame_current))
+    geometries, lights = walk_instances(depsgraph, table, log, tm)
+    t = tm.lap("instances, lights, materials", t)
+    tm["instances, lights, materials"] -= tm.get(EVALUATION_STEP, 0.0)
+    unwrap = {"time_limit": _uv.time_limit_of(depsgraph.scene), "cancel": cancel, "progress": status}
+    meshes, n_triangles = build_meshes(geometries, all_uvs, log, tm, unwrap)
+    materials, converter = table.materials, table.converter
 
     t = time.perf_counter()
     try:
@@ -302,10 +342,10 @@ def _extract(g: _Geometry, all_uvs: bool, log, tm=None, unwrap: Optional[dict] =
     return arrays
 
 
-def _instances(g: _Geometry, arrays, log) -> list:
-    """One tessera.Mesh per use; the first one is validated by core, the others share its arrays."""
+def _instances(g: _Geometry, arrays, log, base=None) -> tuple:
+    """(one tessera.Mesh per use, the validated base mesh): the base is
+    validated by core once (or given, from a cache), the others share its arrays."""
     out = []
-    base = None
     by_lut: dict = {}
     n_tri = len(arrays.triangles)
     for matrix, lut, name, key in g.uses:
@@ -330,4 +370,4 @@ def _instances(g: _Geometry, arrays, log) -> list:
         m = copy.copy(base)   # no second validation of the shared arrays
         m.name, m.matrix, m.material_indices, m.key = name, matrix, mi, key
         out.append(m)
-    return out
+    return out, base

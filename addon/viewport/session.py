@@ -71,6 +71,7 @@ class RegionView:
         self.last_change = -1.0
         self.drawer = None
         self.drawn: Optional[tessera.ViewFrame] = None
+        self.error: Optional[str] = None     # the view itself cannot be rendered (a singular matrix)
 
     def frame(self) -> Optional[tessera.ViewFrame]:
         """The newest finished step, or None (also while the view's border covers nothing)."""
@@ -144,13 +145,12 @@ class ViewportSession:
             return False
         now = time.monotonic() if now is None else now
         moving = rv.requested is not None and now - rv.last_change < MOVING_SECONDS
-        rv.last_change = now
-        rv.requested = want
         if view.border == ():
+            rv.requested, rv.last_change = want, now
             return False        # a border that covers no pixel: nothing to render
         s = self.settings
         scene = copy.copy(self.sync.scene)
-        scene.camera = view.camera()
+        scene.camera = view.camera()      # raises ValueError for a view core cannot take
         scene.ambient = self.sync.scene.ambient * s.ambient
         width, height = view.size
         settings = tessera.RenderSettings(
@@ -158,6 +158,7 @@ class ViewportSession:
             texture_filter=s.texture_filter, backface_culling=s.backface_culling, two_sided=s.two_sided,
             background=self.sync.background, threads=s.threads, region=view.render_region(),
             memory_budget=self._memory_budget)
+        rv.requested, rv.last_change = want, now
         rv.worker.request(scene, settings, samples=s.samples,
                           preview_divisor=s.navigation_divisor if moving else 1)
         return True
@@ -166,9 +167,11 @@ class ViewportSession:
         return self.region(region).frame()
 
     def status(self, region=None) -> str:
-        if self.error is not None:
-            return f"Tessera: {self.error}"
-        worker = self.region(region).worker
+        rv = self.region(region)
+        error = self.error or rv.error
+        if error is not None:
+            return f"Tessera: {error}"
+        worker = rv.worker
         failed = worker.error()
         if failed is not None:
             return f"Tessera: {failed[1]}"
@@ -189,11 +192,13 @@ class ViewportSession:
             self.read_settings(scene)
             view = view_state(context.region, context.region_data, context.space_data, scene, depsgraph,
                               self.divisor(engine.get_preview_pixel_size(scene)))
+        rv = self.region(key)
+        if view is not None:
             try:
                 self.request_view(view, region=key)
+                rv.error = None
             except ValueError as e:       # a view core cannot take (a singular matrix)
-                self.error = str(e)
-        rv = self.region(key)
+                rv.error = str(e)
         frame = rv.frame()
         if frame is not None and view is not None:
             self._draw_frame(engine, scene, rv, frame, view)

@@ -1,0 +1,121 @@
+"""The Rendered-mode frame on screen: core's RGBA frame into a GPU texture, drawn over the region.
+
+``view_draw`` belongs to a RenderEngine, which Python cannot instantiate, and
+offscreen drawing never calls it; so the drawing lives here, in a plain class
+that the engine calls and the tests drive directly (tests/addon/test_viewport_draw.py).
+
+``gpu`` is imported inside the methods: on Blender 4.2-5.1 without a window
+every ``gpu`` call raises SystemError, and this module must still import there.
+
+Choices, measured at 1280x720 on llvmpipe (bench figures in the module's tests' report):
+- RGBA32F, not RGBA16F: creating the texture from float data costs about 1.8 ms
+  as RGBA32F and about 20 ms as RGBA16F (the driver converts to half floats).
+- Values are still clamped to +-65504 and NaN set to 0: the viewport's colour
+  buffer is half float, where a larger value becomes inf, and inf or NaN poison
+  the view transform and every blend after (a black or flickering viewport).
+- Nearest filtering: the frame is drawn either at its own size (nearest and
+  linear give the same pixels) or, at preview resolution, scaled up by the
+  preview factor, where nearest keeps each frame pixel a sharp block instead
+  of smearing it into its neighbours; the blocks are what Blender's own
+  "Pixel Size" preview shows.
+- The Python gpu API has no call that writes into an existing texture, so every
+  update makes a new texture and drops the old one (freed at once, it is the only
+  reference). What survives between frames of one size is the staging array:
+  the flipped, clamped copy that the texture is created from, wrapped once in a
+  ``gpu.types.Buffer`` (which shares the array's memory, no copy).
+"""
+import numpy as np
+
+# The largest finite half float: the viewport's colour buffer is RGBA16F.
+HALF_MAX = 65504.0
+
+
+def bind_image_shader(scene=None):
+    """What ``RenderEngine.bind_display_space_shader`` does on Blender 4.2-5.3: bind the builtin
+    IMAGE shader; the viewport applies the scene's view transform when it composites the region.
+    For drawing without an engine (tests, benchmarks)."""
+    import gpu  # noqa: PLC0415 - see the module docstring
+
+    gpu.shader.from_builtin('IMAGE').bind()
+
+
+def unbind_image_shader():
+    """Nothing to undo: the next draw binds its own shader."""
+
+
+def texture_rows(rgba, out):
+    """``rgba`` (top row first) into ``out`` as a texture takes it: bottom row first, within
+    +-HALF_MAX, NaN as 0. ``out`` is float32 of the same shape."""
+    # The flip rides on the clamp's one pass. The clamp turns +-inf into +-HALF_MAX and
+    # keeps NaN, which max() then reports at a fraction of the cost of an isnan() pass.
+    np.clip(rgba[::-1], -HALF_MAX, HALF_MAX, out=out, casting="same_kind")
+    if np.isnan(out.max()):
+        np.copyto(out, 0.0, where=np.isnan(out))
+
+
+class FrameDrawer:
+    """One frame at a time: ``update(rgba)`` after each render, ``draw(...)`` on each redraw,
+    ``free()`` when the view closes (a GPU context must be current for all three)."""
+
+    def __init__(self, bind=bind_image_shader, unbind=unbind_image_shader):
+        # The engine passes its bind_display_space_shader / unbind_display_space_shader.
+        self._bind = bind
+        self._unbind = unbind
+        self._texture = None
+        self._staging = None   # float32 (H, W, 4), bottom row first, clamped
+        self._buffer = None    # gpu.types.Buffer over _staging's memory
+
+    @property
+    def size(self):
+        """(width, height) of the frame on the GPU, or None before the first update."""
+        if self._texture is None:
+            return None
+        return self._texture.width, self._texture.height
+
+    @property
+    def texture(self):
+        return self._texture
+
+    def update(self, rgba):
+        """Upload ``rgba``: float32 (H, W, 4), scene-linear premultiplied, top row first."""
+        import gpu  # noqa: PLC0415
+
+        rgba = np.asarray(rgba)
+        if rgba.ndim != 3 or rgba.shape[2] != 4 or rgba.shape[0] < 1 or rgba.shape[1] < 1:
+            raise ValueError(f"expected an (H, W, 4) RGBA frame, got shape {rgba.shape}")
+        height, width = rgba.shape[:2]
+        if self._staging is None or self._staging.shape != rgba.shape:
+            self._staging = np.empty(rgba.shape, np.float32)
+            self._buffer = gpu.types.Buffer('FLOAT', self._staging.shape, self._staging)
+        texture_rows(rgba, self._staging)
+        texture = gpu.types.GPUTexture((width, height), format='RGBA32F', data=self._buffer)
+        texture.filter_mode(False)
+        # Dropping the old texture frees it: nothing else refers to it.
+        self._texture = texture
+
+    def draw(self, scene, x, y, width, height):
+        """Draw the frame over the rectangle (x, y, width, height) of the bound framebuffer,
+        in pixels from its bottom left, premultiplied over what is there. A frame smaller than
+        the rectangle (preview resolution) is scaled up to fill it. False when there is no frame."""
+        if self._texture is None:
+            return False
+        import gpu  # noqa: PLC0415
+        from gpu_extras.presets import draw_texture_2d  # noqa: PLC0415
+
+        previous = gpu.state.blend_get()
+        gpu.state.blend_set('ALPHA_PREMULT')
+        try:
+            self._bind(scene)
+            try:
+                draw_texture_2d(self._texture, (x, y), width, height)
+            finally:
+                self._unbind()
+        finally:
+            gpu.state.blend_set(previous)
+        return True
+
+    def free(self):
+        """Release the texture and the staging copy (call with the GPU context current)."""
+        self._texture = None
+        self._buffer = None
+        self._staging = None

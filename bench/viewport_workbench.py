@@ -17,11 +17,15 @@ GPU work is asynchronous, so each frame ends with a read that waits for it:
 one pixel (what a viewport's frame costs: it is drawn, never read back) or the
 whole colour texture (``texture_color.read()``, as a render to memory would).
 The view changes a little every frame (an orbit), as in a viewport being
-navigated: redrawing an unchanged view cost about a fifth of that here (Blender
-reuses what it drew), which is not what navigating costs. The anti-aliasing
-settings (scene.display.viewport_aa, render_aa) made no measurable difference to
-these frames. The first frames, which compile shaders and build the draw caches,
-are not counted.
+navigated: redrawing an unchanged view costs a fraction of that (Blender reuses
+what it drew), which is not what navigating costs. Workbench's viewport
+anti-aliasing follows the user preference ``preferences.system.viewport_aa``
+(not scene.display.viewport_aa, which made no difference here): interactively
+one sample is drawn per redraw and accumulated while the view rests, but
+offscreen every call draws all of them. Rows are timed with 'OFF' (one sample:
+a redraw while navigating) and with '8' (Blender's default: a settled frame).
+The first frames, which compile shaders and build the draw caches, are not
+counted.
 
 Importable: ``workbench_frame_times`` (bench/viewport.py uses it) and ``orbit_views``.
 """
@@ -68,8 +72,7 @@ def view3d_and_region():
 
 
 # The Workbench settings F12 uses (scene.display.shading) that also shape a Solid view, so the
-# viewport draws what bench/blender_f12.py's Workbench renders; outlines alone cost about half
-# of an empty scene's frame.
+# viewport draws what bench/blender_f12.py's Workbench renders (object outlines included or not).
 SHADING_FROM_SCENE = ("light", "color_type", "single_color", "show_object_outline",
                       "show_cavity", "show_shadows", "show_specular_highlight", "show_xray",
                       "show_backface_culling", "use_dof")
@@ -130,14 +133,20 @@ def _load(blend_path, build):
         build()
 
 
-def workbench_frame_times(blend_path_or_None, width, height, views, build=None, read_back=False):
+def workbench_frame_times(blend_path_or_None, width, height, views, build=None, read_back=False,
+                          cpu_seconds=None, viewport_aa='OFF'):
     """Seconds per drawn frame, one per view after the warm-up frames.
 
     Opens ``blend_path_or_None`` (None: an empty file), calls ``build()`` if given, and draws
     every ``(view_matrix, projection_matrix)`` of ``views`` (4x4 arrays; a callable
     ``views(scene)`` is called once the scene is loaded, for views that depend on it) with
     Workbench at ``width`` x ``height``. Each frame waits for the GPU by reading one pixel, or
-    the whole colour texture with ``read_back``.
+    the whole colour texture with ``read_back``. A list given as ``cpu_seconds`` receives each
+    counted frame's process CPU time (llvmpipe's threads included: steadier than the wall clock
+    on a shared machine). ``viewport_aa`` is the user preference Workbench's viewport
+    anti-aliasing follows (preferences.system.viewport_aa, Blender's default '8'): offscreen,
+    every sample is drawn in each call, so '8' costs about 4-5x 'OFF' (one sample, no filter,
+    what a viewport draws on each redraw while it is navigated).
     """
     gpu = _gpu()
     _load(blend_path_or_None, build)
@@ -146,6 +155,8 @@ def workbench_frame_times(blend_path_or_None, width, height, views, build=None, 
     _use_solid_shading(view3d, scene)
     if callable(views):
         views = views(scene)
+    system = bpy.context.preferences.system
+    saved_aa, system.viewport_aa = system.viewport_aa, viewport_aa
     offscreen = gpu.types.GPUOffScreen(width, height)
     try:
         def draw(view, projection):
@@ -161,12 +172,15 @@ def workbench_frame_times(blend_path_or_None, width, height, views, build=None, 
             draw(view, projection)
         times = []
         for view, projection in views:
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.process_time()
             draw(view, projection)
             times.append(time.perf_counter() - start)
+            if cpu_seconds is not None:
+                cpu_seconds.append(time.process_time() - cpu_start)
         return times
     finally:
         offscreen.free()
+        system.viewport_aa = saved_aa
 
 
 def sphere_scene():
@@ -176,9 +190,19 @@ def sphere_scene():
     blender_f12.build_scene("sphere")
 
 
+def camera_only_scene():
+    """Nothing to draw but the background: Workbench's floor, what any frame costs."""
+    scene = bpy.context.scene
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    cam.location, cam.rotation_euler = (0.0, -6.0, 1.0), (1.4, 0.0, 0.0)
+
+
 def rows(include_sphere: bool):
     """(label, blend path or None, build or None) of every row."""
-    listed = [(os.path.basename(p), p, None) for p in SAMPLES]
+    listed = [("empty (camera only)", None, camera_only_scene)]
+    listed += [(os.path.basename(p), p, None) for p in SAMPLES]
     if include_sphere:
         listed.append(("1M-triangle sphere", None, sphere_scene))
     return listed
@@ -191,17 +215,18 @@ def main(argv=None) -> int:
     parser.add_argument("--no-sphere", action="store_true")
     args = parser.parse_args(argv)
     width, height = map(int, args.size.split("x"))
-    print(f"Workbench viewport (draw_view3d, Solid, no overlays) at {width}x{height}, "
-          f"{args.frames} frames orbiting, median ms per frame")
-    print(f"{'row':<28} {'1-pixel wait':>12} {'full read':>10}")
+    print(f"Workbench viewport (draw_view3d, Solid, no overlays) at {width}x{height}, {args.frames} frames "
+          f"orbiting; median ms per frame, wall clock (process CPU); viewport_aa OFF and 8")
+    print(f"{'row':<28} {'OFF, 1-pixel wait':>20} {'OFF, full read':>17} {'8, 1-pixel wait':>20}")
     for label, path, build in rows(not args.no_sphere):
-        medians = []
-        for read_back in (False, True):
+        cells = []
+        for aa, read_back in (('OFF', False), ('OFF', True), ('8', False)):
+            cpu = []
             times = workbench_frame_times(
                 path, width, height, lambda scene: camera_orbit(scene, width, height, args.frames),
-                build=build, read_back=read_back)
-            medians.append(statistics.median(times) * 1e3)
-        print(f"{label:<28} {medians[0]:>12.1f} {medians[1]:>10.1f}", flush=True)
+                build=build, read_back=read_back, cpu_seconds=cpu, viewport_aa=aa)
+            cells.append(f"{statistics.median(times) * 1e3:.1f} ({statistics.median(cpu) * 1e3:.0f})")
+        print(f"{label:<28} {cells[0]:>20} {cells[1]:>17} {cells[2]:>20}", flush=True)
     return 0
 
 

@@ -7,17 +7,16 @@ that the engine calls and the tests drive directly (tests/addon/test_viewport_dr
 ``gpu`` is imported inside the methods: on Blender 4.2-5.1 without a window
 every ``gpu`` call raises SystemError, and this module must still import there.
 
-Choices, measured at 1280x720 on llvmpipe (bench figures in the module's tests' report):
-- RGBA32F, not RGBA16F: creating the texture from float data costs about 1.8 ms
-  as RGBA32F and about 20 ms as RGBA16F (the driver converts to half floats).
+Choices, measured at 1280x720 on llvmpipe (bench/frame_upload.py):
+- RGBA32F, not RGBA16F: creating the texture from float data costs about 1.6 ms
+  as RGBA32F and 12-17 ms as RGBA16F (the driver converts to half floats).
 - Values are still clamped to +-65504 and NaN set to 0: the viewport's colour
   buffer is half float, where a larger value becomes inf, and inf or NaN poison
   the view transform and every blend after (a black or flickering viewport).
 - Nearest filtering: the frame is drawn either at its own size (nearest and
   linear give the same pixels) or, at preview resolution, scaled up by the
   preview factor, where nearest keeps each frame pixel a sharp block instead
-  of smearing it into its neighbours; the blocks are what Blender's own
-  "Pixel Size" preview shows.
+  of smearing it into its neighbours (a blur that reads as out of focus).
 - The Python gpu API has no call that writes into an existing texture, so every
   update makes a new texture and drops the old one (freed at once, it is the only
   reference). What survives between frames of one size is the staging array:
@@ -31,9 +30,9 @@ HALF_MAX = 65504.0
 
 
 def bind_image_shader(scene=None):
-    """What ``RenderEngine.bind_display_space_shader`` does on Blender 4.2-5.3: bind the builtin
-    IMAGE shader; the viewport applies the scene's view transform when it composites the region.
-    For drawing without an engine (tests, benchmarks)."""
+    """What ``RenderEngine.bind_display_space_shader`` does (the same pixels on 5.3, checked by the
+    tests): bind the builtin IMAGE shader; the viewport applies the scene's view transform when
+    it composites the region. For drawing without an engine (tests, benchmarks)."""
     import gpu  # noqa: PLC0415 - see the module docstring
 
     gpu.shader.from_builtin('IMAGE').bind()
@@ -74,6 +73,7 @@ class FrameDrawer:
 
     @property
     def texture(self):
+        """The frame's gpu.types.GPUTexture (bottom row first), or None."""
         return self._texture
 
     def update(self, rgba):

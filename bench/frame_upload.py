@@ -10,7 +10,7 @@ Headless on bpy 5.3 (``gpu.init()``, llvmpipe here). For a float32 (H, W, 4) fra
 - draw: the texture drawn over a same-size RGBA16F offscreen (the viewport's colour buffer
   format), with the wait for the GPU (a one-pixel read);
 - update + draw: FrameDrawer.update then draw, the whole cost of a new frame on screen.
-Medians of --runs, the variants interleaved run by run so that they see the same machine load.
+Medians of --runs, in blocks of runs/3 per step that take turns (see main).
 """
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROUNDS = 3
 
 import bpy  # noqa: E402,F401 - gpu comes with it
 from mathutils import Matrix  # noqa: E402
@@ -84,9 +85,12 @@ def main(argv=None) -> int:
     for fn in steps.values():   # warm-up: shader compilation, first allocations
         fn()
     times = {name: [] for name in steps}
-    for _ in range(args.runs):
+    # Each step runs a block of frames in a row: a texture creation right after other GPU work
+    # waits for it (llvmpipe converts RGBA16F asynchronously), which interleaving frame by frame
+    # would charge to the wrong step. The blocks take turns, so all see the same machine load.
+    for _ in range(ROUNDS):
         for name, fn in steps.items():
-            times[name].append(_timed(fn))
+            times[name] += [_timed(fn) for _ in range(max(1, args.runs // ROUNDS))]
     print(f"frame {width}x{height} float32 RGBA, median of {args.runs} (ms); "
           f"{gpu.platform.renderer_get()}, {os.cpu_count()} cores")
     for name, values in times.items():

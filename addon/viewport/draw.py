@@ -56,10 +56,7 @@ class FrameDrawer:
     """One frame at a time: ``update(rgba)`` after each render, ``draw(...)`` on each redraw,
     ``free()`` when the view closes (a GPU context must be current for all three)."""
 
-    def __init__(self, bind=bind_image_shader, unbind=unbind_image_shader):
-        # The engine passes its bind_display_space_shader / unbind_display_space_shader.
-        self._bind = bind
-        self._unbind = unbind
+    def __init__(self):
         self._texture = None
         self._staging = None   # float32 (H, W, 4), bottom row first, clamped
         self._buffer = None    # gpu.types.Buffer over _staging's memory
@@ -93,25 +90,37 @@ class FrameDrawer:
         # Dropping the old texture frees it: nothing else refers to it.
         self._texture = texture
 
-    def draw(self, scene, x, y, width, height):
+    def draw(self, scene, x, y, width, height, bind=bind_image_shader, unbind=unbind_image_shader):
         """Draw the frame over the rectangle (x, y, width, height) of the bound framebuffer,
         in pixels from its bottom left, premultiplied over what is there. A frame smaller than
-        the rectangle (preview resolution) is scaled up to fill it. False when there is no frame."""
+        the rectangle (preview resolution) is scaled up to fill it. False when there is no frame.
+
+        The engine passes its bind_display_space_shader / unbind_display_space_shader on each
+        call rather than once: a drawer kept by the engine holding the engine's bound methods
+        would be a reference cycle, which delays freeing the texture to a garbage collection
+        that may run with no GPU context current."""
         if self._texture is None:
             return False
         import gpu  # noqa: PLC0415
         from gpu_extras.presets import draw_texture_2d  # noqa: PLC0415
 
-        previous = gpu.state.blend_get()
+        # The frame is the view's background, under everything else: not depth tested, and
+        # it writes no depth. Blender's draw calls do not reset the depth state they leave
+        # (after a Workbench render, depth test LESS_EQUAL with writes stays on).
+        previous = gpu.state.blend_get(), gpu.state.depth_test_get(), gpu.state.depth_mask_get()
         gpu.state.blend_set('ALPHA_PREMULT')
+        gpu.state.depth_test_set('NONE')
+        gpu.state.depth_mask_set(False)
         try:
-            self._bind(scene)
+            bind(scene)
             try:
                 draw_texture_2d(self._texture, (x, y), width, height)
             finally:
-                self._unbind()
+                unbind()
         finally:
-            gpu.state.blend_set(previous)
+            gpu.state.blend_set(previous[0])
+            gpu.state.depth_test_set(previous[1])
+            gpu.state.depth_mask_set(previous[2])
         return True
 
     def free(self):

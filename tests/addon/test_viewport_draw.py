@@ -37,7 +37,7 @@ def _pixel_projection(width, height):
     return m
 
 
-def drawn(gpu, drawer, region=(W, H), rect=None, fmt='RGBA32F', scene=None):
+def drawn(gpu, drawer, region=(W, H), rect=None, fmt='RGBA32F', scene=None, **binding):
     """The region after ``drawer.draw`` over BACKGROUND, as float32 (H, W, 4), top row first."""
     width, height = region
     offscreen = gpu.types.GPUOffScreen(width, height, format=fmt)
@@ -48,7 +48,7 @@ def drawn(gpu, drawer, region=(W, H), rect=None, fmt='RGBA32F', scene=None):
             with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
                 gpu.matrix.load_identity()
                 gpu.matrix.load_projection_matrix(_pixel_projection(width, height))
-                drawer.draw(scene or bpy.context.scene, *(rect or (0, 0, width, height)))
+                drawer.draw(scene or bpy.context.scene, *(rect or (0, 0, width, height)), **binding)
             pixels = fb.read_color(0, 0, width, height, 4, 0, 'FLOAT')
         return np.array(pixels.to_list(), np.float32).reshape(height, width, 4)[::-1]
     finally:
@@ -137,23 +137,47 @@ def test_draw_restores_the_blend_state_even_when_binding_fails_and_unbinds_after
         calls.append(("bind", scene))
         raise RuntimeError("bind failed")
 
-    drawer = draw.FrameDrawer(bind=failing_bind, unbind=lambda: calls.append("unbind"))
+    drawer = draw.FrameDrawer()
     drawer.update(known_frame())
     offscreen = gpu.types.GPUOffScreen(W, H)
     try:
         with offscreen.bind():
             gpu.state.blend_set('ADDITIVE')
             with pytest.raises(RuntimeError, match="bind failed"):
-                drawer.draw(bpy.context.scene, 0, 0, W, H)
+                drawer.draw(bpy.context.scene, 0, 0, W, H, bind=failing_bind, unbind=lambda: calls.append("no"))
             assert gpu.state.blend_get() == 'ADDITIVE'
-            ok = draw.FrameDrawer(unbind=lambda: calls.append("unbind"))
-            ok.update(known_frame())
-            assert ok.draw(bpy.context.scene, 0, 0, W, H)
+            assert drawer.draw(bpy.context.scene, 0, 0, W, H, unbind=lambda: calls.append("unbind"))
             assert gpu.state.blend_get() == 'ADDITIVE'
             gpu.state.blend_set('NONE')
     finally:
         offscreen.free()
     assert calls == [("bind", bpy.context.scene), "unbind"]
+
+
+def test_the_frame_is_drawn_whatever_depth_state_it_finds_and_that_state_is_restored(gpu):
+    drawer = draw.FrameDrawer()
+    drawer.update(known_frame())
+    offscreen = gpu.types.GPUOffScreen(W, H, format='RGBA32F')
+    try:
+        with offscreen.bind():
+            fb = gpu.state.active_framebuffer_get()
+            fb.clear(color=BACKGROUND, depth=0.0)   # a depth test would reject everything
+            gpu.state.depth_test_set('LESS_EQUAL')
+            gpu.state.depth_mask_set(True)
+            with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
+                gpu.matrix.load_identity()
+                gpu.matrix.load_projection_matrix(_pixel_projection(W, H))
+                drawer.draw(bpy.context.scene, 0, 0, W, H)
+            state = gpu.state.depth_test_get(), gpu.state.depth_mask_get()
+            gpu.state.depth_test_set('NONE')
+            gpu.state.depth_mask_set(False)
+            out = np.array(fb.read_color(0, 0, W, H, 4, 0, 'FLOAT').to_list(), np.float32).reshape(H, W, 4)
+            depth = np.array(fb.read_depth(0, 0, W, H).to_list(), np.float32)
+    finally:
+        offscreen.free()
+    assert state == ('LESS_EQUAL', True)
+    np.testing.assert_allclose(out[::-1], over_background(known_frame()), rtol=1e-6, atol=1e-6)
+    assert (depth == 0.0).all(), "the frame writes no depth"
 
 
 class _ProbeEngine(bpy.types.RenderEngine):
@@ -165,10 +189,11 @@ class _ProbeEngine(bpy.types.RenderEngine):
     drawn = None
 
     def render(self, depsgraph):
-        drawer = draw.FrameDrawer(bind=self.bind_display_space_shader, unbind=self.unbind_display_space_shader)
+        drawer = draw.FrameDrawer()
         drawer.update(known_frame())
         import gpu  # noqa: PLC0415
-        type(self).drawn = drawn(gpu, drawer, scene=depsgraph.scene)
+        type(self).drawn = drawn(gpu, drawer, scene=depsgraph.scene,
+                                 bind=self.bind_display_space_shader, unbind=self.unbind_display_space_shader)
 
 
 def test_the_engines_display_space_shader_draws_the_same_pixels_as_the_image_shader(gpu, clean_scene):

@@ -8,8 +8,9 @@ that the engine calls and the tests drive directly (tests/addon/test_viewport_dr
 every ``gpu`` call raises SystemError, and this module must still import there.
 
 Choices, measured at 1280x720 on llvmpipe (bench/frame_upload.py):
-- RGBA32F, not RGBA16F: creating the texture from float data costs about 1.6 ms
-  as RGBA32F and 12-17 ms as RGBA16F (the driver converts to half floats).
+- RGBA32F, not RGBA16F: creating the texture from float data costs 1.3 ms as
+  RGBA32F and 5.6 ms as RGBA16F (the driver converts to half floats; 14-17 ms
+  on a loaded machine), against 1.9 ms for the flip and clamp below.
 - Values are still clamped to +-65504 and NaN set to 0: the viewport's colour
   buffer is half float, where a larger value becomes inf, and inf or NaN poison
   the view transform and every blend after (a black or flickering viewport).

@@ -23,7 +23,8 @@ overlays, the same one-pixel wait). Both draw through headless llvmpipe.
 
 Also: the cost of moving one object in the 1M-triangle scene (the sync's
 re-export, ``ViewportSync.update`` from the depsgraph's updates), and the
-memory (RSS) after 1,000 redraws and 100 resizes. Each figure is printed beside
+memory (RSS) over 1,000 redraws and 100 resizes (a second round against a first:
+what a leak would add every round). Each figure is printed beside
 its target with PASS or FAIL; ``--out`` writes ``viewport.md`` and a picture,
 ``viewport.png``: Tessera's viewport beside Workbench's for the same view.
 """
@@ -107,7 +108,7 @@ class Viewport:
         with self.offscreen.bind():
             region = self.session.region(None)
             if frame is not region.drawn:
-                self.drawer.update(frame.color)
+                self.drawer.update(frame.color, frame.peak)
                 region.drawn = frame
             x, y, w, h = self.addon.session.draw_rect(frame, self._view)
             self.drawer.draw(bpy.context.scene, x, y, w, h)
@@ -172,13 +173,17 @@ def move_cost(addon, runs=20):
 
 
 def memory_run(addon, gpu, width, height, views):
-    """RSS (MB) once warm (a few views and 20 resizes, so that the allocator and the
-    frame buffers reach their working set), then after 1,000 redraws and 100 resizes."""
+    """RSS (MB) after a first round of 1,000 redraws and 100 resizes (the allocator,
+    the frame buffers and the driver reach their working set in it), and after a
+    second, identical round: memory that leaks grows again in every round."""
     vp = Viewport(addon, gpu, width, height, samples=4)
     rng = np.random.default_rng(1)
 
-    def resizes(count):
-        for i in range(count):
+    def one_round():
+        frame = vp.session.worker.latest()
+        for _ in range(1000):
+            vp.draw(frame)
+        for i in range(100):
             w, h = int(rng.integers(200, width + 1)), int(rng.integers(150, height + 1))
             vp.resize(w, h)
             view, projection = views[i % len(views)]
@@ -188,16 +193,14 @@ def memory_run(addon, gpu, width, height, views):
         vp.session.worker.wait(timeout=600)
         vp.resize(width, height)
         vp.show(*views[0], moving=False)
+        vp.session.worker.wait(timeout=600)
 
     try:
         for view, projection in views[:4]:
             vp.show(view, projection, moving=False)
-        resizes(20)
+        one_round()
         before = rss_mb()
-        frame = vp.session.worker.latest()
-        for _ in range(1000):
-            vp.draw(frame)
-        resizes(100)
+        one_round()
         return before, rss_mb()
     finally:
         vp.close()
@@ -274,14 +277,16 @@ def main(argv=None) -> int:
         build = (lambda: blender_f12.build_scene("sphere")) if key == "sphere" else None
         peer = workbench.workbench_frame_times(path, width, height, views, build=build)
         fps_full, fps_preview = 1 / statistics.median(full), 1 / statistics.median(preview)
+        # the issue's targets: >= 30 (full) and >= 60 (preview) up to 100k triangles, >= 10 for 1M
         want_full = TARGETS["large"] if triangles > LARGE else TARGETS["full"]
-        ok_full, ok_preview = fps_full >= want_full, fps_preview >= TARGETS["preview"]
+        want_preview = TARGETS["large"] if triangles > LARGE else TARGETS["preview"]
+        ok_full, ok_preview = fps_full >= want_full, fps_preview >= want_preview
         ratio = statistics.median(full) / statistics.median(peer)
         verdicts += [ok_full, ok_preview, ratio < 1]
         row = (f"| {key} | {triangles} | {statistics.median(full) * 1e3:.1f} / {percentile(full, 95) * 1e3:.1f} | "
                f"{fps_full:.0f} | >= {want_full:.0f} {'PASS' if ok_full else 'FAIL'} | "
                f"{statistics.median(preview) * 1e3:.1f} / {percentile(preview, 95) * 1e3:.1f} | {fps_preview:.0f} | "
-               f">= {TARGETS['preview']:.0f} {'PASS' if ok_preview else 'FAIL'} | "
+               f">= {want_preview:.0f} {'PASS' if ok_preview else 'FAIL'} | "
                f"{statistics.median(peer) * 1e3:.1f} / {percentile(peer, 95) * 1e3:.1f} | "
                f"{ratio:.2f} {'PASS' if ratio < 1 else 'FAIL'} |")
         lines.append(row)
@@ -300,8 +305,8 @@ def main(argv=None) -> int:
     before, after = memory_run(addon, gpu, width, height, views)
     ok = after - before <= TARGETS["memory_mb"]
     verdicts.append(ok)
-    lines += ["", f"Memory ({keys[0]}): RSS {before:.0f} MB after warm-up, {after:.0f} MB after 1,000 redraws and "
-              f"100 resizes ({after - before:+.1f} MB), target growth <= {TARGETS['memory_mb']:.0f} MB: "
+    lines += ["", f"Memory ({keys[0]}): RSS {before:.0f} MB after a first round of 1,000 redraws and 100 resizes, "
+              f"{after:.0f} MB after a second ({after - before:+.1f} MB), target growth <= {TARGETS['memory_mb']:.0f} MB: "
               f"{'PASS' if ok else 'FAIL'}",
               "", f"{sum(verdicts)} of {len(verdicts)} targets met"]
     print("\n".join(lines[-3:]), flush=True)

@@ -58,13 +58,16 @@ def _check_range(mesh, world: np.ndarray, clip: np.ndarray) -> None:
                          "the camera's projection overflows on it")
 
 
-def _normal_matrix(matrix: np.ndarray) -> np.ndarray:
-    """The inverse of a mesh's 3x3 matrix, which carries normals as row vectors
-    (n' = n M^-1, the inverse transpose), scaled by a power of two (exact: no
-    direction changes) to a largest entry in [1, 2), so that a matrix scaling by
-    1e-30 or 1e30 neither overflows nor underflows the products in the kernel."""
-    inverse = np.linalg.inv(matrix)
-    return np.ldexp(inverse, 1 - int(np.frexp(np.abs(inverse).max())[1]))
+def _normal_matrices(matrices: np.ndarray) -> np.ndarray:
+    """The inverses of meshes' 3x3 matrices (M, 3, 3), which carry normals as row
+    vectors (n' = n M^-1, the inverse transpose), each scaled by a power of two
+    (exact: no direction changes) to a largest entry in [1, 2), so that a matrix
+    scaling by 1e-30 or 1e30 neither overflows nor underflows the products in the
+    kernel. One batched inverse for every mesh: a scene of many instances paid
+    tens of microseconds a mesh for it."""
+    inverse = np.linalg.inv(matrices)
+    exponent = np.frexp(np.abs(inverse).max(axis=(1, 2)))[1]
+    return np.ldexp(inverse, (1 - exponent)[:, None, None])
 
 
 def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None, threads: int = 1) -> Corners:
@@ -97,19 +100,25 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None, th
     color = ws.empty("corner color", (T, 9), np.float32) if has_colors else np.zeros((0, 9), np.float32)
     computed = repaired = 0
     t0 = v0 = 0
-    for mesh in scene.meshes:
+    # per-mesh matrix work batched over all meshes (a scene may hold thousands of instances)
+    linear = np.stack([mesh.matrix[:3, :3] for mesh in scene.meshes])
+    mirrors = np.linalg.slogdet(linear)[0] < 0      # the sign only: det itself can overflow
+    with_normals = [i for i, mesh in enumerate(scene.meshes) if mesh.normals is not None]
+    normal_matrices = dict(zip(with_normals, _normal_matrices(linear[with_normals]))) if with_normals else {}
+    world_rows = ws.empty("world", (max(len(mesh.positions) for mesh in scene.meshes), 3), np.float64)
+    for index, mesh in enumerate(scene.meshes):
         tris = mesh.triangles
         n, nv = len(tris), len(mesh.positions)
         rows, vrows = slice(t0, t0 + n), slice(v0, v0 + nv)
         order, order_c = slice(None), (0, 1, 2)
         m = mesh.matrix
-        mirrored = np.linalg.slogdet(m[:3, :3])[0] < 0   # the sign only: det itself can overflow
+        mirrored = mirrors[index]
         if mirrored:
             # A mirroring transform turns counter-clockwise faces clockwise;
             # reorder the corners so front faces stay front faces.
             order = order_c = [0, 2, 1]
             tris = tris[:, order]
-        world = ws.empty("world", (nv, 3), np.float64)
+        world = world_rows[:nv]
         clip_m = clip[vrows]
         to_world = m[:3].copy()
         to_world[:, 3] -= origin
@@ -123,7 +132,7 @@ def assemble_corners(scene, mvp: np.ndarray, origin: np.ndarray, camera=None, th
         tris = np.ascontiguousarray(tris, dtype=np.int32)
         averaged = mesh.normals is None
         given = np.zeros(1, np.float32) if averaged else np.ascontiguousarray(mesh.normals, dtype=np.float32)
-        inverse = np.eye(3) if averaged else _normal_matrix(m[:3, :3])
+        inverse = np.eye(3) if averaged else normal_matrices[index]
         repaired += _kernels.assemble_mesh(world, tris, position[rows], face_normal[rows], normal[rows], averaged,
                                            given, tuple(inverse.ravel()), tuple(order_c), facing[rows],
                                            eye, forward, camera.orthographic, threads)

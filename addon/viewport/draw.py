@@ -23,6 +23,11 @@ Choices, measured at 1280x720 on llvmpipe (bench/frame_upload.py):
   reference). What survives between frames of one size is the staging array:
   the flipped, clamped copy that the texture is created from, wrapped once in a
   ``gpu.types.Buffer`` (which shares the array's memory, no copy).
+- A frame whose ``peak`` (its largest value, which the render worker measures on
+  its own thread) is a number within the half-float range needs no clamp: it is
+  uploaded from its own memory, top row first, and drawn with the texture
+  coordinates flipped instead (no copy on the main thread: 1.9 ms less a
+  1280x720 frame). Core's colours are never negative, so the peak is the only bound to check.
 """
 import numpy as np
 
@@ -61,6 +66,8 @@ class FrameDrawer:
         self._texture = None
         self._staging = None   # float32 (H, W, 4), bottom row first, clamped
         self._buffer = None    # gpu.types.Buffer over _staging's memory
+        self._top_first = False   # the texture holds the frame's own rows, top row first
+        self._quads = {}       # top_first -> the unit quad's batch with its texture coordinates
 
     @property
     def size(self):
@@ -71,17 +78,25 @@ class FrameDrawer:
 
     @property
     def texture(self):
-        """The frame's gpu.types.GPUTexture (bottom row first), or None."""
+        """The frame's gpu.types.GPUTexture (bottom row first, or top row first after an update with a peak), or None."""
         return self._texture
 
-    def update(self, rgba):
-        """Upload ``rgba``: float32 (H, W, 4), scene-linear premultiplied, top row first."""
+    def update(self, rgba, peak=None):
+        """Upload ``rgba``: float32 (H, W, 4), scene-linear premultiplied, top row first.
+        ``peak``: its largest value, if known (a ViewFrame's); NaN or None means unknown."""
         import gpu  # noqa: PLC0415
 
         rgba = np.asarray(rgba)
         if rgba.ndim != 3 or rgba.shape[2] != 4 or rgba.shape[0] < 1 or rgba.shape[1] < 1:
             raise ValueError(f"expected an (H, W, 4) RGBA frame, got shape {rgba.shape}")
         height, width = rgba.shape[:2]
+        if (peak is not None and 0.0 <= peak <= HALF_MAX and rgba.dtype == np.float32
+                and rgba.flags.c_contiguous):
+            texture = gpu.types.GPUTexture((width, height), format='RGBA32F',
+                                           data=gpu.types.Buffer('FLOAT', rgba.shape, rgba))
+            texture.filter_mode(False)
+            self._texture, self._top_first = texture, True
+            return
         if self._staging is None or self._staging.shape != rgba.shape:
             self._staging = np.empty(rgba.shape, np.float32)
             self._buffer = gpu.types.Buffer('FLOAT', self._staging.shape, self._staging)
@@ -89,7 +104,7 @@ class FrameDrawer:
         texture = gpu.types.GPUTexture((width, height), format='RGBA32F', data=self._buffer)
         texture.filter_mode(False)
         # Dropping the old texture frees it: nothing else refers to it.
-        self._texture = texture
+        self._texture, self._top_first = texture, False
 
     def draw(self, scene, x, y, width, height, bind=bind_image_shader, unbind=unbind_image_shader):
         """Draw the frame over the rectangle (x, y, width, height) of the bound framebuffer,
@@ -103,7 +118,6 @@ class FrameDrawer:
         if self._texture is None:
             return False
         import gpu  # noqa: PLC0415
-        from gpu_extras.presets import draw_texture_2d  # noqa: PLC0415
 
         # The frame is the view's background, under everything else: not depth tested, and
         # it writes no depth. Blender's draw calls do not reset the depth state they leave
@@ -115,7 +129,7 @@ class FrameDrawer:
         try:
             bind(scene)
             try:
-                draw_texture_2d(self._texture, (x, y), width, height)
+                self._draw_quad(gpu, x, y, width, height)
             finally:
                 unbind()
         finally:
@@ -124,8 +138,26 @@ class FrameDrawer:
             gpu.state.depth_mask_set(previous[2])
         return True
 
+    def _draw_quad(self, gpu, x, y, width, height):
+        # gpu_extras' draw_texture_2d, with the texture coordinates of the rows the texture holds
+        from gpu_extras.batch import batch_for_shader  # noqa: PLC0415
+
+        shader = gpu.shader.from_builtin('IMAGE')
+        batch = self._quads.get(self._top_first)
+        if batch is None:
+            corners = ((0, 0), (1, 0), (1, 1), (0, 1))
+            uv = tuple((u, 1 - v) for u, v in corners) if self._top_first else corners
+            batch = self._quads[self._top_first] = batch_for_shader(
+                shader, 'TRIS', {"pos": corners, "texCoord": uv}, indices=((0, 1, 2), (2, 3, 0)))
+        with gpu.matrix.push_pop():
+            gpu.matrix.translate((x, y))
+            gpu.matrix.scale((width, height))
+            shader.uniform_sampler("image", self._texture)
+            batch.draw(shader)
+
     def free(self):
         """Release the texture and the staging copy (call with the GPU context current)."""
+        self._quads = {}
         self._texture = None
         self._buffer = None
         self._staging = None

@@ -199,10 +199,13 @@ class ViewportSession:
                 rv.error = None
             except ValueError as e:       # a view core cannot take (a singular matrix)
                 rv.error = str(e)
+        # busy is asked before the frame is taken: a step finished in between is
+        # then still drawn by the redraw this tags (asked after, it would be lost)
+        busy = rv.worker.busy()
         frame = rv.frame()
         if frame is not None and view is not None:
             self._draw_frame(engine, scene, rv, frame, view)
-        if rv.worker.busy():
+        if busy:
             engine.tag_redraw()
         engine.update_stats("", self.status(key))
 
@@ -214,7 +217,7 @@ class ViewportSession:
                 factory = FrameDrawer
             rv.drawer = factory()
         if frame is not rv.drawn:
-            rv.drawer.update(frame.color)
+            rv.drawer.update(frame.color, frame.peak)
             rv.drawn = frame
         x, y, w, h = draw_rect(frame, view)
         rv.drawer.draw(scene, x, y, w, h, bind=engine.bind_display_space_shader,

@@ -105,6 +105,32 @@ def test_values_a_half_float_cannot_hold_are_clamped_and_nan_is_zero(gpu):
     assert np.isnan(frame[3, 5, 0]) and frame[3, 3, 0] == 1e6, "the caller's frame is left as it was"
 
 
+def test_a_frame_with_a_peak_in_range_is_drawn_from_its_own_rows_the_same(gpu):
+    """With its peak known and within the half range, the frame is uploaded as it is (top row
+    first) and drawn with flipped texture coordinates: the same pixels, the caller's array untouched."""
+    frame = np.clip(np.nan_to_num(known_frame(), nan=0.0, posinf=3.0, neginf=0.0), 0.0, 3.0)
+    before = frame.copy()
+    reference, direct = draw.FrameDrawer(), draw.FrameDrawer()
+    reference.update(frame)
+    direct.update(frame, peak=float(frame.max()))
+    assert np.array_equal(drawn(gpu, direct), drawn(gpu, reference))
+    assert np.array_equal(drawn(gpu, direct), over_background(frame))
+    assert np.array_equal(frame, before)
+    small = frame[::2, ::2].copy()                       # and scaled up, preview-like
+    direct.update(small, peak=float(small.max()))
+    reference.update(small)
+    assert np.array_equal(drawn(gpu, direct), drawn(gpu, reference))
+
+
+@pytest.mark.parametrize("peak", [np.nan, 1e6, None])
+def test_a_peak_that_is_unknown_or_out_of_range_takes_the_clamp(gpu, peak):
+    frame = known_frame()
+    drawer = draw.FrameDrawer()
+    drawer.update(frame, peak=peak)
+    out = drawn(gpu, drawer, fmt='RGBA16F')
+    assert np.isfinite(out).all() and out[3, 3, 0] == draw.HALF_MAX and out[-1, 0, 2] == 1.0
+
+
 @pytest.mark.parametrize("factor", [2, 4])
 def test_a_preview_frame_is_scaled_up_into_sharp_blocks(gpu, factor):
     frame = known_frame()

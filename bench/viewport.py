@@ -23,8 +23,8 @@ overlays, the same one-pixel wait). Both draw through headless llvmpipe.
 
 Also: the cost of moving one object in the 1M-triangle scene (the sync's
 re-export, ``ViewportSync.update`` from the depsgraph's updates), and the
-memory (RSS) over 1,000 redraws and 100 resizes (a second round against a first:
-what a leak would add every round). Each figure is printed beside
+memory (RSS) after each of four rounds of 1,000 redraws and 100 resizes (the
+verdict is on the slope: what a leak would add every round). Each figure is printed beside
 its target with PASS or FAIL; ``--out`` writes ``viewport.md`` and a picture,
 ``viewport.png``: Tessera's viewport beside Workbench's for the same view.
 """
@@ -50,7 +50,7 @@ import bpy  # noqa: E402
 import blender_f12  # noqa: E402
 import tessera  # noqa: E402
 
-TARGETS = {"full": 30.0, "preview": 60.0, "large": 10.0, "move_ms": 5.0, "memory_mb": 16.0}
+TARGETS = {"full": 30.0, "preview": 60.0, "large": 10.0, "move_ms": 5.0, "memory_mb_per_round": 2.0}
 LARGE = 100_000          # triangles above which the 10 fps target applies
 
 
@@ -172,10 +172,11 @@ def move_cost(addon, runs=20):
     return statistics.median(sync_ms), statistics.median(blender) * 1e3 - statistics.median(sync_ms), paths
 
 
-def memory_run(addon, gpu, width, height, views):
-    """RSS (MB) after a first round of 1,000 redraws and 100 resizes (the allocator,
-    the frame buffers and the driver reach their working set in it), and after a
-    second, identical round: memory that leaks grows again in every round."""
+def memory_run(addon, gpu, width, height, views, rounds=4):
+    """RSS (MB) after each of ``rounds`` rounds of 1,000 redraws and 100 resizes. The
+    allocator and the driver move a few tens of MB up and down from round to round;
+    memory that leaks adds the same amount every round, so the verdict is on the
+    least-squares slope over the rounds."""
     vp = Viewport(addon, gpu, width, height, samples=4)
     rng = np.random.default_rng(1)
 
@@ -198,10 +199,11 @@ def memory_run(addon, gpu, width, height, views):
     try:
         for view, projection in views[:4]:
             vp.show(view, projection, moving=False)
-        one_round()
-        before = rss_mb()
-        one_round()
-        return before, rss_mb()
+        readings = []
+        for _ in range(rounds):
+            one_round()
+            readings.append(rss_mb())
+        return readings
     finally:
         vp.close()
 
@@ -211,7 +213,8 @@ def percentile(values, q):
 
 
 def picture(addon, gpu, width, height, views, path):
-    """Tessera's viewport (16 samples, at rest) beside Workbench's for the same view, as a PNG."""
+    """Tessera's viewport (16 samples, at rest, the Standard view transform) beside Workbench's
+    (its 8 samples, colour-managed by Blender) for the same view, as a PNG."""
     view, projection = views[len(views) // 2]
     vp = Viewport(addon, gpu, width, height, samples=16)
     try:
@@ -221,14 +224,19 @@ def picture(addon, gpu, width, height, views, path):
     finally:
         vp.close()
     offscreen = gpu.types.GPUOffScreen(width, height)
+    system = bpy.context.preferences.system
+    saved, system.viewport_aa = system.viewport_aa, "8"     # Workbench settled too: its default 8 samples
     try:
         view3d, region = workbench.view3d_and_region()
         workbench._use_solid_shading(view3d, bpy.context.scene)
         from mathutils import Matrix  # noqa: PLC0415
         offscreen.draw_view3d(bpy.context.scene, bpy.context.view_layer, view3d, region, Matrix(view.tolist()),
                               Matrix(projection.tolist()), do_color_management=True)
-        theirs = np.array(offscreen.texture_color.read().to_list(), np.float32).reshape(height, width, 4)[::-1]
+        with offscreen.bind():
+            pixels = gpu.state.active_framebuffer_get().read_color(0, 0, width, height, 4, 0, "FLOAT")
+        theirs = np.array(pixels.to_list(), np.float32).reshape(height, width, 4)[::-1]
     finally:
+        system.viewport_aa = saved
         offscreen.free()
     side = np.concatenate([ours, np.clip(theirs[..., :3], 0, 1)], axis=1)
     import OpenImageIO as oiio  # noqa: PLC0415
@@ -302,12 +310,13 @@ def main(argv=None) -> int:
             print(lines[-1], flush=True)
     load_row(keys[0])
     views = workbench.camera_orbit(bpy.context.scene, width, height, args.frames)
-    before, after = memory_run(addon, gpu, width, height, views)
-    ok = after - before <= TARGETS["memory_mb"]
+    readings = memory_run(addon, gpu, width, height, views)
+    slope = float(np.polyfit(np.arange(len(readings)), readings, 1)[0])
+    ok = slope <= TARGETS["memory_mb_per_round"]
     verdicts.append(ok)
-    lines += ["", f"Memory ({keys[0]}): RSS {before:.0f} MB after a first round of 1,000 redraws and 100 resizes, "
-              f"{after:.0f} MB after a second ({after - before:+.1f} MB), target growth <= {TARGETS['memory_mb']:.0f} MB: "
-              f"{'PASS' if ok else 'FAIL'}",
+    lines += ["", f"Memory ({keys[0]}): RSS after each round of 1,000 redraws and 100 resizes: "
+              f"{', '.join(f'{r:.0f}' for r in readings)} MB; slope {slope:+.1f} MB a round, "
+              f"target <= {TARGETS['memory_mb_per_round']:.0f} MB a round (flat): {'PASS' if ok else 'FAIL'}",
               "", f"{sum(verdicts)} of {len(verdicts)} targets met"]
     print("\n".join(lines[-3:]), flush=True)
     if args.out:

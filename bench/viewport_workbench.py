@@ -79,11 +79,14 @@ SHADING_FROM_SCENE = ("light", "color_type", "single_color", "show_object_outlin
 
 
 def _use_solid_shading(view3d, scene):
-    """Solid shading (Workbench) with the scene's own Workbench settings, no overlays."""
+    """Solid shading (Workbench) as a 3D view shows it by default, Studio lighting and material
+    colours (the sample files' own F12 settings are Flat, for unlit comparisons), with the
+    scene's other Workbench settings; no overlays."""
     shading = view3d.shading
     shading.type = 'SOLID'
     for name in SHADING_FROM_SCENE:
         setattr(shading, name, getattr(scene.display.shading, name))
+    shading.light, shading.color_type = 'STUDIO', 'MATERIAL'
     view3d.overlay.show_overlays = False
 
 

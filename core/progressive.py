@@ -67,12 +67,15 @@ def preview_size(width: int, height: int, divisor: int) -> tuple:
 
 
 def _scaled_region(region, width, height, divisor):
+    """The region in the coarse frame's pixels: each coarse pixel spans width/w
+    full-resolution ones (not quite ``divisor`` where a side does not divide), so
+    the region is scaled by that and rounded outwards."""
     if region is None:
         return None
     x0, y0, x1, y1 = region
     w, h = preview_size(width, height, divisor)
-    return (min(x0 // divisor, w - 1), min(y0 // divisor, h - 1),
-            max(min(-(-x1 // divisor), w), x0 // divisor + 1), max(min(-(-y1 // divisor), h), y0 // divisor + 1))
+    cx0, cy0 = min(x0 * w // width, w - 1), min(y0 * h // height, h - 1)
+    return (cx0, cy0, max(min(-(-x1 * w // width), w), cx0 + 1), max(min(-(-y1 * h // height), h), cy0 + 1))
 
 
 def _crop(color: np.ndarray, region) -> np.ndarray:

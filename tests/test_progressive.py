@@ -136,3 +136,13 @@ def test_peak_is_the_frames_largest_value():
     finally:
         w.close()
     assert frame.peak == float(frame.color.max()) and frame.peak >= 1.0
+
+
+def test_the_coarse_region_covers_the_border_where_the_size_does_not_divide():
+    from tessera.progressive import _scaled_region
+    w, h = preview_size(1001, 601, 8)
+    x0, y0, x1, y1 = _scaled_region((3, 7, 1000, 600), 1001, 601, 8)
+    # mapped back to full-resolution pixels, the coarse region holds the whole border
+    assert x0 * 1001 / w <= 3 and y0 * 601 / h <= 7
+    assert x1 * 1001 / w >= 1000 and y1 * 601 / h >= 600
+    assert (x1, y1) == (w, h)

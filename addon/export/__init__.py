@@ -144,8 +144,8 @@ def _instance_key(inst, obj) -> tuple:
     """The instance's identity from one frame to the next (tessera.Mesh.key, which
     TAA's history follows): instancer, object and persistent id, as Cycles
     matches instances for motion blur."""
-    parent = inst.parent.name if inst.is_instance and inst.parent is not None else ""
-    return (parent, obj.name, tuple(inst.persistent_id))
+    parent = inst.parent.name_full if inst.is_instance and inst.parent is not None else ""
+    return (parent, obj.name_full, tuple(inst.persistent_id))
 
 
 class MaterialTable:
@@ -224,9 +224,9 @@ def walk_instances(depsgraph, table: MaterialTable, log, tm=None):
         g = geometries.get(key)
         if g is None:
             g = geometries[key] = _Geometry(me, name, _uv.rest_mesh(obj))
-        g.owners.add(obj.original.name if obj.original is not None else obj.name)
+        g.owners.add((obj.original or obj).name_full)
         if inst.is_instance and inst.parent is not None:
-            g.owners.add(inst.parent.original.name if inst.parent.original is not None else inst.parent.name)
+            g.owners.add((inst.parent.original or inst.parent).name_full)
         for i in set(lut):
             if table.infos[i].textured:
                 g.need_uv = True
@@ -249,7 +249,8 @@ def build_meshes(geometries: dict, all_uvs: bool, log, tm, unwrap: Optional[dict
     meshes: list = []
     n_triangles = 0
     for key, g in geometries.items():
-        cached = None if cache is None else cache.get((key, g.mesh.name_full, g.need_uv or all_uvs))
+        cache_key = (key, g.mesh.name_full, g.need_uv or all_uvs, frozenset(g.uv_maps))
+        cached = None if cache is None else cache.get(cache_key)
         if cached is None:
             arrays = _extract(g, all_uvs, log, tm, unwrap)
             base = None
@@ -260,7 +261,7 @@ def build_meshes(geometries: dict, all_uvs: bool, log, tm, unwrap: Optional[dict
             continue
         made, base = _instances(g, arrays, log, base)
         if cache is not None and base is not None:
-            cache[(key, g.mesh.name_full, g.need_uv or all_uvs)] = (arrays, base)
+            cache[cache_key] = (arrays, base)
         n_triangles += len(arrays.triangles) * len(made)
         meshes.extend(made)
         tm.lap("tessera.Mesh", t)

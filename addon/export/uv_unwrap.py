@@ -120,7 +120,7 @@ class Failure(NamedTuple):
 @dataclass
 class Unwrapped:
     uvs: np.ndarray                    # (T, 3, 2) float32 in [0, 1]
-    source: str                        # "memory", "disk", "xatlas" or "fallback"
+    source: str                        # "memory", "disk", "xatlas", "fallback" or "box (viewport)"
     seconds: float = 0.0
     failure: Optional[Failure] = None  # why the fallback was used
     earlier: bool = False              # the failure is remembered from an earlier render
@@ -133,6 +133,10 @@ class Unwrapped:
             when = "earlier in this session " if self.earlier else ""
             log.warn(f"mesh '{name}' has an image texture but no UVs, and {when}{self.failure.reason}: "
                      f"it is textured with a box projection instead{self.failure.hint}")
+            return
+        if self.source == "box (viewport)":
+            log.note(f"mesh '{name}' has an image texture but no UVs: the viewport shows a box projection "
+                     "until a render (F12) or Tessera's Unwrap unwraps it with xatlas")
             return
         how = {"memory": "cached", "disk": "cached on disk"}.get(self.source, f"{self.seconds:.2f} s")
         log.note(f"mesh '{name}' had no UVs: unwrapped with xatlas ({how})")
@@ -170,12 +174,15 @@ def unwrap_key(triangles: np.ndarray, key_positions: np.ndarray, mode: str) -> s
 def unwrap(name: str, positions: np.ndarray, triangles: np.ndarray, key_positions: np.ndarray,
            mode: str = "rest", *, time_limit: float = DEFAULT_TIME_LIMIT,
            cancel: Optional[Callable[[], bool]] = None,
-           progress: Optional[Callable[[str], None]] = None) -> Unwrapped:
+           progress: Optional[Callable[[str], None]] = None, run_xatlas: bool = True) -> Unwrapped:
     """UVs for ``triangles``: cached, else from xatlas on ``positions``, else the box projection.
 
     ``key_positions`` (the rest positions) and ``mode`` ("rest" or
     "evaluated": which positions xatlas sees) enter the key with the
-    triangles. Raises tessera.RenderCancelled when ``cancel()`` says so."""
+    triangles. Raises tessera.RenderCancelled when ``cancel()`` says so.
+    ``run_xatlas=False`` (the viewport, on Blender's UI thread): a cached
+    unwrap or, without one, the box projection, remembered nowhere, so that a
+    render still unwraps."""
     key = unwrap_key(triangles, key_positions, mode)
     hit = CACHE.get(key)
     if hit is not None:
@@ -191,6 +198,8 @@ def unwrap(name: str, positions: np.ndarray, triangles: np.ndarray, key_position
     if uvs is not None:
         CACHE.put(key, (uvs, None))
         return Unwrapped(uvs, "disk", notes=notes)
+    if not run_xatlas:
+        return Unwrapped(box_projection(positions, triangles), "box (viewport)", notes=notes)
     t = time.perf_counter()
     try:
         uvs = run_unwrap(positions, triangles, name, time_limit=time_limit, cancel=cancel, progress=progress)

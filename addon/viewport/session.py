@@ -44,13 +44,14 @@ class ViewSettings:
     samples: int
     resolution_scale: float
     navigation_divisor: int
+    memory_budget: float
 
     @classmethod
     def of(cls, props) -> "ViewSettings":
         return cls(props.lighting, props.shading, props.texture_filter, bool(props.backface_culling),
                    bool(props.two_sided), float(props.ambient), int(props.threads),
                    int(props.viewport_samples), float(props.viewport_resolution_scale),
-                   int(props.viewport_navigation))
+                   int(props.viewport_navigation), float(props.memory_budget))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -45,7 +45,10 @@ _EPOCH = [0]
 
 # Datablocks whose effect arrives as updates of the datablocks they drive.
 _SELF_REPORTING = ("Action", "Screen", "WorkSpace", "WindowManager", "Text", "Brush", "Palette")
-_MATERIAL_TYPES = ("Material", "ShaderNodeTree", "Image", "Texture", "NodeTree")
+_MATERIAL_TYPES = ("Material", "ShaderNodeTree", "Image", "Texture", "NodeTree", "GeometryNodeTree")
+# The updates a material edit makes, whose objects' geometry tags are the edit's own
+# (a Geometry Nodes tree, a Displace texture or an image do change geometry).
+_SHADER_TYPES = ("Material", "ShaderNodeTree")
 # A camera that sees nothing in particular: the scene's placeholder until a view's camera replaces it.
 _PLACEHOLDER = tessera.Camera(np.eye(4), tessera.perspective(1.0, 1.0, 0.1, 100.0), name="3D view")
 
@@ -88,6 +91,7 @@ class _Changes:
     geometry_objects: set = dataclasses.field(default_factory=set)
     geometry_meshes: set = dataclasses.field(default_factory=set)
     materials: bool = False
+    shader_only: bool = True       # every material-like update is a material or a shader node tree
     settings: bool = False
 
     @property
@@ -96,8 +100,9 @@ class _Changes:
 
 
 def _original_name(id_) -> str:
+    """The datablock's full name (a linked "Cube" and a local one differ)."""
     original = getattr(id_, "original", None)
-    return (original or id_).name
+    return (original or id_).name_full
 
 
 def classify(updates) -> _Changes:
@@ -122,15 +127,16 @@ def classify(updates) -> _Changes:
                 c.geometry_meshes.add(_original_name(id_))
         elif kind in _MATERIAL_TYPES or isinstance(id_, (bpy.types.Material, bpy.types.NodeTree, bpy.types.Image)):
             c.structure = c.materials = True
+            c.shader_only &= kind in _SHADER_TYPES
         elif kind in _SELF_REPORTING:
             continue        # what they change reports itself (an animated object, a material)
-        elif isinstance(id_, bpy.types.Scene):
-            c.settings = True
-            if u.is_updated_geometry or u.is_updated_transform:
-                c.structure = True      # objects linked or unlinked
-        else:                           # collections, worlds, lights, anything new: walk again
+        else:
+            # collections, worlds, lights, anything new, and the scene: hiding an object
+            # or a collection, Film > Transparent, linking and unlinking all come as a
+            # bare Scene update. Walk again (what did not change is not read again).
             c.structure = True
-    if c.materials:
+            c.settings |= isinstance(id_, bpy.types.Scene)
+    if c.materials and c.shader_only:
         c.geometry_objects.clear()      # the material edit's own tag, not a geometry change
     return c
 
@@ -143,6 +149,8 @@ class ViewportSync:
         self._materials: dict = {}        # material name -> MaterialInfo
         self._plain: dict = {}            # original object name -> index in meshes (objects drawn once, not instanced)
         self._epoch = None
+        self._dirty = False               # a sync failed: what it was to read has not been read
+        self._instancers: set = set()     # objects whose instances (geometry nodes, collections) are drawn
         self.meshes: list = []
         self.scene = None                 # tessera.Scene with a placeholder camera
         self.background = (0.0, 0.0, 0.0, 0.0)
@@ -153,15 +161,20 @@ class ViewportSync:
     def update(self, depsgraph) -> SyncStats:
         """Bring the scene up to date with ``depsgraph`` and its ``updates``."""
         t0 = time.perf_counter()
-        if self.scene is None or self._epoch != _EPOCH[0]:
+        if self.scene is None or self._epoch != _EPOCH[0] or self._dirty:
+            # after a failed sync the batch it dropped from the caches is gone: read everything again
+            self._dirty = True
             self._rebuild(depsgraph, "full")
+            self._dirty = False
         else:
             changes = classify(depsgraph.updates)
             if changes.moved and not changes.structure and not self._movable(changes.moved):
                 changes.structure = True    # an object the view lacks, an instancer or a zero scale: walk
             if changes.structure:
+                self._dirty = True
                 self._drop_changed(changes)
                 self._rebuild(depsgraph, "walk")
+                self._dirty = False
             elif changes.moved:
                 self._move(changes.moved)
             else:
@@ -193,10 +206,12 @@ class ViewportSync:
             TEXTURES.drop_removed_images()
             table = _export.MaterialTable(_material.MaterialConverter(log, frame=scene.frame_current), self._materials)
             geometries, lights = _export.walk_instances(depsgraph, table, log)
+            # never xatlas on Blender's UI thread: a cached unwrap or a box projection
+            unwrap = {"run_xatlas": False}
             known = {ck[0] for ck in cache}
             read = tuple(sorted(g.name for k, g in geometries.items() if k not in known))
             meshes, _n = _export.build_meshes(geometries, _export._uv_pass_requested(depsgraph), log,
-                                              _export._mesh.Timings(), cache=cache)
+                                              _export._mesh.Timings(), unwrap, cache=cache)
             radiance = _world.world_radiance(scene.world, log)
             tscene = tessera.Scene(meshes, table.materials, lights, _PLACEHOLDER, ambient=radiance, name=scene.name)
             textures.commit()
@@ -204,16 +219,19 @@ class ViewportSync:
             textures.close()
         owners = {}
         for k, g in geometries.items():
-            names = {g.mesh.name}
+            names = {g.mesh.name_full}
             if getattr(g.mesh, "original", None) is not None:
-                names.add(g.mesh.original.name)
+                names.add(g.mesh.original.name_full)
             owners[k] = (frozenset(g.owners), frozenset(names))
         self._geometry = {ck: (*v, *owners[ck[0]]) for ck, v in cache.items() if ck[0] in owners}
         self._plain = {}
+        self._instancers = set()
         for i, m in enumerate(meshes):
             parent, name, _pid = m.key
             if not parent:
                 self._plain.setdefault(name, []).append(i)
+            else:
+                self._instancers.add(parent)
         self.meshes = meshes
         self.scene = tscene
         self.background = ((0.0, 0.0, 0.0, 0.0) if scene.render.film_transparent
@@ -230,15 +248,17 @@ class ViewportSync:
         return matrix if ok else None
 
     def _movable(self, moved) -> bool:
-        return all(obj.name in self._plain and not obj.is_instancer and self._matrix(obj) is not None
-                   for obj in moved)
+        # an object that instances others (geometry nodes' instances do not make it an
+        # "instancer") moves them too: that takes a walk
+        return all(_original_name(obj) in self._plain and _original_name(obj) not in self._instancers
+                   and not obj.is_instancer and self._matrix(obj) is not None for obj in moved)
 
     def _move(self, moved):
         meshes = list(self.meshes)
         count = 0
         for obj in moved:
             matrix = self._matrix(obj)
-            for i in self._plain[obj.name]:
+            for i in self._plain[_original_name(obj)]:
                 m = copy.copy(meshes[i])
                 m.matrix = matrix
                 meshes[i] = m

@@ -379,10 +379,12 @@ def test_deleting_an_object_the_worker_is_drawing(driven):
     del small
 
 
-def test_f12_while_the_viewport_renders_gives_the_f12_image(startup_view):
+def test_f12_while_the_viewport_renders_gives_the_f12_image(startup_view, tmp_path):
     driven, scene = startup_view
     scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 120, 90, 100
     scene.tessera.aa = "NONE"
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_depth = "32"
     alone = f12_image(scene)
     window = np.array(tessera.perspective(0.9, 4 / 3, 0.1, 100.0))
     view = np.array(tessera.look_at((0.0, -7.0, 1.0), (0.0, 0.0, 0.0)))
@@ -392,11 +394,12 @@ def test_f12_while_the_viewport_renders_gives_the_f12_image(startup_view):
     driven.session.read_settings(scene)
     state = camera_mod.view_state(fake_region(640, 480), fake_view(view, window), space, scene, deps, 1.0)
     driven.session.request_view(state)
-    bpy.ops.render.render()
-    result = bpy.data.images["Render Result"]
-    assert driven.session.worker.busy() or driven.session.worker.latest() is not None
-    assert np.array_equal(f12_image(scene), alone)
-    del result
+    scene.render.filepath = str(tmp_path / "f12.exr")
+    bpy.ops.render.render(write_still=True)                  # F12 on the main thread, the worker busy beside it
+    assert driven.session.worker.busy()
+    import OpenImageIO as oiio  # noqa: PLC0415
+    written = oiio.ImageBuf(str(tmp_path / "f12.exr")).get_pixels(oiio.FLOAT)
+    assert np.allclose(written, alone, atol=1e-6)            # what F12 wrote is the image rendered alone
     driven.session.worker.wait(timeout=300)
     assert driven.session.worker.error() is None
     assert math.isfinite(float(driven.session.worker.latest().color.sum()))
@@ -439,3 +442,112 @@ def test_quad_view_regions_render_each_their_own_view(startup_view):
                                                               background=driven.session.sync.background))
         assert np.array_equal(frame.color, alone.color)
     assert not np.array_equal(frames[0].color, frames[1].color)
+
+
+def test_hiding_an_object_and_film_transparent_are_seen(driven):
+    a, b = cube("A", (-1, 0, 0)), cube("B", (1, 0, 0))
+    driven.sync()
+    a.hide_set(True)                                         # the eye icon: a bare Scene update
+    driven.sync()
+    assert set(scene_meshes(driven.session)) == {"B"}
+    a.hide_set(False)
+    driven.sync()
+    assert set(scene_meshes(driven.session)) == {"A", "B"}
+    bpy.context.scene.render.film_transparent = not bpy.context.scene.render.film_transparent
+    driven.sync()
+    assert driven.session.sync.background[3] == (0.0 if bpy.context.scene.render.film_transparent else 1.0)
+    del b
+
+
+def test_a_geometry_nodes_edit_beside_a_material_edit_reads_the_mesh(driven):
+    a = cube("A", (0, 0, 0))
+    mod = a.modifiers.new("gn", "NODES")
+    tree = bpy.data.node_groups.new("Move", "GeometryNodeTree")
+    tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    inp, out = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    move = tree.nodes.new("GeometryNodeTransform")
+    tree.links.new(inp.outputs[0], move.inputs[0])
+    tree.links.new(move.outputs[0], out.inputs[0])
+    mod.node_group = tree
+    mat = bpy.data.materials.new("M")
+    a.data.materials.append(mat)
+    driven.sync()
+    move.inputs["Translation"].default_value = (0.0, 0.0, 5.0)
+    set_base_color(mat, (0.2, 0.4, 0.6, 1.0))               # in the same batch
+    stats = driven.sync()
+    assert "A" in stats.meshes_read
+    assert scene_meshes(driven.session)["A"].positions[:, 2].min() == pytest.approx(4.5)
+
+
+def test_moving_an_object_moves_its_geometry_nodes_instances(driven):
+    b = cube("B", (0, 0, 0))
+    point = cube("Point", (0, 5, 0), size=0.2)
+    mod = b.modifiers.new("gn", "NODES")
+    tree = bpy.data.node_groups.new("Inst", "GeometryNodeTree")
+    tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    inp, out = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    info = tree.nodes.new("GeometryNodeObjectInfo")
+    info.inputs["Object"].default_value = point
+    on_points = tree.nodes.new("GeometryNodeInstanceOnPoints")
+    tree.links.new(inp.outputs[0], on_points.inputs["Points"])
+    tree.links.new(info.outputs["Geometry"], on_points.inputs["Instance"])
+    tree.links.new(on_points.outputs[0], out.inputs[0])
+    mod.node_group = tree
+    driven.sync()
+    instances = [m for m in driven.session.sync.scene.meshes if m.key[0] == "B"]
+    assert len(instances) == 8
+    before = sorted(m.matrix[0, 3] for m in instances)
+    b.location.x += 7.0
+    stats = driven.sync()
+    assert stats.path == "walk"
+    after = sorted(m.matrix[0, 3] for m in driven.session.sync.scene.meshes if m.key[0] == "B")
+    assert after == pytest.approx([x + 7.0 for x in before])
+
+
+def test_a_failed_sync_is_not_forgotten_by_the_next_move(driven, monkeypatch):
+    a, b = cube("A", (0, 0, 0)), cube("B", (3, 0, 0))
+    driven.sync()
+    real = export.build_meshes
+
+    def failing(*args, **kwargs):
+        raise ValueError("simulated: a mesh core rejects")
+    monkeypatch.setattr(export, "build_meshes", failing)
+    a.data.vertices[0].co.z += 2.0
+    a.data.update()
+    driven.sync()
+    assert driven.session.error == "simulated: a mesh core rejects"
+    monkeypatch.setattr(export, "build_meshes", real)
+    b.location.x = 4.0                                       # a move alone, after the failure
+    driven.sync()
+    assert driven.session.error is None
+    assert scene_meshes(driven.session)["A"].positions[:, 2].max() == pytest.approx(1.5)   # 0.5 before the edit
+    assert scene_meshes(driven.session)["B"].matrix[0, 3] == pytest.approx(4.0)
+
+
+def test_the_material_s_uv_map_is_followed(driven):
+    a = cube("A", (0, 0, 0))
+    me = a.data
+    for name, value in (("U1", 0.25), ("U2", 0.75)):
+        layer = me.uv_layers.new(name=name)
+        for loop in layer.data:
+            loop.uv = (value, value)
+    mat = bpy.data.materials.new("Tex")
+    if mat.node_tree is None:                                # 4.2: a new material has no node tree yet
+        mat.use_nodes = True
+    a.data.materials.append(mat)
+    tree = mat.node_tree
+    bsdf = next(n for n in tree.nodes if n.type == "BSDF_PRINCIPLED")
+    image = bpy.data.images.new("checker", 4, 4)
+    tex = tree.nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    uvmap = tree.nodes.new("ShaderNodeUVMap")
+    uvmap.uv_map = "U1"
+    tree.links.new(uvmap.outputs["UV"], tex.inputs["Vector"])
+    tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    driven.sync()
+    assert scene_meshes(driven.session)["A"].uvs.max() == pytest.approx(0.25)
+    uvmap.uv_map = "U2"
+    driven.sync()
+    assert scene_meshes(driven.session)["A"].uvs.max() == pytest.approx(0.75)

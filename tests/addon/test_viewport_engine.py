@@ -142,4 +142,6 @@ def test_an_error_is_a_status_line_never_a_traceback(gpu, clean_scene, capsys):
     engine.view_update(None, depsgraph)
     draw_until_idle(gpu, engine, context_for(view, singular), depsgraph)
     assert engine.stats[-1].startswith("Tessera: ") and "singular" in engine.stats[-1]
+    assert "unexpected" not in engine.stats[-1]          # the session's own message, not the engine's last resort
+    assert "Traceback" not in capsys.readouterr().err
     engine._viewport.close()

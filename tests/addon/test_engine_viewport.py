@@ -459,17 +459,21 @@ def test_hiding_an_object_and_film_transparent_are_seen(driven):
     del b
 
 
-def test_a_geometry_nodes_edit_beside_a_material_edit_reads_the_mesh(driven):
-    a = cube("A", (0, 0, 0))
-    mod = a.modifiers.new("gn", "NODES")
-    tree = bpy.data.node_groups.new("Move", "GeometryNodeTree")
+def geometry_nodes(obj, name):
+    """A Geometry Nodes modifier on ``obj`` with an empty tree: (tree, group input, group output)."""
+    tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
     tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
     tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
-    inp, out = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    obj.modifiers.new("gn", "NODES").node_group = tree
+    return tree, tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+
+
+def test_a_geometry_nodes_edit_beside_a_material_edit_reads_the_mesh(driven):
+    a = cube("A", (0, 0, 0))
+    tree, inp, out = geometry_nodes(a, "Move")
     move = tree.nodes.new("GeometryNodeTransform")
     tree.links.new(inp.outputs[0], move.inputs[0])
     tree.links.new(move.outputs[0], out.inputs[0])
-    mod.node_group = tree
     mat = bpy.data.materials.new("M")
     a.data.materials.append(mat)
     driven.sync()
@@ -483,18 +487,13 @@ def test_a_geometry_nodes_edit_beside_a_material_edit_reads_the_mesh(driven):
 def test_moving_an_object_moves_its_geometry_nodes_instances(driven):
     b = cube("B", (0, 0, 0))
     point = cube("Point", (0, 5, 0), size=0.2)
-    mod = b.modifiers.new("gn", "NODES")
-    tree = bpy.data.node_groups.new("Inst", "GeometryNodeTree")
-    tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
-    tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
-    inp, out = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    tree, inp, out = geometry_nodes(b, "Inst")
     info = tree.nodes.new("GeometryNodeObjectInfo")
     info.inputs["Object"].default_value = point
     on_points = tree.nodes.new("GeometryNodeInstanceOnPoints")
     tree.links.new(inp.outputs[0], on_points.inputs["Points"])
     tree.links.new(info.outputs["Geometry"], on_points.inputs["Instance"])
     tree.links.new(on_points.outputs[0], out.inputs[0])
-    mod.node_group = tree
     driven.sync()
     instances = [m for m in driven.session.sync.scene.meshes if m.key[0] == "B"]
     assert len(instances) == 8

@@ -22,7 +22,7 @@ import tessera
 from . import taa_history, timings
 from .export.texture_cache import TEXTURES
 from .properties import samples_for
-from .result import register_passes, write_frame
+from .result import core_passes, index_planes, register_passes, write_frame
 from .settings import render_settings
 
 # TAA histories carried between frames (scene.tessera.taa_carry_history), by
@@ -124,9 +124,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         scene = depsgraph.scene
         props = scene.tessera
         view_layer = depsgraph.view_layer
-        passes = tuple(name for name, on in (("depth", view_layer.use_pass_z),
-                                             ("normal", view_layer.use_pass_normal),
-                                             ("uv", view_layer.use_pass_uv)) if on)
+        passes = core_passes(view_layer)
         views = self._views(view_layer.name)
         timed = self._timings
         self.update_stats("", f"Tessera | {view_layer.name} | checking the memory budget")
@@ -158,7 +156,8 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
                                        progress=lambda f, i=i: self.update_progress((i + f) / len(views)))
             timed.add_core_report(frame.report)
             with timed.phase("result write"):
-                write_frame(self, frame, exported.region, layer=view_layer.name, view=view)
+                write_frame(self, frame, exported.region, layer=view_layer.name, view=view,
+                            extra=index_planes(frame, scene_for_view, exported))
             warnings += [w for w in frame.report.warnings if w not in warnings]
             reports.append(frame.report)
         for warning in warnings:

@@ -141,6 +141,8 @@ class TESSERA_PT_passes(TesseraPanel, bpy.types.Panel):
         col.prop(view_layer, "use_pass_z")
         col.prop(view_layer, "use_pass_normal")
         col.prop(view_layer, "use_pass_uv")
+        col.prop(view_layer, "use_pass_object_index")
+        col.prop(view_layer, "use_pass_material_index")
 
 
 classes = (TESSERA_PT_shading, TESSERA_PT_sampling, TESSERA_PT_viewport, TESSERA_PT_textures, TESSERA_PT_performance, TESSERA_PT_passes)

@@ -1,8 +1,13 @@
-"""Core's frame into Blender's render result: Combined, Depth, Normal, UV.
+"""Core's frame into Blender's render result: Combined, Depth, Normal, UV,
+IndexOB and IndexMA.
 
 Blender's pass rectangles run bottom row first; the core's frames top row
 first. Background depth is written as 1e10, Cycles' value, rather than inf,
 so compositor setups made for Cycles and Eevee keep working.
+
+IndexOB and IndexMA are Cycles' passes: the ``pass_index`` of the object, and
+of the material, that the pixel shows, 0 for background. They come from the
+pixel's one triangle (core's mesh and triangle passes), never a blend of two.
 """
 import numpy as np
 
@@ -22,6 +27,33 @@ def register_passes(engine, scene, view_layer):
         engine.register_pass(scene, view_layer, "Normal", 3, "XYZ", 'VECTOR')
     if view_layer.use_pass_uv:
         engine.register_pass(scene, view_layer, "UV", 3, "UVA", 'VECTOR')
+    if view_layer.use_pass_object_index:
+        engine.register_pass(scene, view_layer, "IndexOB", 1, "X", 'VALUE')
+    if view_layer.use_pass_material_index:
+        engine.register_pass(scene, view_layer, "IndexMA", 1, "X", 'VALUE')
+
+
+def core_passes(view_layer) -> tuple:
+    """The core passes the view layer's switched-on Blender passes are made from."""
+    wanted = (("depth", view_layer.use_pass_z), ("normal", view_layer.use_pass_normal),
+              ("uv", view_layer.use_pass_uv), ("mesh", view_layer.use_pass_object_index),
+              ("triangle", view_layer.use_pass_material_index))
+    return tuple(name for name, on in wanted if on)
+
+
+def index_planes(frame, scene, exported) -> dict:
+    """IndexOB and IndexMA as float32 (H, W) planes, top row first, for the passes asked for."""
+    planes = {}
+    if frame.mesh is not None:
+        lut = np.array([exported.object_pass_index.get(m.key, 0) for m in scene.meshes] + [0], np.float32)
+        planes["IndexOB"] = lut[frame.mesh]           # -1 (background) picks the trailing 0
+    if frame.triangle is not None:
+        materials = (np.concatenate([m.material_indices for m in scene.meshes]) if scene.meshes
+                     else np.zeros(0, np.int32))
+        by_material = np.array(list(exported.material_pass_index) + [0], np.float32)
+        material = np.append(materials, len(by_material) - 1)   # the background's "material"
+        planes["IndexMA"] = by_material[material[frame.triangle]]
+    return planes
 
 
 def _band_rows(width: int) -> int:
@@ -41,8 +73,9 @@ def _copy_uv(frame):
     return copy
 
 
-def write_frame(engine, frame, region=None, layer="", view=""):
-    """Copy the frame into the result of ``layer`` and ``view``, in bands of rows."""
+def write_frame(engine, frame, region=None, layer="", view="", extra=None):
+    """Copy the frame into the result of ``layer`` and ``view``, in bands of rows;
+    ``extra``: more (H, W) float32 passes by Blender name (index_planes)."""
     H, W = frame.color.shape[:2]
     x0, y0, x1, y1 = region if region is not None else (0, 0, W, H)
     w, h = x1 - x0, y1 - y0
@@ -56,6 +89,8 @@ def write_frame(engine, frame, region=None, layer="", view=""):
         planes["Normal"] = (3, lambda out, rows, cols: np.copyto(out, frame.normal[rows][::-1, cols]))
     if frame.uv is not None:
         planes["UV"] = (3, _copy_uv(frame))
+    for name, plane in (extra or {}).items():
+        planes[name] = (1, lambda out, rows, cols, plane=plane: np.copyto(out, plane[rows][::-1, cols]))
     step = _band_rows(w)
     buffers = {}   # one per pass and band height, reused by every band
     for r0 in range(0, h, step):

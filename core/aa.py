@@ -52,7 +52,8 @@ def render_supersampled(scene, settings, *, progress=None, cancel=None):
         c = _CENTRE[k]
         pick = lambda a: None if a is None else np.ascontiguousarray(a[c::k, c::k])  # noqa: E731
         frame = Frame(color=_box_down(frame.color, k), depth=pick(frame.depth), normal=pick(frame.normal),
-                               uv=pick(frame.uv), report=frame.report,
+                               uv=pick(frame.uv), report=frame.report, distance=pick(frame.distance),
+                               triangle=pick(frame.triangle), mesh=pick(frame.mesh),
                                coverage=None if frame.coverage is None else
                                frame.coverage.reshape(settings.height, k, settings.width, k).sum(axis=(1, 3))[..., None])
     return frame

@@ -25,3 +25,7 @@ class Frame:
     coverage: Optional[np.ndarray] = None
     # (H, W) int32: the internal mesh_index pass (scene.INTERNAL_PASSES)
     mesh_index: Optional[np.ndarray] = None
+    # (H, W) float32 / int32 / int32: the distance, triangle and mesh passes (scene.PASSES)
+    distance: Optional[np.ndarray] = None
+    triangle: Optional[np.ndarray] = None
+    mesh: Optional[np.ndarray] = None

@@ -15,12 +15,13 @@ import numpy as np
 
 from . import _kernels
 from . import limits as L
+from .depth import distance_from_depth
 from .frame import Frame, RenderCancelled  # noqa: F401  (tessera.pipeline.Frame)
 from .transform import assemble_corners
 from .raster import bin_triangles, setup_screen_triangles, tile_grid
 from .report import RenderReport
 from .samples import sample_offsets
-from .scene import Camera, RenderSettings, Scene
+from .scene import PASSES, Camera, RenderSettings, Scene
 from .shade import light_points, pack_lights, pack_materials
 from .texture import pack_textures
 from .workspace import WORKSPACE
@@ -58,14 +59,24 @@ class MemoryBudgetError(ValueError):
         self.need, self.budget, self.parts = need, budget, dict(parts)
 
 
+def _wants_ids(passes) -> bool:
+    """The kernel writes one id per pixel: the triangle's or its mesh's."""
+    return bool({"triangle", "mesh", "mesh_index"} & set(passes))
+
+
+def _wants_depth(passes) -> bool:
+    return "depth" in passes or "distance" in passes
+
+
 def frame_memory(settings: RenderSettings) -> int:
     """Bytes of the frame's outputs and the tile workers' buffers: known from the
     settings alone, before a scene is built."""
     # SSAA renders a frame k x k times the size (aa_samples = k^2) before its resolve
     pixels = settings.width * settings.height * (settings.aa_samples if settings.aa == "SSAA" else 1)
     passes = settings.passes
-    per_pixel = (16 + 4 * ("depth" in passes) + 12 * ("normal" in passes) + 8 * ("uv" in passes)
-                 + 4 * settings.samples * ("coverage" in passes) + 4 * ("mesh_index" in passes))
+    per_pixel = (16 + 4 * bool({"depth", "distance"} & set(passes)) + 4 * ("distance" in passes)
+                 + 12 * ("normal" in passes) + 8 * ("uv" in passes) + 4 * settings.samples * ("coverage" in passes)
+                 + 4 * _wants_ids(passes) + 4 * ("triangle" in passes and "mesh" in passes))
     threads = settings.threads or available_threads()
     return pixels * per_pixel + threads * L.TILE_SIZE ** 2 * settings.samples * 8
 
@@ -109,11 +120,11 @@ def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, t
     ip[L.P_HAS_TEXTURES], ip[L.P_HAS_COLORS] = has_textures, has_colors
     ip[L.P_TWO_SIDED] = settings.two_sided
     ip[L.P_ORTHOGRAPHIC] = scene.camera.orthographic
-    ip[L.P_PASS_DEPTH] = "depth" in settings.passes
+    ip[L.P_PASS_DEPTH] = _wants_depth(settings.passes)
     ip[L.P_PASS_NORMAL] = "normal" in settings.passes
     ip[L.P_PASS_UV] = "uv" in settings.passes
     ip[L.P_PASS_COVERAGE] = "coverage" in settings.passes
-    ip[L.P_PASS_MESH_INDEX] = "mesh_index" in settings.passes
+    ip[L.P_PASS_MESH_INDEX] = _wants_ids(settings.passes)
     ip[L.P_SKIP_UNUSED] = settings.skip_unused
     ip[L.P_REGION_X0:L.P_REGION_Y1 + 1] = settings.region or (0, 0, settings.width, settings.height)
     fp[L.F_AMBIENT:L.F_AMBIENT + 3] = scene.ambient
@@ -338,8 +349,11 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     whole = settings.region is None or tuple(settings.region) == (0, 0, W, H)
     passes = settings.passes
 
+    wanted = set(passes) | ({"depth"} if _wants_depth(passes) else set()) | (
+        {"mesh_index"} if _wants_ids(passes) else set())
+
     def output(name, shape, dtype, clear):
-        if name != "color" and name not in passes:
+        if name != "color" and name not in wanted:
             return np.zeros(1, dtype)
         out = WORKSPACE.empty(f"frame {name}", shape, dtype)
         if not whole:
@@ -352,12 +366,15 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     uv = output("uv", (H, W, 2), np.float32, 0)
     coverage = output("coverage", (H, W, settings.samples), np.int32, 0)
     mesh_index = output("mesh_index", (H, W), np.int32, L.MESH_NONE)
-    # each triangle's mesh, in the order assemble_corners lays the meshes out
+    # each triangle's mesh, in the order assemble_corners lays the meshes out; for the
+    # triangle pass the kernel's id is the triangle itself (the map is the identity)
     mesh_of_triangle = (np.repeat(np.arange(len(scene.meshes), dtype=np.int32),
                                   [len(m.triangles) for m in scene.meshes])
-                        if "mesh_index" in passes and len(corners) else np.zeros(1, np.int32))
+                        if _wants_ids(passes) and len(corners) else np.zeros(1, np.int32))
+    kernel_ids = (np.arange(len(corners), dtype=np.int32) if "triangle" in passes and len(corners)
+                  else mesh_of_triangle)
     stats = np.zeros(L.STATS_COUNT, np.int64)
-    buffers = kernel_buffers(p, sample_offsets(settings.samples), mesh_of_triangle,
+    buffers = kernel_buffers(p, sample_offsets(settings.samples), kernel_ids,
                              dict(out_color=color, out_depth=depth, out_normal=normal, out_uv=uv,
                                   out_coverage=coverage, out_mesh_index=mesh_index, stats=stats))
     ntiles = len(tile_offsets) - 1
@@ -387,9 +404,20 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     report.mark("threads", threads_detail(threads))
     if settings.samples == 1:
         report.skip("per-sample buffers", "anti-aliasing off: one sample per pixel, shaded in place")
-    for name in ("depth", "normal", "uv", "coverage"):
+    for name in PASSES:
         if name not in settings.passes:
             report.skip(f"{name} pass", "not requested")
+    triangle = mesh = distance = None
+    if "triangle" in passes:
+        triangle = mesh_index
+        if {"mesh", "mesh_index"} & set(passes):
+            mesh = np.where(triangle >= 0, mesh_of_triangle[np.maximum(triangle, 0)], L.MESH_NONE).astype(np.int32)
+    elif {"mesh", "mesh_index"} & set(passes):
+        mesh = mesh_index
+    if "distance" in passes:
+        with report.stage("distance pass", "from depth along each pixel centre's ray (camera space)"):
+            camera = scene.camera if tuple(jitter) == (0.0, 0.0) else jittered(scene.camera, *jitter, W, H)
+            distance = distance_from_depth(depth, camera, settings.region)
     report.counters.update(
         triangles=len(corners), screen_triangles=len(tris),
         samples_tested=int(stats[L.S_SAMPLES_TESTED]), samples_written=int(stats[L.S_SAMPLES_WRITTEN]),
@@ -401,4 +429,6 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
                  uv=uv if "uv" in settings.passes else None,
                  report=report,
                  coverage=coverage if "coverage" in settings.passes else None,
-                 mesh_index=mesh_index if "mesh_index" in settings.passes else None)
+                 mesh_index=mesh if "mesh_index" in settings.passes else None,
+                 distance=distance, triangle=triangle,
+                 mesh=mesh if "mesh" in settings.passes else None)

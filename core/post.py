@@ -38,7 +38,13 @@ FORMATS = {
 _COLOR_NAMES = {1: ("Y",), 3: ("R", "G", "B"), 4: ("R", "G", "B", "A")}
 _HALF_MAX = 65504.0
 # Passes without an entry get channels "<pass>.0", "<pass>.1", ...
-_PASS_CHANNELS = {"depth": ("Z",), "normal": ("normal.X", "normal.Y", "normal.Z"), "uv": ("uv.U", "uv.V")}
+_PASS_CHANNELS = {"depth": ("Z",), "distance": ("distance",), "normal": ("normal.X", "normal.Y", "normal.Z"),
+                  "uv": ("uv.U", "uv.V"), "triangle": ("triangle",), "mesh": ("mesh",)}
+# Passes whose +inf marks the background (only NaN and -inf are broken there)
+_INF_BACKGROUND = ("depth", "distance")
+# Ids are written as 32-bit floats, which hold every integer below 2^24 exactly
+_ID_PASSES = ("triangle", "mesh")
+_EXACT_IDS = 1 << 24
 _HALF_OK = ("color", "normal", "uv")
 
 
@@ -157,6 +163,9 @@ def _gather(path, frame_or_array, passes):
         value = getattr(frame_or_array, attr, None)
         if value is None:
             continue
+        if attr in _ID_PASSES and value.size and int(np.max(value)) >= _EXACT_IDS:
+            raise ValueError(f"cannot write {path!r}: {attr} pass ids reach {int(np.max(value))}, "
+                             f"beyond the {_EXACT_IDS} a 32-bit float channel holds exactly")
         value = np.asarray(value, dtype=np.float32)
         value = value[:, :, None] if value.ndim == 2 else value
         names = _PASS_CHANNELS.get(attr) or tuple(f"{attr}.{i}" for i in range(value.shape[-1]))
@@ -164,7 +173,8 @@ def _gather(path, frame_or_array, passes):
             raise ValueError(f"cannot write {path!r}: {attr} pass has shape {value.shape} "
                              f"for a {color.shape[1]}x{color.shape[0]} image")
         # +inf marks the background in depth; only NaN and -inf are broken there
-        _reject_nonfinite(path, f"{attr} pass", np.where(value == np.inf, 0, value) if attr == "depth" else value)
+        _reject_nonfinite(path, f"{attr} pass",
+                          np.where(value == np.inf, 0, value) if attr in _INF_BACKGROUND else value)
         extra.append((attr, names, value))
     return color, extra
 

@@ -23,10 +23,20 @@ AA_MODES = ("NONE", "SSAA", "MSAA", "FXAA", "TAA")
 MSAA_COUNTS = (1, 2, 4, 8, 16)
 # SSAA k x k: aa_samples counts the samples per pixel, k^2
 SSAA_COUNTS = (4, 9, 16)
-PASSES = ("depth", "normal", "uv", "coverage")
+# Every pass but coverage comes from one sample of each pixel, never a blend of two
+# surfaces: the triangle covering most of the pixel's samples, the one whose depth,
+# normal and uv the pixel shows ("the pixel's triangle").
+#   depth     axial camera depth (z in camera space), +inf for background
+#   distance  Euclidean distance from the camera centre to the surface along the
+#             pixel centre's ray, +inf for background (depth is not distance)
+#   normal    world-space shading normal; uv: its texture coordinates
+#   coverage  triangles covering each sample before the depth test
+#   triangle  the pixel's triangle, numbered over Scene.meshes' triangles in order
+#             (mesh 0's first, then mesh 1's...), -1 for background
+#   mesh      the index in Scene.meshes of the pixel's triangle's mesh, -1 for background
+PASSES = ("depth", "distance", "normal", "uv", "coverage", "triangle", "mesh")
 # Per-pixel data the core computes for itself (TAA's reprojection), never
-# written to files: "mesh_index" is the index in Scene.meshes of the triangle
-# that gives the pixel's depth (one sample, not blended), -1 for background.
+# written to files: "mesh_index" is the "mesh" pass under its internal name.
 INTERNAL_PASSES = ("mesh_index",)
 # Everything reaches the kernels as float32: a larger finite value would arrive as inf.
 _F32_MAX = float(np.finfo(np.float32).max)

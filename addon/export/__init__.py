@@ -98,11 +98,13 @@ class Export:
     warnings: list = field(default_factory=list)   # user-facing problems
     notes: list = field(default_factory=list)      # informational
     seconds: float = 0.0                           # time taken
+    object_pass_index: dict = field(default_factory=dict)   # Mesh.key -> its object's pass_index
+    material_pass_index: list = field(default_factory=list)  # per scene material: its pass_index
     timings: dict = field(default_factory=dict)    # seconds per step (see bench/export.py)
 
 
 class _Geometry:
-    __slots__ = ("mesh", "name", "rest", "need_uv", "uv_maps", "uses", "owners")
+    __slots__ = ("mesh", "name", "rest", "need_uv", "uv_maps", "uses", "owners", "pass_index")
 
     def __init__(self, mesh, name, rest=None):
         self.mesh, self.name = mesh, name
@@ -111,6 +113,7 @@ class _Geometry:
         self.uv_maps: set = set()
         self.uses: list = []
         self.owners: set = set()      # original objects (and instancers) whose change changes it
+        self.pass_index: dict = {}    # each use's Mesh.key -> its object's pass_index (the IndexOB pass)
 
 
 def clear_caches():
@@ -157,6 +160,7 @@ class MaterialTable:
         self.cache = cache
         self.materials: list = []
         self.infos: list = []
+        self.pass_indices: list = []   # each material's pass_index (the IndexMA pass), 0 for the default
         self._index: dict = {}
         self._holdout = None
 
@@ -172,6 +176,7 @@ class MaterialTable:
             i = self._index[key] = len(self.materials)
             self.materials.append(info.material)
             self.infos.append(info)
+            self.pass_indices.append(0 if bl_material is None else int(getattr(bl_material, "pass_index", 0)))
         return i
 
     def holdout(self) -> int:
@@ -179,6 +184,7 @@ class MaterialTable:
             self._holdout = len(self.materials)
             self.materials.append(tessera.Material("holdout", kd=(0, 0, 0), holdout=True))
             self.infos.append(_material.MaterialInfo(self.materials[-1]))
+            self.pass_indices.append(0)
         return self._holdout
 
 
@@ -231,7 +237,9 @@ def walk_instances(depsgraph, table: MaterialTable, log, tm=None):
             if table.infos[i].textured:
                 g.need_uv = True
                 g.uv_maps.add(table.infos[i].uv_map)
-        g.uses.append((matrix, lut, name, _instance_key(inst, obj)))
+        key_of_use = _instance_key(inst, obj)
+        g.uses.append((matrix, lut, name, key_of_use))
+        g.pass_index[key_of_use] = int(getattr(obj, "pass_index", 0))
 
     for what, names in sorted(unsupported.items()):
         shown = ", ".join(f"'{n}'" for n in sorted(names)[:5]) + (" ..." if len(names) > 5 else "")
@@ -312,7 +320,9 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
     log.note(f"{len(meshes)} mesh instances of {sum(1 for g in geometries.values() if g.uses)} meshes, "
              f"{n_triangles} triangles, {len(lights)} lights, {len(materials)} materials; "
              f"textures: {converter.textures_read} read, {converter.textures_cached} from cache")
+    object_pass_index = {k: v for g in geometries.values() for k, v in g.pass_index.items()}
     return Export(scene=tscene, width=width, height=height, background=background, region=region,
+                  object_pass_index=object_pass_index, material_pass_index=list(table.pass_indices),
                   warnings=log.warnings, notes=log.notes, seconds=time.perf_counter() - t0, timings=dict(tm))
 
 

@@ -196,3 +196,45 @@ def test_every_anti_aliasing_mode_renders_from_the_add_on(clean_scene, tmp_path,
     assert np.isfinite(img).all() and (alpha > 0.99).sum() > 200
     if aa in ("SSAA", "MSAA", "TAA"):
         assert ((alpha > 0.01) & (alpha < 0.99)).any()   # fractional coverage on the edges
+
+
+def exr_channels(path) -> dict:
+    """Every channel of a (multi-part, as Blender 5 writes, or single-part) EXR by name."""
+    out, first = {}, oiio.ImageBuf(str(path))
+    for part in range(max(1, first.nsubimages)):
+        buf = oiio.ImageBuf(str(path), part, 0)
+        pixels = buf.get_pixels(oiio.FLOAT)
+        for i, name in enumerate(buf.spec().channelnames):
+            out[name] = pixels[..., i]
+    return out
+
+
+def test_index_passes_are_cycles_indexob_and_indexma(clean_scene, tmp_path):
+    """A script written for Cycles switches on Object Index and Material Index and reads them from the
+    multilayer EXR: each object's pass_index, each material's pass_index, 0 for background, never blended."""
+    scene = clean_scene
+    layer = scene.view_layers[0]
+    layer.use_pass_object_index = layer.use_pass_material_index = True
+    objects = []
+    for i, x in enumerate((-1.2, 1.2)):
+        bpy.ops.mesh.primitive_cube_add(size=1.6, location=(x, 0, 1))
+        obj = bpy.context.object
+        obj.pass_index = 300 + i * 30000            # above 255 (Blender keeps at most 32767)
+        mat = bpy.data.materials.new(f"M{i}")
+        mat.pass_index = 7 + i
+        obj.data.materials.append(mat)
+        objects.append(obj)
+    scene.tessera.aa = "MSAA"
+    settings = scene.render.image_settings
+    if hasattr(settings, "media_type"):                  # Blender 5: multilayer is a media type
+        settings.media_type = "MULTI_LAYER_IMAGE"
+    settings.file_format = "OPEN_EXR_MULTILAYER"
+    settings.color_depth = "32"
+    scene.render.filepath = str(tmp_path / "idx.exr")
+    bpy.ops.render.render(write_still=True)
+    channels = exr_channels(tmp_path / "idx.exr")
+    ob = next(v for n, v in channels.items() if n.endswith("IndexOB.X"))
+    ma = next(v for n, v in channels.items() if n.endswith("IndexMA.X"))
+    assert set(np.unique(ob)) == {0.0, 300.0, 30300.0}
+    assert set(np.unique(ma)) == {0.0, 7.0, 8.0}
+    assert ((ob == 300) == (ma == 7)).all() and ((ob == 30300) == (ma == 8)).all()

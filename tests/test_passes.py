@@ -1,0 +1,135 @@
+"""The data passes from one rasterization (issue 14, first part): distance,
+triangle and mesh, each from the pixel's one triangle (never a blend), checked
+against analytic scenes."""
+import numpy as np
+import pytest
+
+import tessera
+from analytic import pixel_centres, ray_plane, rays
+from tessera.shapes import uv_sphere
+
+W, H = 64, 48
+
+
+def plane(size=20.0, z=0.0, name="plane"):
+    s = size / 2
+    pos = np.array([(-s, -s, z), (s, -s, z), (s, s, z), (-s, s, z)], np.float32)
+    return tessera.Mesh(pos, np.array([(0, 1, 2), (0, 2, 3)], np.int32), name=name)
+
+
+def scene_with(meshes, camera):
+    return tessera.Scene(meshes, [tessera.Material("m", kd=(0.5, 0.5, 0.5))], [], camera)
+
+
+def tilted_camera(orthographic=False):
+    view = tessera.look_at((1.0, -4.0, 3.0), (0.3, 0.2, 0.0))
+    projection = (tessera.orthographic(3.0, 2.25, 0.1, 50.0) if orthographic
+                  else tessera.perspective(0.9, W / H, 0.1, 50.0))
+    return tessera.Camera(view, projection)
+
+
+@pytest.mark.parametrize("orthographic", [False, True])
+def test_distance_on_a_tilted_plane_is_the_ray_length(orthographic):
+    camera = tilted_camera(orthographic)
+    frame = tessera.render(scene_with([plane()], camera),
+                           tessera.RenderSettings(width=W, height=H, passes=("depth", "distance")))
+    sx, sy = pixel_centres(W, H)
+    origin, direction = rays(camera, W, H, sx, sy)
+    hit = ray_plane(origin, direction, (0, 0, 0), (0, 0, 1))
+    eye = camera.position
+    expected = np.linalg.norm(hit - eye, axis=-1)   # from the camera centre (orthographic too)
+    covered = np.isfinite(frame.depth)
+    assert covered.mean() > 0.5 and (np.isinf(frame.distance) == ~covered).all()
+    np.testing.assert_allclose(frame.distance[covered], expected[covered], rtol=2e-5)
+    # depth is not distance: they agree only on the view axis
+    assert (frame.distance[covered] >= frame.depth[covered] * (1 - 1e-6)).all()
+    assert not np.allclose(frame.distance[covered], frame.depth[covered], rtol=1e-3)
+
+
+def test_distance_alone_is_background_inf_and_leaves_depth_out():
+    camera = tessera.Camera(tessera.look_at((0, -5, 0.5), (0, 0, 0.5)), tessera.perspective(0.6, W / H, 0.1, 50))
+    small = plane(size=1.0)
+    small.matrix = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0.5], [0, 0, 0, 1]], np.float64)
+    frame = tessera.render(scene_with([small], camera), tessera.RenderSettings(width=W, height=H,
+                                                                                passes=("distance",)))
+    assert frame.depth is None and frame.distance is not None
+    covered = frame.color[..., 3] > 0
+    assert covered.any() and (~covered).any()
+    assert np.isinf(frame.distance[~covered]).all()
+    assert frame.distance[covered] == pytest.approx(5.0, rel=0.02)
+    assert "distance pass" in str(frame.report)
+
+
+def sphere_and_plane():
+    p, t, _ = uv_sphere(32, 16, 0.8)
+    ball = tessera.Mesh(p.astype(np.float32), t, name="ball",
+                        matrix=np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.8], [0, 0, 0, 1]], np.float64))
+    return [plane(size=4.0), ball]
+
+
+@pytest.mark.parametrize("aa,samples", [("NONE", 1), ("MSAA", 4), ("SSAA", 4)])
+def test_triangle_and_mesh_passes_name_the_pixel_s_own_triangle(aa, samples):
+    meshes = sphere_and_plane()
+    camera = tilted_camera()
+    settings = tessera.RenderSettings(width=W, height=H, aa=aa, aa_samples=samples,
+                                      passes=("triangle", "mesh", "depth"))
+    frame = tessera.render(scene_with(meshes, camera), settings)
+    counts = [len(m.triangles) for m in meshes]
+    first = np.cumsum([0] + counts)
+    tri, mesh = frame.triangle, frame.mesh
+    assert tri.dtype == np.int32 and mesh.dtype == np.int32
+    assert ((tri == -1) == (mesh == -1)).all()
+    assert tri.min() >= -1 and tri.max() < sum(counts)
+    # the mesh pass is the triangle's mesh
+    ids = tri[tri >= 0]
+    assert np.array_equal(np.searchsorted(first, ids, side="right") - 1, mesh[tri >= 0])
+    assert set(np.unique(mesh)) == {-1, 0, 1}
+    # the background is where no triangle covers, and the depth comes from that triangle
+    assert np.isinf(frame.depth[tri == -1]).all() and np.isfinite(frame.depth[tri >= 0]).all()
+
+
+def test_triangle_ids_are_the_triangles_that_cover_the_pixel_centres():
+    """Two triangles of a quad, each its own half of the image: every pixel's id is the half it is in."""
+    camera = tessera.Camera(tessera.look_at((0, 0, 5), (0, 0, 0), (0, 1, 0)), tessera.orthographic(2, 1.5, 0.1, 10))
+    frame = tessera.render(scene_with([plane(size=8.0)], camera),
+                           tessera.RenderSettings(width=W, height=H, passes=("triangle",)))
+    sx, sy = pixel_centres(W, H)
+    x, y = (sx / W * 2 - 1) * 2, (sy / H * 2 - 1) * 1.5   # world x, y of each pixel centre
+    expected = np.where(y < x, 0, 1)                       # triangle 0 is below the diagonal y = x
+    off_diagonal = np.abs(y - x) > 0.1
+    assert np.array_equal(frame.triangle[off_diagonal], expected[off_diagonal])
+    assert frame.mesh is None
+
+
+def test_new_passes_are_bit_identical_across_thread_counts():
+    meshes = sphere_and_plane()
+    scene = scene_with(meshes, tilted_camera())
+    frames = [tessera.render(scene, tessera.RenderSettings(width=W, height=H, aa="MSAA", aa_samples=4, threads=n,
+                                                           passes=("distance", "triangle", "mesh")))
+              for n in (1, 2, 3)]
+    for f in frames[1:]:
+        for name in ("distance", "triangle", "mesh"):
+            assert np.array_equal(getattr(f, name), getattr(frames[0], name)), name
+
+
+def test_passes_are_written_to_exr_and_read_back(tmp_path):
+    meshes = sphere_and_plane()
+    frame = tessera.render(scene_with(meshes, tilted_camera()),
+                           tessera.RenderSettings(width=W, height=H, passes=("distance", "triangle", "mesh")))
+    frame.distance[frame.triangle < 0] = np.inf
+    path = tmp_path / "passes.exr"
+    tessera.post.write_image(path, frame, passes=True)
+    names = tessera.post.channel_names(path)
+    assert {"distance", "triangle", "mesh"} <= set(names)
+    import OpenImageIO as oiio
+    pixels = oiio.ImageBuf(str(path)).get_pixels(oiio.FLOAT)
+    assert np.array_equal(pixels[..., names.index("triangle")], frame.triangle.astype(np.float32))
+    assert np.array_equal(pixels[..., names.index("mesh")], frame.mesh.astype(np.float32))
+    assert np.array_equal(pixels[..., names.index("distance")], frame.distance)
+
+
+def test_memory_estimate_counts_the_new_passes():
+    base = tessera.frame_memory(tessera.RenderSettings(width=100, height=100))
+    more = tessera.frame_memory(tessera.RenderSettings(width=100, height=100,
+                                                       passes=("distance", "triangle", "mesh")))
+    assert more - base == 100 * 100 * (4 + 4 + 4 + 4)     # depth for distance, distance, ids, mesh beside triangle

@@ -21,6 +21,7 @@ def drop_triangulations_on_load(*_args):
 
 _classes = (
     properties.TesseraSceneSettings,
+    properties.TesseraViewLayerSettings,
     TesseraRenderEngine,
     *panels.classes,
 )
@@ -39,6 +40,7 @@ def register():
     for cls in _classes + _operator_classes():
         bpy.utils.register_class(cls)
     bpy.types.Scene.tessera = bpy.props.PointerProperty(type=properties.TesseraSceneSettings)
+    bpy.types.ViewLayer.tessera = bpy.props.PointerProperty(type=properties.TesseraViewLayerSettings)
     panels.add_compat_engine()
     texture_cache.register_handlers()
     viewport_sync.register_handlers()
@@ -55,6 +57,7 @@ def unregister():
     texture_cache.unregister_handlers()
     viewport_sync.unregister_handlers()
     panels.remove_compat_engine()
+    del bpy.types.ViewLayer.tessera
     del bpy.types.Scene.tessera
     for cls in reversed(_classes + _operator_classes()):
         bpy.utils.unregister_class(cls)

@@ -143,6 +143,8 @@ class TESSERA_PT_passes(TesseraPanel, bpy.types.Panel):
         col.prop(view_layer, "use_pass_uv")
         col.prop(view_layer, "use_pass_object_index")
         col.prop(view_layer, "use_pass_material_index")
+        col.prop(view_layer.tessera, "use_pass_distance")
+        col.prop(view_layer.tessera, "use_pass_instance")
 
 
 classes = (TESSERA_PT_shading, TESSERA_PT_sampling, TESSERA_PT_viewport, TESSERA_PT_textures, TESSERA_PT_performance, TESSERA_PT_passes)

@@ -105,3 +105,19 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
         items=(("1", "1x", "Full resolution"), ("2", "2x", "Half resolution"),
                ("4", "4x", "Quarter resolution"), ("8", "8x", "One eighth")),
         default="2")
+
+
+
+class TesseraViewLayerSettings(bpy.types.PropertyGroup):
+    """``view_layer.tessera``: passes beyond Cycles' own, written beside them."""
+    use_pass_distance: BoolProperty(
+        name="Distance",
+        description="Euclidean distance from the camera centre to the surface (the Depth pass is the axial "
+                    "camera z); 1e10 for background. Not anti-aliased: the pixel's one surface",
+        default=False)
+    use_pass_instance: BoolProperty(
+        name="Instance ID",
+        description="A number per depsgraph instance (objects, collection and geometry-node instances): the "
+                    "instance's rank among the frame's instances sorted by (instancer, object, persistent id), "
+                    "from 1; 0 for background. Not anti-aliased",
+        default=False)

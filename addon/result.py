@@ -31,14 +31,35 @@ def register_passes(engine, scene, view_layer):
         engine.register_pass(scene, view_layer, "IndexOB", 1, "X", 'VALUE')
     if view_layer.use_pass_material_index:
         engine.register_pass(scene, view_layer, "IndexMA", 1, "X", 'VALUE')
+    own = getattr(view_layer, "tessera", None)
+    if own is not None and own.use_pass_distance:
+        engine.register_pass(scene, view_layer, "Distance", 1, "Z", 'VALUE')
+    if own is not None and own.use_pass_instance:
+        engine.register_pass(scene, view_layer, "InstanceID", 1, "X", 'VALUE')
 
 
 def core_passes(view_layer) -> tuple:
     """The core passes the view layer's switched-on Blender passes are made from."""
+    own = getattr(view_layer, "tessera", None)
+    instance = own is not None and own.use_pass_instance
     wanted = (("depth", view_layer.use_pass_z), ("normal", view_layer.use_pass_normal),
-              ("uv", view_layer.use_pass_uv), ("mesh", view_layer.use_pass_object_index),
-              ("triangle", view_layer.use_pass_material_index))
+              ("uv", view_layer.use_pass_uv), ("mesh", view_layer.use_pass_object_index or instance),
+              ("triangle", view_layer.use_pass_material_index),
+              ("distance", own is not None and own.use_pass_distance))
     return tuple(name for name, on in wanted if on)
+
+
+def instance_ids(scene) -> np.ndarray:
+    """Each mesh instance's InstanceID, and 0 last (for background): its rank, from 1, among
+    the frame's instances sorted by Mesh.key (instancer, object, persistent id). Unique
+    within the frame; the same across frames while the set of instances is the same; the
+    same in every process (no hash: 65,536 random 32-bit hashes collide about half the time,
+    and a float32 pass holds 24 bits)."""
+    keys = [repr(m.key if m.key is not None else m.name) for m in scene.meshes]
+    order = sorted(range(len(keys)), key=keys.__getitem__)
+    ids = np.zeros(len(keys) + 1, np.float32)
+    ids[order] = np.arange(1, len(keys) + 1, dtype=np.float32)
+    return ids
 
 
 def index_planes(frame, scene, exported) -> dict:
@@ -47,6 +68,9 @@ def index_planes(frame, scene, exported) -> dict:
     if frame.mesh is not None:
         lut = np.array([exported.object_pass_index.get(m.key, 0) for m in scene.meshes] + [0], np.float32)
         planes["IndexOB"] = lut[frame.mesh]           # -1 (background) picks the trailing 0
+        planes["InstanceID"] = instance_ids(scene)[frame.mesh]
+    if frame.distance is not None:
+        planes["Distance"] = np.where(np.isfinite(frame.distance), frame.distance, BACKGROUND_DEPTH).astype(np.float32)
     if frame.triangle is not None:
         materials = (np.concatenate([m.material_indices for m in scene.meshes]) if scene.meshes
                      else np.zeros(0, np.int32))

@@ -238,3 +238,53 @@ def test_index_passes_are_cycles_indexob_and_indexma(clean_scene, tmp_path):
     assert set(np.unique(ob)) == {0.0, 300.0, 30300.0}
     assert set(np.unique(ma)) == {0.0, 7.0, 8.0}
     assert ((ob == 300) == (ma == 7)).all() and ((ob == 30300) == (ma == 8)).all()
+
+
+def test_distance_and_instance_passes(clean_scene, tmp_path):
+    """view_layer.tessera's passes: Distance (Euclidean, 1e10 for background) and InstanceID, one per
+    depsgraph instance: two objects sharing one mesh get two ids, and so does each of a geometry-nodes
+    instancer's instances (more than 300)."""
+    scene = clean_scene
+    layer = scene.view_layers[0]
+    layer.use_pass_z = True
+    layer.tessera.use_pass_distance = layer.tessera.use_pass_instance = True
+    bpy.ops.mesh.primitive_cube_add(size=0.5, location=(-1.5, 0, 1))
+    first = bpy.context.object
+    twin = first.copy()                                   # shares first's mesh
+    twin.location = (-0.8, 0, 1)
+    scene.collection.objects.link(twin)
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=20, y_subdivisions=15, size=2.0, location=(1.2, 0, 1),
+                                    rotation=(1.5708, 0, 0))
+    grid = bpy.context.object
+    tree = bpy.data.node_groups.new("Scatter", "GeometryNodeTree")
+    tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    inp, out = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    to_points = tree.nodes.new("GeometryNodeMeshToPoints")
+    cube = tree.nodes.new("GeometryNodeMeshCube")
+    cube.inputs["Size"].default_value = (0.06, 0.06, 0.06)
+    on_points = tree.nodes.new("GeometryNodeInstanceOnPoints")
+    tree.links.new(inp.outputs[0], to_points.inputs["Mesh"])
+    tree.links.new(to_points.outputs["Points"], on_points.inputs["Points"])
+    tree.links.new(cube.outputs["Mesh"], on_points.inputs["Instance"])
+    tree.links.new(on_points.outputs[0], out.inputs[0])
+    grid.modifiers.new("scatter", "NODES").node_group = tree
+    scene.render.resolution_x, scene.render.resolution_y = 480, 360
+    settings = scene.render.image_settings
+    if hasattr(settings, "media_type"):
+        settings.media_type = "MULTI_LAYER_IMAGE"
+    settings.file_format, settings.color_depth = "OPEN_EXR_MULTILAYER", "32"
+    scene.render.filepath = str(tmp_path / "ids.exr")
+    bpy.ops.render.render(write_still=True)
+    channels = exr_channels(tmp_path / "ids.exr")
+    ids = next(v for n, v in channels.items() if n.endswith("InstanceID.X"))
+    distance = next(v for n, v in channels.items() if n.endswith("Distance.Z"))
+    depth = next(v for n, v in channels.items() if n.endswith("Depth.Z"))
+    seen = set(np.unique(ids)) - {0.0}
+    deps = bpy.context.evaluated_depsgraph_get()
+    instances = sum(1 for inst in deps.object_instances if inst.object.type == "MESH" and inst.show_self)
+    assert instances >= len(grid.data.vertices) + 2 > 300
+    assert len(seen) >= 200 and 255 < max(seen) <= instances      # most seen, each its own id, above 255
+    assert (ids == 0).any() and ((ids == 0) == (depth >= 1e10)).all()
+    hit = depth < 1e10
+    assert (distance[~hit] == 1e10).all() and (distance[hit] >= depth[hit] * (1 - 1e-6)).all()

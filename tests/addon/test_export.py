@@ -1138,3 +1138,24 @@ def test_white_diffuse_plane_matches_eevee(eevee_results, kind):
     # and over the whole frame: the point light's falloff too
     ratio = r["tessera"][..., 0] / np.maximum(r["eevee"][..., 0], 1e-6)
     assert np.median(np.abs(ratio - 1)) < 0.05
+
+
+def test_instance_ids_are_unique_for_seventy_thousand_instances(tessera_addon):
+    import copy  # noqa: PLC0415
+    import importlib  # noqa: PLC0415
+    import tessera  # noqa: PLC0415
+    result = importlib.import_module(tessera_addon + ".addon.result")
+    base = tessera.Mesh(np.zeros((3, 3), np.float32), np.array([[0, 1, 2]], np.int32), name="tri")
+    meshes = []
+    for i in range(70_000):
+        m = copy.copy(base)
+        m.key = ("Scatter" if i % 2 else "", f"Object.{i % 300:03d}", (i, 0, 0))
+        meshes.append(m)
+    camera = tessera.Camera(np.eye(4), tessera.perspective(1.0, 1.0, 0.1, 10.0))
+    scene = tessera.Scene(meshes, [tessera.Material("m")], [], camera)
+    ids = result.instance_ids(scene)
+    assert ids[-1] == 0 and len(np.unique(ids[:-1])) == 70_000 and ids[:-1].min() == 1
+    assert ids[:-1].max() == 70_000 and float(ids[:-1].max()) == 70_000.0   # exact in float32
+    shuffled = copy.copy(scene)
+    shuffled.meshes = meshes[::-1]                       # the same instances in another order
+    assert np.array_equal(result.instance_ids(shuffled)[:-1][::-1], ids[:-1])

@@ -64,3 +64,35 @@ def to_clip(positions_world: np.ndarray, camera) -> np.ndarray:
     """World positions (N, 3) to homogeneous clip coordinates (N, 4), in float64."""
     mvp = camera.projection @ camera.view
     return positions_world.astype(np.float64) @ mvp[:, :3].T + mvp[:, 3]
+
+
+# OpenGL / Blender camera axes (x right, y up, looking down -z) to OpenCV's
+# (x right, y down, looking down +z): a half turn about x.
+GL_TO_CV = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def camera_conventions(camera, width: int, height: int) -> dict:
+    """What a data set needs to know of the camera, in the conventions tools read.
+
+    - ``K`` (3x3, perspective cameras only, else None): OpenCV's intrinsics, pixel
+      (0, 0) the *centre* of the top-left pixel, v down: a camera-space point
+      (x, y, z) in OpenCV axes lands at (u, v) = (fx x / z + cx, fy y / z + cy).
+      From the OpenGL projection P: fx = P00 W / 2, fy = P11 H / 2,
+      cx = (1 - P02) W / 2 - 1/2, cy = (1 + P12) H / 2 - 1/2.
+    - ``camera_to_world_opengl``: the inverse of the view matrix, Blender's and
+      OpenGL's axes (x right, y up, looking down -z); ``camera_to_world_opencv``
+      the same with OpenCV's axes (x right, y down, looking down +z);
+      ``world_to_camera_opencv`` its inverse (OpenCV's extrinsics [R | t]).
+    - ``projection``: the OpenGL projection itself, and ``orthographic``.
+    """
+    P = np.asarray(camera.projection, np.float64)
+    to_world = np.linalg.inv(np.asarray(camera.view, np.float64))
+    K = None
+    if not camera.orthographic:
+        K = np.array([[P[0, 0] * width / 2, 0.0, (1 - P[0, 2]) * width / 2 - 0.5],
+                      [0.0, P[1, 1] * height / 2, (1 + P[1, 2]) * height / 2 - 0.5],
+                      [0.0, 0.0, 1.0]])
+    to_world_cv = to_world @ GL_TO_CV
+    return {"K": K, "camera_to_world_opengl": to_world, "camera_to_world_opencv": to_world_cv,
+            "world_to_camera_opencv": np.linalg.inv(to_world_cv), "projection": P,
+            "orthographic": bool(camera.orthographic), "width": int(width), "height": int(height)}

@@ -133,3 +133,26 @@ def test_memory_estimate_counts_the_new_passes():
     more = tessera.frame_memory(tessera.RenderSettings(width=100, height=100,
                                                        passes=("distance", "triangle", "mesh")))
     assert more - base == 100 * 100 * (4 + 4 + 4 + 4)     # depth for distance, distance, ids, mesh beside triangle
+
+
+def test_camera_conventions_project_as_the_renderer_does():
+    """K and the OpenCV extrinsics put world points where the renderer's projection puts them
+    (pixel centres at integer coordinates, v down), shift included."""
+    from tessera.camera import camera_conventions, to_clip
+    P = tessera.perspective(0.9, W / H, 0.1, 50.0)
+    P[0, 2], P[1, 2] = 0.12, -0.07                        # a lens shift
+    camera = tessera.Camera(tessera.look_at((1.0, -4.0, 3.0), (0.3, 0.2, 0.0)), P)
+    c = camera_conventions(camera, W, H)
+    points = np.random.default_rng(3).uniform(-1, 1, (50, 3))
+    clip = to_clip(points, camera)
+    ndc = clip[:, :2] / clip[:, 3:]
+    u_render = (ndc[:, 0] + 1) / 2 * W - 0.5               # screen x (pixel i spans [i, i+1]) to OpenCV u
+    v_render = (1 - ndc[:, 1]) / 2 * H - 0.5
+    cam = (np.c_[points, np.ones(50)] @ c["world_to_camera_opencv"].T)[:, :3]
+    assert (cam[:, 2] > 0).all()                          # OpenCV looks down +z
+    uv = cam @ c["K"].T
+    np.testing.assert_allclose(uv[:, 0] / uv[:, 2], u_render, atol=1e-9)
+    np.testing.assert_allclose(uv[:, 1] / uv[:, 2], v_render, atol=1e-9)
+    np.testing.assert_allclose(c["camera_to_world_opengl"][:3, 3], (1.0, -4.0, 3.0), atol=1e-12)
+    ortho = camera_conventions(tessera.Camera(camera.view, tessera.orthographic(2, 1.5, 0.1, 9)), W, H)
+    assert ortho["K"] is None and ortho["orthographic"]

@@ -144,6 +144,7 @@ class TESSERA_PT_passes(TesseraPanel, bpy.types.Panel):
         col.prop(view_layer, "use_pass_object_index")
         col.prop(view_layer, "use_pass_material_index")
         col.prop(view_layer.tessera, "use_pass_distance")
+        col.prop(view_layer.tessera, "use_pass_normal_camera")
         col.prop(view_layer.tessera, "use_pass_instance")
 
 

@@ -115,6 +115,11 @@ class TesseraViewLayerSettings(bpy.types.PropertyGroup):
         description="Euclidean distance from the camera centre to the surface (the Depth pass is the axial "
                     "camera z); 1e10 for background. Not anti-aliased: the pixel's one surface",
         default=False)
+    use_pass_normal_camera: BoolProperty(
+        name="Normal (Camera)",
+        description="The shading normal in the camera's axes, Blender's and OpenGL's: x right, y up, z towards "
+                    "the camera (a surface facing the camera is (0, 0, 1)); 0 for background. Not anti-aliased",
+        default=False)
     use_pass_instance: BoolProperty(
         name="Instance ID",
         description="A number per depsgraph instance (objects, collection and geometry-node instances): the "

@@ -36,13 +36,16 @@ def register_passes(engine, scene, view_layer):
         engine.register_pass(scene, view_layer, "Distance", 1, "Z", 'VALUE')
     if own is not None and own.use_pass_instance:
         engine.register_pass(scene, view_layer, "InstanceID", 1, "X", 'VALUE')
+    if own is not None and own.use_pass_normal_camera:
+        engine.register_pass(scene, view_layer, "NormalCamera", 3, "XYZ", 'VECTOR')
 
 
 def core_passes(view_layer) -> tuple:
     """The core passes the view layer's switched-on Blender passes are made from."""
     own = getattr(view_layer, "tessera", None)
     instance = own is not None and own.use_pass_instance
-    wanted = (("depth", view_layer.use_pass_z), ("normal", view_layer.use_pass_normal),
+    normal = view_layer.use_pass_normal or (own is not None and own.use_pass_normal_camera)
+    wanted = (("depth", view_layer.use_pass_z), ("normal", normal),
               ("uv", view_layer.use_pass_uv), ("mesh", view_layer.use_pass_object_index or instance),
               ("triangle", view_layer.use_pass_material_index),
               ("distance", own is not None and own.use_pass_distance))
@@ -63,12 +66,16 @@ def instance_ids(scene) -> np.ndarray:
 
 
 def index_planes(frame, scene, exported) -> dict:
-    """IndexOB and IndexMA as float32 (H, W) planes, top row first, for the passes asked for."""
+    """IndexOB, IndexMA, InstanceID, Distance (float32 (H, W)) and NormalCamera (H, W, 3),
+    top row first, from the core passes the frame has."""
     planes = {}
     if frame.mesh is not None:
         lut = np.array([exported.object_pass_index.get(m.key, 0) for m in scene.meshes] + [0], np.float32)
         planes["IndexOB"] = lut[frame.mesh]           # -1 (background) picks the trailing 0
         planes["InstanceID"] = instance_ids(scene)[frame.mesh]
+    if frame.normal is not None:
+        # row vectors: n_camera = R n_world, R the view's rotation (orthonormal: no renormalizing)
+        planes["NormalCamera"] = (frame.normal @ scene.camera.view[:3, :3].T.astype(np.float32)).astype(np.float32)
     if frame.distance is not None:
         planes["Distance"] = np.where(np.isfinite(frame.distance), frame.distance, BACKGROUND_DEPTH).astype(np.float32)
     if frame.triangle is not None:
@@ -114,7 +121,8 @@ def write_frame(engine, frame, region=None, layer="", view="", extra=None):
     if frame.uv is not None:
         planes["UV"] = (3, _copy_uv(frame))
     for name, plane in (extra or {}).items():
-        planes[name] = (1, lambda out, rows, cols, plane=plane: np.copyto(out, plane[rows][::-1, cols]))
+        planes[name] = (1 if plane.ndim == 2 else plane.shape[2],
+                        lambda out, rows, cols, plane=plane: np.copyto(out, plane[rows][::-1, cols]))
     step = _band_rows(w)
     buffers = {}   # one per pass and band height, reused by every band
     for r0 in range(0, h, step):

@@ -288,3 +288,32 @@ def test_distance_and_instance_passes(clean_scene, tmp_path):
     assert (ids == 0).any() and ((ids == 0) == (depth >= 1e10)).all()
     hit = depth < 1e10
     assert (distance[~hit] == 1e10).all() and (distance[hit] >= depth[hit] * (1 - 1e-6)).all()
+
+
+def test_camera_space_normals(clean_scene, tmp_path):
+    """NormalCamera: a wall facing the camera is (0, 0, 1) in the camera's axes (x right, y up, z to the
+    camera), the ground below the view points up the image (+y), both rotations of the world Normal."""
+    scene = clean_scene
+    layer = scene.view_layers[0]
+    layer.use_pass_normal = True
+    layer.tessera.use_pass_normal_camera = True
+    cam = scene.camera
+    cam.location, cam.rotation_euler = (0.0, -6.0, 0.0), (1.5707963, 0.0, 0.0)   # looking along +y, level
+    bpy.ops.mesh.primitive_plane_add(size=3.0, location=(0, 0, 0.6), rotation=(1.5707963, 0, 0))   # the wall
+    bpy.ops.mesh.primitive_plane_add(size=20.0, location=(0, 0, -1.5))                           # the ground
+    settings = scene.render.image_settings
+    if hasattr(settings, "media_type"):
+        settings.media_type = "MULTI_LAYER_IMAGE"
+    settings.file_format, settings.color_depth = "OPEN_EXR_MULTILAYER", "32"
+    scene.render.filepath = str(tmp_path / "n.exr")
+    scene.tessera.aa = "NONE"
+    bpy.ops.render.render(write_still=True)
+    ch = exr_channels(tmp_path / "n.exr")
+    cam_n = np.stack([next(v for n, v in ch.items() if n.endswith(f"NormalCamera.{a}")) for a in "XYZ"], -1)
+    world_n = np.stack([next(v for n, v in ch.items() if n.endswith(f"Normal.{a}")) for a in "XYZ"], -1)
+    h, w = cam_n.shape[:2]
+    facing = np.abs(cam_n[h // 2, w // 2])                  # the wall, at the image centre (either side)
+    assert facing == pytest.approx((0.0, 0.0, 1.0), abs=1e-5)
+    assert cam_n[h - 2, w // 2] == pytest.approx((0.0, 1.0, 0.0), abs=1e-5)   # the ground, bottom row
+    assert world_n[h - 2, w // 2] == pytest.approx((0.0, 0.0, 1.0), abs=1e-5)
+    assert np.allclose(np.linalg.norm(cam_n, axis=-1), np.linalg.norm(world_n, axis=-1), atol=1e-5)

@@ -7,7 +7,7 @@ the transform (transform.py), camera/viewport (camera.py), clipping
 shading (shade.py), texture mapping with mipmaps (texture.py), sample
 positions (samples.py), anti-aliasing (aa.py; TAA in temporal.py), the entry
 point (renderer.py), progressive rendering for a live view (progressive.py)
-and output (post.py); docs/architecture.md has the map.
+and output (post.py; a data set's sample with its conventions: dataset.py); docs/architecture.md has the map.
 This package never imports bpy; the Blender add-on lives in addon/.
 """
 from . import _kernels  # noqa: F401 - the compiled kernels, loaded first

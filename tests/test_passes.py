@@ -156,3 +156,34 @@ def test_camera_conventions_project_as_the_renderer_does():
     np.testing.assert_allclose(c["camera_to_world_opengl"][:3, 3], (1.0, -4.0, 3.0), atol=1e-12)
     ortho = camera_conventions(tessera.Camera(camera.view, tessera.orthographic(2, 1.5, 0.1, 9)), W, H)
     assert ortho["K"] is None and ortho["orthographic"]
+
+
+def test_a_sample_is_written_as_exr_npz_and_a_sidecar_that_states_its_conventions(tmp_path):
+    import json
+    from tessera.camera import camera_conventions
+    from tessera.dataset import write_sample
+    camera = tilted_camera()
+    frame = tessera.render(scene_with(sphere_and_plane(), camera),
+                           tessera.RenderSettings(width=W, height=H, passes=("depth", "distance", "normal",
+                                                                             "triangle", "mesh")))
+    exr, npz, sidecar = write_sample(tmp_path / "frame_0001", frame, camera)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frame_0001.exr", "frame_0001.json", "frame_0001.npz"]
+    arrays = np.load(npz)
+    for name in ("color", "depth", "distance", "normal", "triangle", "mesh"):
+        assert np.array_equal(arrays[name], getattr(frame, name)), name
+    record = json.loads(open(sidecar).read())
+    assert set(record["passes"]) == {"depth", "distance", "normal", "triangle", "mesh"}
+    assert "axial" in record["passes"]["depth"]["meaning"] and record["passes"]["mesh"]["background"] == -1
+    K = camera_conventions(camera, W, H)["K"]
+    assert np.allclose(record["camera"]["K_opencv"], K) and np.allclose(arrays["K_opencv"], K)
+    assert np.allclose(np.array(record["camera"]["camera_to_world_blender"])[:3, 3], camera.position)
+    assert {"distance", "triangle", "mesh", "Z"} <= set(tessera.post.channel_names(exr))
+
+
+def test_a_sample_into_a_missing_folder_fails_clearly_and_leaves_nothing(tmp_path):
+    from tessera.dataset import write_npz
+    camera = tilted_camera()
+    frame = tessera.render(scene_with([plane()], camera), tessera.RenderSettings(width=8, height=6))
+    with pytest.raises(ValueError, match="does not exist"):
+        write_npz(tmp_path / "missing" / "f.npz", frame, camera)
+    assert list(tmp_path.iterdir()) == []

@@ -66,24 +66,38 @@ def instance_ids(scene) -> np.ndarray:
 
 
 def index_planes(frame, scene, exported) -> dict:
-    """IndexOB, IndexMA, InstanceID, Distance (float32 (H, W)) and NormalCamera (H, W, 3),
-    top row first, from the core passes the frame has."""
+    """Copiers for IndexOB, InstanceID, IndexMA and NormalCamera, as write_frame's ``extra``:
+    Blender name -> (channels, copy(out, rows, cols)) filling one band, bottom row first.
+    Each look-up table is made at its pass's first band, so a pass the result lacks costs nothing."""
+    def band(values, rows, cols):
+        return values[rows][::-1, cols]
+
+    def from_table(values, make_table):
+        table = []
+
+        def copy(out, rows, cols):
+            if not table:
+                table.append(make_table())
+            np.take(table[0], band(values, rows, cols), out=out)   # -1 (background) takes the trailing 0
+        return copy
+
     planes = {}
     if frame.mesh is not None:
-        lut = np.array([exported.object_pass_index.get(m.key, 0) for m in scene.meshes] + [0], np.float32)
-        planes["IndexOB"] = lut[frame.mesh]           # -1 (background) picks the trailing 0
-        planes["InstanceID"] = instance_ids(scene)[frame.mesh]
+        planes["IndexOB"] = (1, from_table(frame.mesh, lambda: np.array(
+            [exported.object_pass_index.get(m.key, 0) for m in scene.meshes] + [0], np.float32)))
+        planes["InstanceID"] = (1, from_table(frame.mesh, lambda: instance_ids(scene)))
+    if frame.triangle is not None:
+        def material_table():
+            materials = (np.concatenate([m.material_indices for m in scene.meshes]) if scene.meshes
+                         else np.zeros(0, np.int32))
+            by_material = np.array(list(exported.material_pass_index) + [0], np.float32)
+            return by_material[np.append(materials, len(by_material) - 1)]   # background: the trailing 0
+        planes["IndexMA"] = (1, from_table(frame.triangle, material_table))
     if frame.normal is not None:
         # row vectors: n_camera = R n_world, R the view's rotation (orthonormal: no renormalizing)
-        planes["NormalCamera"] = (frame.normal @ scene.camera.view[:3, :3].T.astype(np.float32)).astype(np.float32)
-    if frame.distance is not None:
-        planes["Distance"] = np.where(np.isfinite(frame.distance), frame.distance, BACKGROUND_DEPTH).astype(np.float32)
-    if frame.triangle is not None:
-        materials = (np.concatenate([m.material_indices for m in scene.meshes]) if scene.meshes
-                     else np.zeros(0, np.int32))
-        by_material = np.array(list(exported.material_pass_index) + [0], np.float32)
-        material = np.append(materials, len(by_material) - 1)   # the background's "material"
-        planes["IndexMA"] = by_material[material[frame.triangle]]
+        rotation = scene.camera.view[:3, :3].T.astype(np.float32)
+        planes["NormalCamera"] = (3, lambda out, rows, cols: np.matmul(band(frame.normal, rows, cols), rotation,
+                                                                       out=out))
     return planes
 
 
@@ -106,7 +120,7 @@ def _copy_uv(frame):
 
 def write_frame(engine, frame, region=None, layer="", view="", extra=None):
     """Copy the frame into the result of ``layer`` and ``view``, in bands of rows;
-    ``extra``: more (H, W) float32 passes by Blender name (index_planes)."""
+    ``extra``: more passes, Blender name -> (channels, copy(out, rows, cols)) (index_planes)."""
     H, W = frame.color.shape[:2]
     x0, y0, x1, y1 = region if region is not None else (0, 0, W, H)
     w, h = x1 - x0, y1 - y0
@@ -120,9 +134,9 @@ def write_frame(engine, frame, region=None, layer="", view="", extra=None):
         planes["Normal"] = (3, lambda out, rows, cols: np.copyto(out, frame.normal[rows][::-1, cols]))
     if frame.uv is not None:
         planes["UV"] = (3, _copy_uv(frame))
-    for name, plane in (extra or {}).items():
-        planes[name] = (1 if plane.ndim == 2 else plane.shape[2],
-                        lambda out, rows, cols, plane=plane: np.copyto(out, plane[rows][::-1, cols]))
+    if frame.distance is not None:   # 1e10 for background, as Depth
+        planes["Distance"] = (1, lambda out, rows, cols: _copy_depth(out, frame.distance[rows][::-1, cols]))
+    planes.update(extra or {})
     step = _band_rows(w)
     buffers = {}   # one per pass and band height, reused by every band
     for r0 in range(0, h, step):

@@ -1,15 +1,22 @@
 """Core's frame into Blender's render result: Combined, Depth, Normal, UV,
-IndexOB and IndexMA.
+Object Index and Material Index, and Tessera's own passes.
 
 Blender's pass rectangles run bottom row first; the core's frames top row
 first. Background depth is written as 1e10, Cycles' value, rather than inf,
 so compositor setups made for Cycles and Eevee keep working.
 
-IndexOB and IndexMA are Cycles' passes: the ``pass_index`` of the object, and
-of the material, that the pixel shows, 0 for background. They come from the
-pixel's one triangle (core's mesh and triangle passes), never a blend of two.
+Object Index and Material Index are Cycles' passes: the ``pass_index`` of the
+object, and of the material, that the pixel shows, 0 for background. They come
+from the pixel's one triangle (core's mesh and triangle passes), never a blend
+of two. Their names are Cycles' in the running Blender: "IndexOB" and "IndexMA"
+up to 4.x, "Object Index" and "Material Index" from 5.0 (Blender renamed its
+passes), so that scripts and compositor setups made for Cycles find them.
 """
+import bpy
 import numpy as np
+
+OBJECT_INDEX, MATERIAL_INDEX = (("Object Index", "Material Index") if bpy.app.version >= (5, 0, 0)
+                                else ("IndexOB", "IndexMA"))
 
 BACKGROUND_DEPTH = 1e10
 # Floats of the widest pass written at once: 2 MiB, so that the band, flipped into
@@ -28,9 +35,9 @@ def register_passes(engine, scene, view_layer):
     if view_layer.use_pass_uv:
         engine.register_pass(scene, view_layer, "UV", 3, "UVA", 'VECTOR')
     if view_layer.use_pass_object_index:
-        engine.register_pass(scene, view_layer, "IndexOB", 1, "X", 'VALUE')
+        engine.register_pass(scene, view_layer, OBJECT_INDEX, 1, "X", 'VALUE')
     if view_layer.use_pass_material_index:
-        engine.register_pass(scene, view_layer, "IndexMA", 1, "X", 'VALUE')
+        engine.register_pass(scene, view_layer, MATERIAL_INDEX, 1, "X", 'VALUE')
     own = getattr(view_layer, "tessera", None)
     if own is not None and own.use_pass_distance:
         engine.register_pass(scene, view_layer, "Distance", 1, "Z", 'VALUE')
@@ -66,7 +73,7 @@ def instance_ids(scene) -> np.ndarray:
 
 
 def index_planes(frame, scene, exported) -> dict:
-    """Copiers for IndexOB, InstanceID, IndexMA and NormalCamera, as write_frame's ``extra``:
+    """Copiers for Object Index, InstanceID, Material Index and NormalCamera, as write_frame's ``extra``:
     Blender name -> (channels, copy(out, rows, cols)) filling one band, bottom row first.
     Each look-up table is made at its pass's first band, so a pass the result lacks costs nothing."""
     def band(values, rows, cols):
@@ -83,7 +90,7 @@ def index_planes(frame, scene, exported) -> dict:
 
     planes = {}
     if frame.mesh is not None:
-        planes["IndexOB"] = (1, from_table(frame.mesh, lambda: np.array(
+        planes[OBJECT_INDEX] = (1, from_table(frame.mesh, lambda: np.array(
             [exported.object_pass_index.get(m.key, 0) for m in scene.meshes] + [0], np.float32)))
         planes["InstanceID"] = (1, from_table(frame.mesh, lambda: instance_ids(scene)))
     if frame.triangle is not None:
@@ -92,7 +99,7 @@ def index_planes(frame, scene, exported) -> dict:
                          else np.zeros(0, np.int32))
             by_material = np.array(list(exported.material_pass_index) + [0], np.float32)
             return by_material[np.append(materials, len(by_material) - 1)]   # background: the trailing 0
-        planes["IndexMA"] = (1, from_table(frame.triangle, material_table))
+        planes[MATERIAL_INDEX] = (1, from_table(frame.triangle, material_table))
     if frame.normal is not None:
         # row vectors: n_camera = R n_world, R the view's rotation (orthonormal: no renormalizing)
         rotation = scene.camera.view[:3, :3].T.astype(np.float32)

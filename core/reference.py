@@ -95,8 +95,8 @@ def rasterize(tris, width, height, offsets):
     return depth, ids
 
 
-def _barycentrics(tris, t, sx, sy):
-    """Perspective-correct weights of the original corners and their screen derivatives."""
+def _exact_triangles(tris, t):
+    """The screen triangles t that interpolation uses, and twice their signed areas."""
     xy = tris.screen[t].reshape(-1, 3, 2)   # unsnapped vertices, as the kernel interpolates
 
     def area(xy):
@@ -109,6 +109,12 @@ def _barycentrics(tris, t, sx, sy):
     if flat.any():
         xy = np.where(flat[:, None, None], tris.xy[t].reshape(-1, 3, 2) / L.SUBPIXEL_ONE, xy)
         area2 = area(xy)
+    return xy, area2
+
+
+def _barycentrics(tris, t, sx, sy):
+    """Perspective-correct weights of the original corners and their screen derivatives."""
+    xy, area2 = _exact_triangles(tris, t)
 
     def weights(px, py):
         lam, dlx, dly = [], [], []
@@ -148,6 +154,16 @@ def _barycentrics(tris, t, sx, sy):
     bary = tris.barycentrics(t)
     to_orig = lambda w: np.einsum("nk,nkj->nj", w, bary)  # noqa: E731
     return to_orig(w3), to_orig(dwx), to_orig(dwy)
+
+
+def _holds_point(tris, t, sx, sy):
+    """Whether screen point (sx, sy) lies in each exact triangle t (its edges included)."""
+    xy, area2 = _exact_triangles(tris, t)
+    inside = np.ones(len(t), bool)
+    for k in range(3):
+        a, b = xy[:, (k + 1) % 3], xy[:, (k + 2) % 3]
+        inside &= (-(b[:, 1] - a[:, 1]) * (sx - a[:, 0]) + (b[:, 0] - a[:, 0]) * (sy - a[:, 1])) / area2 >= 0
+    return inside
 
 
 def _interp(corner, w, k):
@@ -275,6 +291,22 @@ def render_reference(scene: Scene, settings: RenderSettings) -> Frame:
         normal[g_pix[first]] = n[first]
         uvs[g_pix[first]] = uv[first]
         depth[g_pix[first]] = d[first]
+        # ... evaluated at the pixel centre where that triangle does not cover every sample: the
+        # nearest triangle holding the centre, else the main one's point nearest it (kernels/resolve.c)
+        partial = first[counts[first] != S]
+        at = np.nonzero(np.isin(g_pix, g_pix[partial]))[0]
+        if len(at):
+            cx, cy = (g_pix[at] % W) + 0.5, (g_pix[at] // W) + 0.5
+            _, n_c, uv_c, d_c = shade_points(p, g_tri[at], cx, cy)
+            holds = _holds_point(p.tris, g_tri[at], cx, cy)
+            is_main = np.isin(at, partial)
+            # per pixel: holding triangles by depth, then the main one, each tie by first sample
+            rank = np.where(holds, d_c, np.where(is_main, np.finfo(np.float64).max, np.inf))
+            order = np.lexsort((first_sample[at], rank, g_pix[at]))
+            pick = order[np.r_[True, g_pix[at][order][1:] != g_pix[at][order][:-1]]]
+            normal[g_pix[at][pick]] = n_c[pick]
+            uvs[g_pix[at][pick]] = uv_c[pick]
+            depth[g_pix[at][pick]] = d_c[pick]
     covered = (flat >= 0).sum(axis=1)
     color += ((S - covered) / S)[:, None] * settings.background
     flip = lambda a, k: a.reshape(H, W, k)[::-1].astype(np.float32)  # noqa: E731

@@ -187,3 +187,50 @@ def test_a_sample_into_a_missing_folder_fails_clearly_and_leaves_nothing(tmp_pat
     with pytest.raises(ValueError, match="does not exist"):
         write_npz(tmp_path / "missing" / "f.npz", frame, camera)
     assert list(tmp_path.iterdir()) == []
+
+
+def grid_plane(cells=24, size=20.0):
+    """A plane of cells x cells quads (two triangles each), so most edge pixels lie inside the surface."""
+    xs = np.linspace(-size / 2, size / 2, cells + 1)
+    gx, gy = np.meshgrid(xs, xs)
+    positions = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], -1).astype(np.float32)
+    a = (np.arange(cells)[None, :] + (cells + 1) * np.arange(cells)[:, None]).ravel()
+    quads = np.stack([a, a + 1, a + cells + 2, a + cells + 1], -1)
+    triangles = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]).astype(np.int32)
+    return tessera.Mesh(positions, triangles, name="grid")
+
+
+@pytest.mark.parametrize("samples", [2, 4, 8, 16])
+def test_msaa_data_passes_are_the_pixel_centre_s_surface(samples):
+    """Under MSAA an edge pixel between two triangles of one surface shows the centre's point, as a ray
+    through the centre would (never its samples' centroid): depth, distance and normal match the
+    analytic ray-plane hit on the pixels whose centre lies in a triangle one of the samples hit."""
+    camera = tessera.Camera(tessera.look_at((4.2, -5.4, 3.6), (0.3, 0.8, 0.4)),
+                            tessera.perspective(0.7, 4 / 3, 0.1, 100.0))
+    width, height = 160, 120
+    settings = tessera.RenderSettings(width=width, height=height, aa="MSAA", aa_samples=samples,
+                                      passes=("depth", "distance", "normal", "triangle"))
+    frame = tessera.render(scene_with([grid_plane()], camera), settings)
+    sx, sy = pixel_centres(width, height)
+    origin, direction = rays(camera, width, height, sx, sy)
+    hit = ray_plane(origin, direction, (0, 0, 0), (0, 0, 1))
+    expected_depth = -(hit @ camera.view[2, :3] + camera.view[2, 3])
+    covered = np.isfinite(frame.depth)
+    inner = covered & (np.abs(hit[..., :2]) < 10).all(-1)     # the centre's ray hits the plane
+    relative = np.abs(frame.depth - expected_depth)[inner] / expected_depth[inner]
+    # the only others: centres in a small far triangle none of the samples hit
+    assert inner.sum() > 10000 and np.median(relative) < 1e-6
+    assert (relative < 2e-5).mean() > 0.985 and relative.max() < 1e-2
+    distance = np.linalg.norm(hit - camera.position, axis=-1)
+    assert (np.abs(frame.distance - distance)[inner] / distance[inner] < 2e-5).mean() > 0.985
+    assert np.allclose(np.abs(frame.normal[inner]), (0, 0, 1), atol=1e-6)
+    # the triangle pass names the triangle holding the centre, but where no sample hit that one
+    # (2 samples miss most small triangles): there the main triangle's plane stood in
+    cells = 24
+    u = (hit[..., 0] + 10) / 20 * cells
+    v = (hit[..., 1] + 10) / 20 * cells
+    cell = np.floor(v).astype(int) * cells + np.floor(u).astype(int)
+    upper = (u - np.floor(u)) < (v - np.floor(v))            # the quad's (0, 2, 3) half
+    expected_triangle = cell + upper * cells * cells
+    exact = inner & (np.abs(frame.depth - expected_depth) / expected_depth < 2e-5)
+    assert (frame.triangle[exact] == expected_triangle[exact]).mean() > 0.98

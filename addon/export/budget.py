@@ -21,7 +21,7 @@ import tessera
 
 SETTING = "Render Properties > Performance > Memory Budget, scene.tessera.memory_budget"
 TEXEL_BYTES = 16 * 4 / 3       # float32 RGBA level 0 and its pyramid
-# Blender result channels a core pass becomes (mesh: IndexOB and InstanceID; triangle: IndexMA;
+# Blender result channels a core pass becomes (mesh: Object Index and InstanceID; triangle: Material Index;
 # NormalCamera's 3 more beside Normal are not counted)
 PASS_CHANNELS = {"depth": 1, "normal": 3, "uv": 3, "mesh": 2, "triangle": 1, "distance": 1}
 RESULT_PART = "Blender's render result"

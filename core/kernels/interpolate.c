@@ -52,40 +52,13 @@ static void triangle_setup(const KernelFrame *f, int32_t t, TriangleSetup *ts)
     }
 }
 
-/* Weights at screen point (sx, sy) in pixels. Derivatives only when asked:
- * they are needed for mip selection alone. */
-static void perspective_barycentrics(const KernelFrame *f, const TriangleSetup *ts, double sx, double sy,
-                                     int want_derivatives, Barycentrics *out)
+/* The perspective-correct weights of the original corners for screen
+ * barycentrics lam of screen triangle ts. */
+static void screen_to_weights(const KernelFrame *f, const TriangleSetup *ts, const double lam[3],
+                              int want_derivatives, Barycentrics *out)
 {
-    const double *xy = ts->xy, *ea = ts->ea, *eb = ts->eb, inv_area2 = ts->inv_area2;
     const int32_t piece = ts->piece;
-    double lam[3], s[3], den = 0;
-    screen_barycentrics(xy, ea, eb, inv_area2, sx, sy, lam);
-    /* Coverage is decided on the snapped triangle, so a covered sample can lie
-     * just outside the exact one (by at most the snap, 1/512 px per axis); for
-     * a sliver thinner than that (a face seen edge-on) its barycentrics there
-     * are far outside [0, 1] and the attributes would extrapolate far beyond
-     * the corners (depths behind the camera, uvs of other texels). Such a
-     * sample is moved to the nearest point of the exact triangle (on an edge,
-     * no further than the snap moved it) and interpolated there. Samples
-     * inside the exact triangle are untouched. */
-    if (lam[0] < 0 || lam[1] < 0 || lam[2] < 0) {
-        double best = INFINITY, px = sx, py = sy;
-        for (int k = 0; k < 3; k++) {
-            double ax = xy[2 * k], ay = xy[2 * k + 1];
-            double ex = xy[2 * ((k + 1) % 3)] - ax, ey = xy[2 * ((k + 1) % 3) + 1] - ay;
-            double len2 = ex * ex + ey * ey;
-            double u = len2 > 0 ? ((sx - ax) * ex + (sy - ay) * ey) / len2 : 0;
-            u = u < 0 ? 0 : (u > 1 ? 1 : u);
-            double qx = ax + u * ex, qy = ay + u * ey;
-            double d2 = (qx - sx) * (qx - sx) + (qy - sy) * (qy - sy);
-            if (d2 < best) { best = d2; px = qx; py = qy; }
-        }
-        screen_barycentrics(xy, ea, eb, inv_area2, px, py, lam);
-        double sum = 0;   /* on an edge: one weight is 0 up to rounding */
-        for (int k = 0; k < 3; k++) { lam[k] = lam[k] > 0 ? lam[k] : 0; sum += lam[k]; }
-        for (int k = 0; k < 3; k++) lam[k] /= sum;
-    }
+    double s[3], den = 0;
     for (int k = 0; k < 3; k++) {
         s[k] = lam[k] * ts->inv_w[k];
         den += s[k];
@@ -115,4 +88,51 @@ static void perspective_barycentrics(const KernelFrame *f, const TriangleSetup *
             out->dwdy[j] = lpy[0] * bary[j] + lpy[1] * bary[3 + j] + lpy[2] * bary[6 + j];
         }
     }
+}
+
+/* Weights at screen point (sx, sy) in pixels. Derivatives only when asked:
+ * they are needed for mip selection alone. */
+static void perspective_barycentrics(const KernelFrame *f, const TriangleSetup *ts, double sx, double sy,
+                                     int want_derivatives, Barycentrics *out)
+{
+    const double *xy = ts->xy, *ea = ts->ea, *eb = ts->eb, inv_area2 = ts->inv_area2;
+    double lam[3];
+    screen_barycentrics(xy, ea, eb, inv_area2, sx, sy, lam);
+    /* Coverage is decided on the snapped triangle, so a covered sample can lie
+     * just outside the exact one (by at most the snap, 1/512 px per axis); for
+     * a sliver thinner than that (a face seen edge-on) its barycentrics there
+     * are far outside [0, 1] and the attributes would extrapolate far beyond
+     * the corners (depths behind the camera, uvs of other texels). Such a
+     * sample is moved to the nearest point of the exact triangle (on an edge,
+     * no further than the snap moved it) and interpolated there. Samples
+     * inside the exact triangle are untouched. */
+    if (lam[0] < 0 || lam[1] < 0 || lam[2] < 0) {
+        double best = INFINITY, px = sx, py = sy;
+        for (int k = 0; k < 3; k++) {
+            double ax = xy[2 * k], ay = xy[2 * k + 1];
+            double ex = xy[2 * ((k + 1) % 3)] - ax, ey = xy[2 * ((k + 1) % 3) + 1] - ay;
+            double len2 = ex * ex + ey * ey;
+            double u = len2 > 0 ? ((sx - ax) * ex + (sy - ay) * ey) / len2 : 0;
+            u = u < 0 ? 0 : (u > 1 ? 1 : u);
+            double qx = ax + u * ex, qy = ay + u * ey;
+            double d2 = (qx - sx) * (qx - sx) + (qy - sy) * (qy - sy);
+            if (d2 < best) { best = d2; px = qx; py = qy; }
+        }
+        screen_barycentrics(xy, ea, eb, inv_area2, px, py, lam);
+        double sum = 0;   /* on an edge: one weight is 0 up to rounding */
+        for (int k = 0; k < 3; k++) { lam[k] = lam[k] > 0 ? lam[k] : 0; sum += lam[k]; }
+        for (int k = 0; k < 3; k++) lam[k] /= sum;
+    }
+    screen_to_weights(f, ts, lam, want_derivatives, out);
+}
+
+/* Weights at (sx, sy) when the point lies in the exact triangle (its edges
+ * included); 0, and no weights, when it does not. */
+static int weights_inside(const KernelFrame *f, const TriangleSetup *ts, double sx, double sy, Barycentrics *out)
+{
+    double lam[3];
+    screen_barycentrics(ts->xy, ts->ea, ts->eb, ts->inv_area2, sx, sy, lam);
+    if (lam[0] < 0 || lam[1] < 0 || lam[2] < 0) return 0;
+    screen_to_weights(f, ts, lam, 0, out);
+    return 1;
 }

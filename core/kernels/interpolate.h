@@ -23,6 +23,9 @@ typedef struct {
 
 static void triangle_setup(const KernelFrame *f, int32_t t, TriangleSetup *ts);
 
+/* Weights at (sx, sy) if it lies in the exact triangle; 0 when it does not. */
+static int weights_inside(const KernelFrame *f, const TriangleSetup *ts, double sx, double sy, Barycentrics *out);
+
 /* Weights at screen point (sx, sy) in pixels; derivatives only when asked. */
 static void perspective_barycentrics(const KernelFrame *f, const TriangleSetup *ts, double sx, double sy,
                                      int want_derivatives, Barycentrics *out);

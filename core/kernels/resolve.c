@@ -8,7 +8,15 @@
  * the triangle, so attributes never extrapolate). The pixel is the
  * coverage-weighted mean (box resolve).
  * Without anti-aliasing there is one sample at the pixel centre and this is
- * plain per-pixel shading. */
+ * plain per-pixel shading.
+ * The data passes (depth, normal, uv, ids) of an anti-aliased edge pixel show
+ * the surface through the pixel centre, as a ray tracer's first hit does: the
+ * nearest of the pixel's triangles whose area holds the centre, evaluated
+ * there. A centroid is off the centre by up to half a pixel, and the depth
+ * of a steep surface there differs from the centre ray's by as much as the
+ * surface moves in half a pixel. When none of them holds the centre (it lies
+ * in a triangle no sample hit, or off a silhouette), the triangle covering
+ * most samples gives its point nearest the centre. */
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -119,6 +127,60 @@ static void shade_point(const KernelFrame *f, const TriangleSetup *ts, double sx
     }
 }
 
+static inline int wants_data_passes(const KernelFrame *f)
+{
+    return f->ip[P_PASS_DEPTH] || f->ip[P_PASS_NORMAL] || f->ip[P_PASS_UV] || f->ip[P_PASS_MESH_INDEX];
+}
+
+/* The depth, normal and uv of triangle t's surface point seen through the
+ * pixel centre (cx, cy); 0 when `inside` asks for the centre to lie in the
+ * triangle and it does not (else the triangle's point nearest the centre, as
+ * for any sample outside the exact triangle: no attribute extrapolates).
+ * Two-sided facing flips the normal as shading does. */
+static int centre_values(const KernelFrame *f, PixelBatch *pb, int32_t t, double cx, double cy, int inside,
+                         ShadedPoint *out)
+{
+    TriangleSetup own, *ts = &pb->cache[t & (TRIANGLE_CACHE - 1)];
+    if (ts->t != t) { triangle_setup(f, t, &own); ts = &own; }
+    Barycentrics b;
+    if (inside) {
+        if (!weights_inside(f, ts, cx, cy, &b)) return 0;
+    } else {
+        perspective_barycentrics(f, ts, cx, cy, 0, &b);
+    }
+    const Corners *c = &f->corners;
+    const int64_t orig = f->tri.orig[t];
+    double P[3];
+    interpolate(c->position + 9 * orig, 3, b.w, 3, P);
+    const float *rz = f->fp + F_VIEW_ROW_Z;
+    out->depth = -(rz[0] * P[0] + rz[1] * P[1] + rz[2] * P[2] + rz[3]);
+    const float *fn = c->face_normal + 3 * orig;
+    double nn[3] = {fn[0], fn[1], fn[2]};
+    if (f->ip[P_SHADING] != SHADING_FLAT) interpolate(c->normal + 9 * orig, 3, b.w, 3, nn);
+    const double facing = f->ip[P_TWO_SIDED] ? c->facing[orig] : 1.0;
+    Vec3 n = v3_scale(v3_normalize_or(v3(nn[0], nn[1], nn[2]), v3_load(fn)), facing);
+    out->normal[0] = n.x; out->normal[1] = n.y; out->normal[2] = n.z;
+    out->uv[0] = out->uv[1] = 0;
+    if (f->ip[P_PASS_UV]) interpolate(c->uv + 6 * orig, 2, b.w, 2, out->uv);
+    return 1;
+}
+
+/* The point of pixel p whose data passes the pixel shows (see the top of the
+ * file), and in *centre its values at the centre. */
+static int data_point(const KernelFrame *f, PixelBatch *pb, int p, int main_index, ShadedPoint *centre)
+{
+    const double cx = pb->px[p] + 0.5, cy = pb->py[p] + 0.5;
+    int chosen = -1;
+    ShadedPoint candidate;
+    for (int i = pb->first[p]; i < pb->first[p + 1]; i++) {
+        if (!centre_values(f, pb, pb->tri[i], cx, cy, 1, &candidate)) continue;
+        if (chosen < 0 || candidate.depth < centre->depth) { chosen = i; *centre = candidate; }
+    }
+    if (chosen >= 0) return chosen;
+    centre_values(f, pb, pb->tri[main_index], cx, cy, 0, centre);
+    return main_index;
+}
+
 /* Shade the batch's points, light them, then resolve its pixels into the
  * frame's outputs. On a dense mesh every point has its own triangle, whose
  * records are far apart in memory: they are all asked for first (prefetch),
@@ -158,6 +220,7 @@ static void resolve_batch(const KernelFrame *f, PixelBatch *pb)
                 sp->color[k] = sp->base[k] + sp->kd[k] * pb->light.diffuse[k][i] + sp->ks[k] * pb->light.specular[k][i];
         }
     }
+    const int wants_data = wants_data_passes(f);
     for (int p = 0; p < pb->pixels; p++) {
         double rgba[4] = {0, 0, 0, 0};
         const ShadedPoint *main_point = NULL;
@@ -175,6 +238,11 @@ static void resolve_batch(const KernelFrame *f, PixelBatch *pb)
         int64_t o = (int64_t)(H - 1 - pb->py[p]) * W + pb->px[p];
         float *oc = f->out_color + 4 * o;
         for (int k = 0; k < 4; k++) oc[k] = clamp_color(rgba[k]);
+        ShadedPoint centre;
+        if (main_point && main_count != samples && wants_data) {
+            main_index = data_point(f, pb, p, main_index, &centre);
+            main_point = &centre;
+        }
         if (f->ip[P_PASS_DEPTH]) f->out_depth[o] = main_point ? (float)main_point->depth : INFINITY;
         if (f->ip[P_PASS_NORMAL])
             for (int k = 0; k < 3; k++) f->out_normal[3 * o + k] = main_point ? (float)main_point->normal[k] : 0.0f;
@@ -439,6 +507,7 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
                        const int32_t *ids, int64_t *stats, PixelBatch *pb, int variant)
 {
     const int samples = f->ip[P_SAMPLES];
+    const int data_passes = wants_data_passes(f);
     int64_t shades = 0, pixels = 0, lane_pixels = 0;
     for (int i = 0; i < TRIANGLE_CACHE; i++) pb->cache[i].t = -1;
     for (int i = 0; i < LANE_CACHE; i++) { pb->lane_cache[i].t = -1; pb->lane_cache[i].queued = 0; pb->lane_pending[i].n = 0; }
@@ -509,8 +578,9 @@ static void shade_tile(const KernelFrame *f, int tx0, int ty0, int tx1, int ty1,
             if (!covered) { write_background(f, px, px + 1, py); continue; }
             shades += n_uniq;
             pixels++;
-            if (variant != LANES_OFF && queue_edge_pixel(f, pb, variant, px, py, tx0, ty0, n_uniq, uniq, count, sum_x,
-                                                         sum_y, covered, &lane_pixels))
+            /* the lanes resolve an edge pixel's passes from its centroids: the centre's are on the general path */
+            if (variant != LANES_OFF && !data_passes && queue_edge_pixel(f, pb, variant, px, py, tx0, ty0, n_uniq,
+                                                                         uniq, count, sum_x, sum_y, covered, &lane_pixels))
                 continue;
             push_general(f, pb, px, py, n_uniq, uniq, count, sum_x, sum_y, covered);
         }

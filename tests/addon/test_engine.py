@@ -233,8 +233,8 @@ def test_index_passes_are_cycles_indexob_and_indexma(clean_scene, tmp_path):
     scene.render.filepath = str(tmp_path / "idx.exr")
     bpy.ops.render.render(write_still=True)
     channels = exr_channels(tmp_path / "idx.exr")
-    ob = next(v for n, v in channels.items() if n.endswith("IndexOB.X"))
-    ma = next(v for n, v in channels.items() if n.endswith("IndexMA.X"))
+    ob = next(v for n, v in channels.items() if n.endswith((".IndexOB.X", ".Object Index.X")))
+    ma = next(v for n, v in channels.items() if n.endswith((".IndexMA.X", ".Material Index.X")))
     assert set(np.unique(ob)) == {0.0, 300.0, 30300.0}
     assert set(np.unique(ma)) == {0.0, 7.0, 8.0}
     assert ((ob == 300) == (ma == 7)).all() and ((ob == 30300) == (ma == 8)).all()

@@ -17,7 +17,7 @@ from .progressive import ProgressiveRenderer, ViewFrame
 from .pipeline import MemoryBudgetError, check_budget, estimate_memory, frame_memory
 from .renderer import render
 from .report import RenderReport
-from .scene import (Camera, Material, Mesh, PointLight, RenderSettings, Scene,
+from .scene import (Camera, Material, Mesh, MeshPose, PointLight, RenderSettings, Scene,
                     SpotLight, SunLight, default_memory_budget)
 from .texture import Texture
 from . import aa, post  # noqa: F401  (tessera.aa.TemporalHistory, tessera.post.write_image)
@@ -25,7 +25,7 @@ from . import aa, post  # noqa: F401  (tessera.aa.TemporalHistory, tessera.post.
 __version__ = "0.1.0"
 
 __all__ = [
-    "Camera", "Frame", "Material", "MemoryBudgetError", "Mesh", "PointLight", "ProgressiveRenderer", "RenderCancelled", "RenderReport",
+    "Camera", "Frame", "Material", "MemoryBudgetError", "Mesh", "MeshPose", "PointLight", "ProgressiveRenderer", "RenderCancelled", "RenderReport",
     "RenderSettings", "Scene", "SpotLight", "SunLight", "Texture", "ViewFrame", "check_budget", "default_memory_budget",
     "estimate_memory", "frame_memory", "look_at", "orthographic", "perspective", "render", "viewport_matrix",
 ]

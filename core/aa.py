@@ -54,6 +54,8 @@ def render_supersampled(scene, settings, *, progress=None, cancel=None):
         frame = Frame(color=_box_down(frame.color, k), depth=pick(frame.depth), normal=pick(frame.normal),
                                uv=pick(frame.uv), report=frame.report, distance=pick(frame.distance),
                                triangle=pick(frame.triangle), mesh=pick(frame.mesh),
+                               # in the big frame's pixels: k of them make one of the image's
+                               vector=None if frame.vector is None else pick(frame.vector) / np.float32(k),
                                coverage=None if frame.coverage is None else
                                frame.coverage.reshape(settings.height, k, settings.width, k).sum(axis=(1, 3))[..., None])
     return frame

@@ -30,6 +30,9 @@ PASS_CONVENTIONS = {
     "triangle": {"meaning": "the pixel's triangle, numbered over the scene's meshes' triangles in order",
                  "background": -1},
     "mesh": {"meaning": "index in the scene's meshes of the pixel's triangle's mesh", "background": -1},
+    "vector": {"meaning": "Cycles' Vector pass: the surface point's raster motion (previous - now).xy, "
+                          "(now - next).xy; the forward motion is minus the last two",
+               "units": "pixels, x right, y up", "background": [0.0, 0.0, 0.0, 0.0]},
 }
 SAMPLE_RULE = ("every pass but coverage comes from one surface per pixel: the triangle covering most of the "
                "pixel's samples (the one whose depth, normal and uv it shows), never a blend of two")

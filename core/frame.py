@@ -29,3 +29,5 @@ class Frame:
     distance: Optional[np.ndarray] = None
     triangle: Optional[np.ndarray] = None
     mesh: Optional[np.ndarray] = None
+    # (H, W, 4) float32: Cycles' Vector pass in pixels, y up (motion.py)
+    vector: Optional[np.ndarray] = None

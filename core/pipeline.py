@@ -16,6 +16,7 @@ import numpy as np
 from . import _kernels
 from . import limits as L
 from .depth import distance_from_depth
+from .motion import describe as describe_motion, motion_vectors
 from .frame import Frame, RenderCancelled  # noqa: F401  (tessera.pipeline.Frame)
 from .transform import assemble_corners
 from .raster import bin_triangles, setup_screen_triangles, tile_grid
@@ -61,7 +62,12 @@ class MemoryBudgetError(ValueError):
 
 def _wants_ids(passes) -> bool:
     """The kernel writes one id per pixel: the triangle's or its mesh's."""
-    return bool({"triangle", "mesh", "mesh_index"} & set(passes))
+    return bool({"triangle", "mesh", "mesh_index", "vector"} & set(passes))
+
+
+def _wants_triangles(passes) -> bool:
+    """The id the kernel writes is the triangle (the vector pass starts from it)."""
+    return bool({"triangle", "vector"} & set(passes))
 
 
 def _wants_depth(passes) -> bool:
@@ -76,7 +82,8 @@ def frame_memory(settings: RenderSettings) -> int:
     passes = settings.passes
     per_pixel = (16 + 4 * bool({"depth", "distance"} & set(passes)) + 4 * ("distance" in passes)
                  + 12 * ("normal" in passes) + 8 * ("uv" in passes) + 4 * settings.samples * ("coverage" in passes)
-                 + 4 * _wants_ids(passes) + 4 * ("triangle" in passes and "mesh" in passes))
+                 + 4 * _wants_ids(passes) + 4 * (_wants_triangles(passes) and "mesh" in passes)
+                 + 16 * ("vector" in passes))
     threads = settings.threads or available_threads()
     return pixels * per_pixel + threads * L.TILE_SIZE ** 2 * settings.samples * 8
 
@@ -371,7 +378,7 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     mesh_of_triangle = (np.repeat(np.arange(len(scene.meshes), dtype=np.int32),
                                   [len(m.triangles) for m in scene.meshes])
                         if _wants_ids(passes) and len(corners) else np.zeros(1, np.int32))
-    kernel_ids = (np.arange(len(corners), dtype=np.int32) if "triangle" in passes and len(corners)
+    kernel_ids = (np.arange(len(corners), dtype=np.int32) if _wants_triangles(passes) and len(corners)
                   else mesh_of_triangle)
     stats = np.zeros(L.STATS_COUNT, np.int64)
     buffers = kernel_buffers(p, sample_offsets(settings.samples), kernel_ids,
@@ -407,8 +414,8 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     for name in PASSES:
         if name not in settings.passes:
             report.skip(f"{name} pass", "not requested")
-    triangle = mesh = distance = None
-    if "triangle" in passes:
+    triangle = mesh = distance = vector = None
+    if _wants_triangles(passes):
         triangle = mesh_index
         if {"mesh", "mesh_index"} & set(passes):
             mesh = np.where(triangle >= 0, mesh_of_triangle[np.maximum(triangle, 0)], L.MESH_NONE).astype(np.int32)
@@ -418,6 +425,9 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
         with report.stage("distance pass", "from depth along each pixel centre's ray (camera space)"):
             camera = scene.camera if tuple(jitter) == (0.0, 0.0) else jittered(scene.camera, *jitter, W, H)
             distance = distance_from_depth(depth, camera, settings.region)
+    if "vector" in passes:
+        with report.stage("vector pass", describe_motion(scene)):
+            vector = motion_vectors(scene, triangle, jitter)
     report.counters.update(
         triangles=len(corners), screen_triangles=len(tris),
         samples_tested=int(stats[L.S_SAMPLES_TESTED]), samples_written=int(stats[L.S_SAMPLES_WRITTEN]),
@@ -430,5 +440,5 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
                  report=report,
                  coverage=coverage if "coverage" in settings.passes else None,
                  mesh_index=mesh if "mesh_index" in settings.passes else None,
-                 distance=distance, triangle=triangle,
-                 mesh=mesh if "mesh" in settings.passes else None)
+                 distance=distance, triangle=triangle if "triangle" in passes else None,
+                 mesh=mesh if "mesh" in settings.passes else None, vector=vector)

@@ -39,7 +39,8 @@ _COLOR_NAMES = {1: ("Y",), 3: ("R", "G", "B"), 4: ("R", "G", "B", "A")}
 _HALF_MAX = 65504.0
 # Passes without an entry get channels "<pass>.0", "<pass>.1", ...
 _PASS_CHANNELS = {"depth": ("Z",), "distance": ("distance",), "normal": ("normal.X", "normal.Y", "normal.Z"),
-                  "uv": ("uv.U", "uv.V"), "triangle": ("triangle",), "mesh": ("mesh",)}
+                  "uv": ("uv.U", "uv.V"), "triangle": ("triangle",), "mesh": ("mesh",),
+                  "vector": ("vector.X", "vector.Y", "vector.Z", "vector.W")}
 # Passes whose +inf marks the background (only NaN and -inf are broken there)
 _INF_BACKGROUND = ("depth", "distance")
 # Ids are written as 32-bit floats, which hold every integer below 2^24 exactly

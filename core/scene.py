@@ -34,7 +34,9 @@ SSAA_COUNTS = (4, 9, 16)
 #   triangle  the pixel's triangle, numbered over Scene.meshes' triangles in order
 #             (mesh 0's first, then mesh 1's...), -1 for background
 #   mesh      the index in Scene.meshes of the pixel's triangle's mesh, -1 for background
-PASSES = ("depth", "distance", "normal", "uv", "coverage", "triangle", "mesh")
+#   vector    Cycles' Vector pass (motion.py): the pixel's surface point's motion in pixels,
+#             (previous - now, now - next) as (x, y, x, y), y up; 0 for background
+PASSES = ("depth", "distance", "normal", "uv", "coverage", "triangle", "mesh", "vector")
 # Per-pixel data the core computes for itself (TAA's reprojection), never
 # written to files: "mesh_index" is the "mesh" pass under its internal name.
 INTERNAL_PASSES = ("mesh_index",)
@@ -215,6 +217,33 @@ class Material:
 
 
 @dataclass
+class MeshPose:
+    """A mesh at another instant of its animation (the previous or the next frame, which
+    the vector pass needs): its ``matrix`` and, for a deforming mesh, its ``positions``
+    (object space, one per vertex of the mesh). None keeps the current frame's."""
+
+    matrix: Optional[np.ndarray] = None
+    positions: Optional[np.ndarray] = None
+
+
+def _pose(where: str, value, n_vert: int) -> Optional[MeshPose]:
+    """A validated copy of a MeshPose (None stays None)."""
+    if value is None:
+        return None
+    if not isinstance(value, MeshPose):
+        raise ValueError(f"{where} must be a MeshPose, got {type(value).__name__}")
+    # Not required to be invertible: a scale animated from 0 is a real previous frame.
+    matrix = None if value.matrix is None else _matrix(f"{where}.matrix", value.matrix)
+    positions = None
+    if value.positions is not None:
+        positions = _as_array(f"{where}.positions", value.positions, np.float32, (3,))
+        if len(positions) != n_vert:
+            raise ValueError(f"{where}.positions has {len(positions)} vertices, the mesh has {n_vert}")
+        _check_finite(f"{where}.positions", positions)
+    return MeshPose(matrix, positions)
+
+
+@dataclass
 class Mesh:
     """A triangle mesh with optional per-corner attributes.
 
@@ -223,7 +252,9 @@ class Mesh:
     normalized average of the surrounding face normals (see shade.vertex_normals).
     ``key`` identifies the instance from one frame of an animation to the next
     (TAA's history follows each instance's ``matrix`` by it); None stands for
-    its name. Meshes sharing a key get no history.
+    its name. Meshes sharing a key get no history. ``previous`` and ``next`` (MeshPose)
+    are the mesh at the previous and next frame, for the vector pass; None: it does not
+    move.
     """
 
     positions: np.ndarray
@@ -235,6 +266,8 @@ class Mesh:
     material_indices: Optional[np.ndarray] = None
     matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
     key: Optional[Hashable] = None
+    previous: Optional[MeshPose] = None
+    next: Optional[MeshPose] = None
 
     def __post_init__(self):
         where = f"mesh '{self.name}'"
@@ -278,6 +311,13 @@ class Mesh:
         self.matrix = _matrix(f"{where}: matrix", self.matrix)
         if abs(np.linalg.det(self.matrix[:3, :3])) < 1e-300:
             raise ValueError(f"{where}: matrix is singular (its 3x3 part has determinant 0)")
+        self.set_poses(self.previous, self.next)
+
+    def set_poses(self, previous: Optional[MeshPose] = None, next: Optional[MeshPose] = None) -> None:
+        """Set the poses at the previous and the next frame (validated; None: it does not move)."""
+        where, n_vert = f"mesh '{self.name}'", len(self.positions)
+        self.previous = _pose(f"{where}: previous", previous, n_vert)
+        self.next = _pose(f"{where}: next", next, n_vert)
 
 
 @dataclass
@@ -484,6 +524,9 @@ class Scene:
     camera: Camera
     ambient: Sequence[float] = (0.0, 0.0, 0.0)
     name: str = "scene"
+    # The camera at the previous and next frame, for the vector pass; None: it does not move.
+    previous_camera: Optional[Camera] = None
+    next_camera: Optional[Camera] = None
 
     def __post_init__(self):
         where = f"scene '{self.name}'"
@@ -500,8 +543,10 @@ class Scene:
             if not isinstance(light, (PointLight, SunLight, SpotLight)):
                 raise ValueError(f"{where}: lights[{i}] has unknown light type {type(light).__name__} "
                                  "(expected PointLight, SunLight or SpotLight)")
-        if not isinstance(self.camera, Camera):
-            raise ValueError(f"{where}: camera must be a Camera, got {type(self.camera).__name__}")
+        for attr in ("camera", "previous_camera", "next_camera"):
+            value = getattr(self, attr)
+            if not isinstance(value, Camera) and not (value is None and attr != "camera"):
+                raise ValueError(f"{where}: {attr} must be a Camera, got {type(value).__name__}")
         self.ambient = _rgb(f"{where}: ambient", self.ambient)
         for m in self.meshes:
             if len(m.material_indices):

@@ -136,6 +136,9 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         with timed.phase("export"):
             exported = export_scene(depsgraph, cancel=self.test_break,
                                     status=lambda text: self.update_stats("", text))
+            if "vector" in passes:
+                from .export.motion import timed_attach  # noqa: PLC0415
+                motion_cameras = timed_attach(self, depsgraph, exported, views)
         timed.export_steps = dict(exported.timings)
         if self.test_break():
             return
@@ -148,6 +151,8 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
                 self.active_view_set(view)
                 scene_for_view = copy.copy(tscene)
                 scene_for_view.camera = view_camera(self, depsgraph, scene, exported.width, exported.height)
+            if "vector" in passes:
+                scene_for_view.previous_camera, scene_for_view.next_camera = motion_cameras[view]
             shown = f" | view {view}" if view else ""
             self.update_stats("", f"Tessera | {view_layer.name}{shown} | rendering")
             with taa_history.carried(scene, view_layer, settings, props, view) as history, \

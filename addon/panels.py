@@ -141,6 +141,7 @@ class TESSERA_PT_passes(TesseraPanel, bpy.types.Panel):
         col.prop(view_layer, "use_pass_z")
         col.prop(view_layer, "use_pass_normal")
         col.prop(view_layer, "use_pass_uv")
+        col.prop(view_layer, "use_pass_vector")
         col.prop(view_layer, "use_pass_object_index")
         col.prop(view_layer, "use_pass_material_index")
         col.prop(view_layer.tessera, "use_pass_distance")

@@ -1,5 +1,5 @@
 """Core's frame into Blender's render result: Combined, Depth, Normal, UV,
-IndexOB and IndexMA.
+Vector, IndexOB and IndexMA.
 
 Blender's pass rectangles run bottom row first; the core's frames top row
 first. Background depth is written as 1e10, Cycles' value, rather than inf,
@@ -27,6 +27,8 @@ def register_passes(engine, scene, view_layer):
         engine.register_pass(scene, view_layer, "Normal", 3, "XYZ", 'VECTOR')
     if view_layer.use_pass_uv:
         engine.register_pass(scene, view_layer, "UV", 3, "UVA", 'VECTOR')
+    if view_layer.use_pass_vector:
+        engine.register_pass(scene, view_layer, "Vector", 4, "XYZW", 'VECTOR')
     if view_layer.use_pass_object_index:
         engine.register_pass(scene, view_layer, "IndexOB", 1, "X", 'VALUE')
     if view_layer.use_pass_material_index:
@@ -48,7 +50,8 @@ def core_passes(view_layer) -> tuple:
     wanted = (("depth", view_layer.use_pass_z), ("normal", normal),
               ("uv", view_layer.use_pass_uv), ("mesh", view_layer.use_pass_object_index or instance),
               ("triangle", view_layer.use_pass_material_index),
-              ("distance", own is not None and own.use_pass_distance))
+              ("distance", own is not None and own.use_pass_distance),
+              ("vector", view_layer.use_pass_vector))
     return tuple(name for name, on in wanted if on)
 
 
@@ -136,6 +139,8 @@ def write_frame(engine, frame, region=None, layer="", view="", extra=None):
         planes["UV"] = (3, _copy_uv(frame))
     if frame.distance is not None:   # 1e10 for background, as Depth
         planes["Distance"] = (1, lambda out, rows, cols: _copy_depth(out, frame.distance[rows][::-1, cols]))
+    if frame.vector is not None:     # y up already, as Cycles' raster
+        planes["Vector"] = (4, lambda out, rows, cols: np.copyto(out, frame.vector[rows][::-1, cols]))
     planes.update(extra or {})
     step = _band_rows(w)
     buffers = {}   # one per pass and band height, reused by every band

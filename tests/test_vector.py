@@ -274,3 +274,19 @@ def test_poses_and_cameras_are_validated_by_name():
         tessera.Scene([], [], [], CAMERA, previous_camera=np.eye(4), name="s")
     # a previous scale of 0 (an object that grew from nothing) is a real pose
     tessera.Mesh(positions, triangles, previous=tessera.MeshPose(np.diag([0.0, 0.0, 0.0, 1.0])))
+
+
+def test_a_sample_holds_the_vector_pass_in_exr_npz_and_states_its_convention(tmp_path):
+    import json
+
+    import OpenImageIO as oiio
+    from tessera.dataset import write_sample
+    frame = render([moving_plane()], CAMERA, CAMERA_PREV, CAMERA_NEXT)
+    exr, npz, sidecar = write_sample(tmp_path / "frame_0002", frame, CAMERA)
+    names = tessera.post.channel_names(exr)
+    pixels = oiio.ImageBuf(exr).get_pixels(oiio.FLOAT)
+    stored = np.stack([pixels[..., names.index(f"vector.{c}")] for c in "XYZW"], axis=-1)
+    assert np.array_equal(stored, frame.vector) and np.array_equal(np.load(npz)["vector"], frame.vector)
+    convention = json.loads(open(sidecar).read())["passes"]["vector"]
+    assert "(previous - now)" in convention["meaning"] and "y up" in convention["units"]
+    assert convention["background"] == [0.0, 0.0, 0.0, 0.0]

@@ -240,6 +240,23 @@ def test_index_passes_are_cycles_indexob_and_indexma(clean_scene, tmp_path):
     assert ((ob == 300) == (ma == 7)).all() and ((ob == 30300) == (ma == 8)).all()
 
 
+def scatter_cubes(obj, size):
+    """A geometry-nodes modifier on ``obj`` putting a cube of ``size`` on each of its vertices."""
+    tree = bpy.data.node_groups.new("Scatter", "GeometryNodeTree")
+    tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    inp, out = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
+    to_points = tree.nodes.new("GeometryNodeMeshToPoints")
+    cube = tree.nodes.new("GeometryNodeMeshCube")
+    cube.inputs["Size"].default_value = (size, size, size)
+    on_points = tree.nodes.new("GeometryNodeInstanceOnPoints")
+    tree.links.new(inp.outputs[0], to_points.inputs["Mesh"])
+    tree.links.new(to_points.outputs["Points"], on_points.inputs["Points"])
+    tree.links.new(cube.outputs["Mesh"], on_points.inputs["Instance"])
+    tree.links.new(on_points.outputs[0], out.inputs[0])
+    obj.modifiers.new("scatter", "NODES").node_group = tree
+
+
 def test_distance_and_instance_passes(clean_scene, tmp_path):
     """view_layer.tessera's passes: Distance (Euclidean, 1e10 for background) and InstanceID, one per
     depsgraph instance: two objects sharing one mesh get two ids, and so does each of a geometry-nodes
@@ -256,19 +273,7 @@ def test_distance_and_instance_passes(clean_scene, tmp_path):
     bpy.ops.mesh.primitive_grid_add(x_subdivisions=20, y_subdivisions=15, size=2.0, location=(1.2, 0, 1),
                                     rotation=(1.5708, 0, 0))
     grid = bpy.context.object
-    tree = bpy.data.node_groups.new("Scatter", "GeometryNodeTree")
-    tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
-    tree.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
-    inp, out = tree.nodes.new("NodeGroupInput"), tree.nodes.new("NodeGroupOutput")
-    to_points = tree.nodes.new("GeometryNodeMeshToPoints")
-    cube = tree.nodes.new("GeometryNodeMeshCube")
-    cube.inputs["Size"].default_value = (0.06, 0.06, 0.06)
-    on_points = tree.nodes.new("GeometryNodeInstanceOnPoints")
-    tree.links.new(inp.outputs[0], to_points.inputs["Mesh"])
-    tree.links.new(to_points.outputs["Points"], on_points.inputs["Points"])
-    tree.links.new(cube.outputs["Mesh"], on_points.inputs["Instance"])
-    tree.links.new(on_points.outputs[0], out.inputs[0])
-    grid.modifiers.new("scatter", "NODES").node_group = tree
+    scatter_cubes(grid, 0.06)
     scene.render.resolution_x, scene.render.resolution_y = 480, 360
     settings = scene.render.image_settings
     if hasattr(settings, "media_type"):

@@ -4,7 +4,7 @@ and what switching it on and off costs."""
 import bpy
 import numpy as np
 
-from test_engine import exr_channels
+from test_engine import exr_channels, scatter_cubes
 
 # Cycles' first sample of a pixel, with its pixel filter 0.01 pixels wide, looks through the
 # pixel's centre, as Tessera's one sample does: Cycles' Vector is then the motion of the same
@@ -179,3 +179,25 @@ def test_an_instance_whose_vertex_count_changes_moves_rigidly(clean_scene, tmp_p
     np.testing.assert_allclose(vector[covered][:, 0], expected, atol=2e-3)
     np.testing.assert_allclose(vector[covered][:, 2], expected, atol=2e-3)
     np.testing.assert_allclose(vector[covered][:, 1::2], 0, atol=2e-3)
+
+
+def test_geometry_node_instances_turn_with_their_instancer_as_in_cycles(clean_scene, tmp_path):
+    """Each instance is found again at the other frames by its persistent id, as Cycles finds it."""
+    scene = clean_scene
+    scene.render.resolution_x, scene.render.resolution_y = 128, 96
+    camera = scene.camera
+    keyed(camera, "location", [(1, (-0.2, -6.1, 1.0)), (2, (0.0, -6.0, 1.0)), (3, (0.3, -5.8, 1.1))])
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=4, y_subdivisions=3, size=3.0, location=(0, 0, 1),
+                                    rotation=(1.5708, 0, 0))
+    grid = bpy.context.object
+    scatter_cubes(grid, 0.5)
+    keyed(grid, "rotation_euler", [(1, (1.5708, 0, -0.1)), (2, (1.5708, 0, 0)), (3, (1.5708, 0, 0.15))])
+    grid.pass_index = 1
+    scene.frame_set(2)
+    use_cycles_like_a_data_set_script(scene)
+    cycles_vector, cycles_index, _ = render_passes(scene, tmp_path / "cycles.exr", "CYCLES")
+    scene.tessera.aa = "NONE"
+    vector, index, _ = render_passes(scene, tmp_path / "tessera.exr", "TESSERA")
+    inside = interior(index, cycles_index)
+    assert inside.sum() > 1000 and np.abs(cycles_vector[inside]).max() > 5
+    assert np.abs(vector - cycles_vector)[inside].max() < TOLERANCE_PX

@@ -55,8 +55,18 @@ def render_supersampled(scene, settings, *, progress=None, cancel=None):
                                uv=pick(frame.uv), report=frame.report, distance=pick(frame.distance),
                                triangle=pick(frame.triangle), mesh=pick(frame.mesh),
                                coverage=None if frame.coverage is None else
-                               frame.coverage.reshape(settings.height, k, settings.width, k).sum(axis=(1, 3))[..., None])
+                               frame.coverage.reshape(settings.height, k, settings.width, k).sum(axis=(1, 3))[..., None],
+                               cryptomatte=_sub_samples(frame.cryptomatte, k, settings))
     return frame
+
+
+def _sub_samples(cryptomatte, k, settings):
+    """Cryptomatte of a k x k supersampled frame: each pixel's k^2 sub-samples are its samples."""
+    if cryptomatte is None:
+        return None
+    H, W = settings.height, settings.width
+    by_pixel = cryptomatte.triangles.reshape(H, k, W, k).transpose(0, 2, 1, 3).reshape(H, W, k * k)
+    return _replace(cryptomatte, triangles=np.ascontiguousarray(by_pixel))
 
 
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import __version__
 from .camera import camera_conventions
+from .cryptomatte import HASH, CONVERSION, manifest
 from .post import _remove_quietly, _reserve_temp, write_image
 
 # What each pass holds, as the sidecar states it.
@@ -31,12 +32,26 @@ PASS_CONVENTIONS = {
                  "background": -1},
     "mesh": {"meaning": "index in the scene's meshes of the pixel's triangle's mesh", "background": -1},
 }
-SAMPLE_RULE = ("every pass but coverage comes from one surface per pixel: the triangle covering most of the "
-               "pixel's samples (the one whose depth, normal and uv it shows), never a blend of two")
+SAMPLE_RULE = ("every pass but coverage and Cryptomatte comes from one surface per pixel: the triangle covering "
+               "most of the pixel's samples (the one whose depth, normal and uv it shows), never a blend of two")
 
 
 def _passes(frame) -> dict:
     return {name: getattr(frame, name) for name in PASS_CONVENTIONS if getattr(frame, name, None) is not None}
+
+
+def _cryptomatte(frame) -> dict:
+    samples = getattr(frame, "cryptomatte", None)
+    return {} if samples is None else samples.layers()
+
+
+def _cryptomatte_record(layer) -> dict:
+    return {"meaning": "Cryptomatte: per pixel, the names its samples show, ranked by coverage (the share of "
+                       "the pixel's samples, exact), ties by name; background samples count for none",
+            "hash": HASH, "conversion": CONVERSION, "levels": int(layer.ids.shape[2]),
+            "exr_channels": f"{layer.type_name}00.R .. : rank 2k's id and coverage in R, G; rank 2k+1's in B, A",
+            "npz": f"{layer.type_name}_ids and {layer.type_name}_coverage, (H, W, levels), rank 0 first",
+            "background": [0.0, 0.0], "manifest": manifest(layer.names)}
 
 
 def frame_record(frame, camera) -> dict:
@@ -51,6 +66,7 @@ def frame_record(frame, camera) -> dict:
         "rows": "every array is stored top row first (row 0 is the top of the image)",
         "sample": SAMPLE_RULE,
         "passes": {name: PASS_CONVENTIONS[name] for name in _passes(frame)},
+        "cryptomatte": {name: _cryptomatte_record(layer) for name, layer in _cryptomatte(frame).items()},
         "camera": {
             "orthographic": c["orthographic"],
             "K_opencv": listed(c["K"]),
@@ -88,6 +104,8 @@ def write_npz(path, frame, camera) -> None:
               "K_opencv": c["K"] if c["K"] is not None else np.full((3, 3), np.nan),
               "camera_to_world_opencv": c["camera_to_world_opencv"],
               "camera_to_world_blender": c["camera_to_world_opengl"]}
+    for name, layer in _cryptomatte(frame).items():
+        arrays[f"{name}_ids"], arrays[f"{name}_coverage"] = layer.ids, layer.coverage
 
     def write(f):
         buffer = io.BytesIO()

@@ -29,3 +29,5 @@ class Frame:
     distance: Optional[np.ndarray] = None
     triangle: Optional[np.ndarray] = None
     mesh: Optional[np.ndarray] = None
+    # the Cryptomatte passes' samples (tessera.cryptomatte.CryptomatteSamples): .layers() ranks them
+    cryptomatte: Optional[object] = None

@@ -15,6 +15,7 @@ import numpy as np
 
 from . import _kernels
 from . import limits as L
+from .cryptomatte import TYPES as CRYPTOMATTE_TYPES, CryptomatteSamples
 from .depth import distance_from_depth
 from .frame import Frame, RenderCancelled  # noqa: F401  (tessera.pipeline.Frame)
 from .transform import assemble_corners
@@ -64,6 +65,11 @@ def _wants_ids(passes) -> bool:
     return bool({"triangle", "mesh", "mesh_index"} & set(passes))
 
 
+def _wants_cryptomatte(passes) -> tuple:
+    """The Cryptomatte types asked for: the kernel then writes every sample's visible triangle."""
+    return tuple(p for p in CRYPTOMATTE_TYPES if p in passes)
+
+
 def _wants_depth(passes) -> bool:
     return "depth" in passes or "distance" in passes
 
@@ -76,7 +82,8 @@ def frame_memory(settings: RenderSettings) -> int:
     passes = settings.passes
     per_pixel = (16 + 4 * bool({"depth", "distance"} & set(passes)) + 4 * ("distance" in passes)
                  + 12 * ("normal" in passes) + 8 * ("uv" in passes) + 4 * settings.samples * ("coverage" in passes)
-                 + 4 * _wants_ids(passes) + 4 * ("triangle" in passes and "mesh" in passes))
+                 + 4 * _wants_ids(passes) + 4 * ("triangle" in passes and "mesh" in passes)
+                 + 4 * settings.samples * bool(_wants_cryptomatte(passes)))
     threads = settings.threads or available_threads()
     return pixels * per_pixel + threads * L.TILE_SIZE ** 2 * settings.samples * 8
 
@@ -125,6 +132,7 @@ def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, t
     ip[L.P_PASS_UV] = "uv" in settings.passes
     ip[L.P_PASS_COVERAGE] = "coverage" in settings.passes
     ip[L.P_PASS_MESH_INDEX] = _wants_ids(settings.passes)
+    ip[L.P_PASS_SAMPLE_TRIANGLE] = bool(_wants_cryptomatte(settings.passes))
     ip[L.P_SKIP_UNUSED] = settings.skip_unused
     ip[L.P_REGION_X0:L.P_REGION_Y1 + 1] = settings.region or (0, 0, settings.width, settings.height)
     fp[L.F_AMBIENT:L.F_AMBIENT + 3] = scene.ambient
@@ -350,7 +358,8 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     passes = settings.passes
 
     wanted = set(passes) | ({"depth"} if _wants_depth(passes) else set()) | (
-        {"mesh_index"} if _wants_ids(passes) else set())
+        {"mesh_index"} if _wants_ids(passes) else set()) | (
+        {"sample_triangle"} if _wants_cryptomatte(passes) else set())
 
     def output(name, shape, dtype, clear):
         if name != "color" and name not in wanted:
@@ -366,6 +375,7 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     uv = output("uv", (H, W, 2), np.float32, 0)
     coverage = output("coverage", (H, W, settings.samples), np.int32, 0)
     mesh_index = output("mesh_index", (H, W), np.int32, L.MESH_NONE)
+    sample_triangle = output("sample_triangle", (H, W, settings.samples), np.int32, L.TRIANGLE_NONE)
     # each triangle's mesh, in the order assemble_corners lays the meshes out; for the
     # triangle pass the kernel's id is the triangle itself (the map is the identity)
     mesh_of_triangle = (np.repeat(np.arange(len(scene.meshes), dtype=np.int32),
@@ -376,7 +386,8 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     stats = np.zeros(L.STATS_COUNT, np.int64)
     buffers = kernel_buffers(p, sample_offsets(settings.samples), kernel_ids,
                              dict(out_color=color, out_depth=depth, out_normal=normal, out_uv=uv,
-                                  out_coverage=coverage, out_mesh_index=mesh_index, stats=stats))
+                                  out_coverage=coverage, out_mesh_index=mesh_index,
+                                  out_sample_triangle=sample_triangle, stats=stats))
     ntiles = len(tile_offsets) - 1
     with report.stage("raster+shade") as st:
         if cancel is None and progress is None:
@@ -418,6 +429,17 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
         with report.stage("distance pass", "from depth along each pixel centre's ray (camera space)"):
             camera = scene.camera if tuple(jitter) == (0.0, 0.0) else jittered(scene.camera, *jitter, W, H)
             distance = distance_from_depth(depth, camera, settings.region)
+    cryptomatte = None
+    if _wants_cryptomatte(passes):
+        cryptomatte = CryptomatteSamples(
+            sample_triangle, np.repeat(np.arange(len(scene.meshes), dtype=np.int32),
+                                       [len(m.triangles) for m in scene.meshes]),
+            corners.material if len(corners) else np.zeros(0, np.int32),
+            tuple(m.name for m in scene.meshes), tuple(m.name for m in scene.materials),
+            _wants_cryptomatte(passes), settings.cryptomatte_levels)
+        report.mark("cryptomatte", f"{', '.join(_wants_cryptomatte(passes))}: each sample's visible triangle "
+                                   f"({settings.samples} per pixel), ranked into {settings.cryptomatte_levels} "
+                                   "levels when the layers are read")
     report.counters.update(
         triangles=len(corners), screen_triangles=len(tris),
         samples_tested=int(stats[L.S_SAMPLES_TESTED]), samples_written=int(stats[L.S_SAMPLES_WRITTEN]),
@@ -431,4 +453,4 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
                  coverage=coverage if "coverage" in settings.passes else None,
                  mesh_index=mesh if "mesh_index" in settings.passes else None,
                  distance=distance, triangle=triangle,
-                 mesh=mesh if "mesh" in settings.passes else None)
+                 mesh=mesh if "mesh" in settings.passes else None, cryptomatte=cryptomatte)

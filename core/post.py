@@ -5,7 +5,9 @@ Colour convention per format:
 * ``.exr`` holds scene-linear, premultiplied RGBA (what EXR readers expect),
   optionally with the render passes as extra channels: ``Z`` (depth, +inf on
   the background), ``normal.X/Y/Z``, ``uv.U/V`` and ``<pass>.0..k`` for any
-  other pass (coverage). Only colour, normal and uv are ever stored as half.
+  other pass (coverage), and Cryptomatte's ``CryptoObject00.R`` ... (float32 ids
+  and coverage, two ranks per layer) with its ``cryptomatte/<key>/...`` header
+  (core/cryptomatte.py). Only colour, normal and uv are ever stored as half.
 * ``.png`` and ``.tif``/``.tiff`` hold sRGB-encoded RGBA with *straight*
   (un-premultiplied) alpha, the only kind PNG defines; TIFF follows so the two
   display formats read back alike, and is tagged as unassociated alpha.
@@ -22,6 +24,7 @@ from typing import Optional
 import numpy as np
 import OpenImageIO as oiio
 
+from .cryptomatte import metadata
 from .scene import PASSES
 from .texture import linear_to_srgb
 
@@ -101,7 +104,14 @@ def write_image(path, frame_or_array, *, passes: bool = False, bits: Optional[in
     path = os.fspath(path)
     ext, bits = check_target(path, passes=passes, bits=bits)
     color, extra = _gather(path, frame_or_array, passes)
+    header = {}
+    for layer in _cryptomatte_layers(frame_or_array) if passes else ():
+        extra += [("cryptomatte", tuple(f"{layer.type_name}{i:02d}.{c}" for c in "RGBA"), layer.rgba(i))
+                  for i in range(layer.layer_count)]
+        header.update(metadata(layer.type_name, layer.names))
     pixels, spec = _encode(ext, bits, color, extra)
+    for key, value in header.items():
+        spec.attribute(key, value)
     tmp = _reserve_temp(path, ext)
     try:
         _write_with_oiio(tmp, pixels, spec, path)
@@ -177,6 +187,12 @@ def _gather(path, frame_or_array, passes):
                           np.where(value == np.inf, 0, value) if attr in _INF_BACKGROUND else value)
         extra.append((attr, names, value))
     return color, extra
+
+
+def _cryptomatte_layers(frame) -> list:
+    """The frame's Cryptomatte types, ranked with the scene's names (float32 channels: ids are bit patterns)."""
+    samples = getattr(frame, "cryptomatte", None)
+    return [] if samples is None else list(samples.layers().values())
 
 
 def _reject_nonfinite(path, what, values):

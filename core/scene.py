@@ -34,7 +34,11 @@ SSAA_COUNTS = (4, 9, 16)
 #   triangle  the pixel's triangle, numbered over Scene.meshes' triangles in order
 #             (mesh 0's first, then mesh 1's...), -1 for background
 #   mesh      the index in Scene.meshes of the pixel's triangle's mesh, -1 for background
-PASSES = ("depth", "distance", "normal", "uv", "coverage", "triangle", "mesh")
+#   cryptomatte_object, cryptomatte_material: Cryptomatte (core/cryptomatte.py), the one
+#             coverage-weighted pass: each pixel's ids ranked by the share of its samples
+#             (MSAA's, or SSAA's sub-samples) whose visible triangle they name
+PASSES = ("depth", "distance", "normal", "uv", "coverage", "triangle", "mesh",
+          "cryptomatte_object", "cryptomatte_material")
 # Per-pixel data the core computes for itself (TAA's reprojection), never
 # written to files: "mesh_index" is the "mesh" pass under its internal name.
 INTERNAL_PASSES = ("mesh_index",)
@@ -418,6 +422,8 @@ class RenderSettings:
     # Added to every mip level D: negative sharpens, positive blurs. TAA adds
     # -0.5 log2 N of its own, since N jittered sub-frames sample a pixel N times.
     lod_bias: float = 0.0
+    # Cryptomatte's ranks kept per pixel (Blender's pass_cryptomatte_depth; 6: three RGBA layers)
+    cryptomatte_levels: int = 6
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -462,6 +468,13 @@ class RenderSettings:
             raise ValueError(f"render settings: lod_bias {self.lod_bias!r} must be a number") from None
         if not np.isfinite(self.lod_bias) or abs(self.lod_bias) > 32:
             raise ValueError(f"render settings: lod_bias {self.lod_bias!r} must be a finite number in [-32, 32]")
+        if not _is_int(self.cryptomatte_levels) or not 1 <= self.cryptomatte_levels <= 16:
+            raise ValueError(f"render settings: cryptomatte_levels {self.cryptomatte_levels!r} must be an "
+                             "integer in [1, 16]")
+        if self.aa == "TAA" and any(p.startswith("cryptomatte") for p in self.passes):
+            raise ValueError("render settings: Cryptomatte needs one fixed set of samples per pixel, and TAA "
+                             "blends jittered sub-frames with a history; use MSAA (its coverage samples) or "
+                             "SSAA (its sub-samples)")
         if self.region is not None:
             r = tuple(self.region) if hasattr(self.region, "__iter__") else ()
             if (len(r) != 4 or not all(_is_int(v) for v in r)

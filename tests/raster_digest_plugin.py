@@ -11,10 +11,12 @@ import tessera
 
 
 def frame_digest(frame):
-    """SHA-256 of the frame's colour, depth and coverage (those it has), byte for byte."""
+    """SHA-256 of the frame's colour, depth, coverage and Cryptomatte's per-sample triangles
+    (those it has), byte for byte."""
     h = hashlib.sha256()
-    for name in ("color", "depth", "coverage"):
-        a = getattr(frame, name)
+    samples = getattr(frame, "cryptomatte", None)
+    for name, a in (("color", frame.color), ("depth", frame.depth), ("coverage", frame.coverage),
+                    ("sample_triangle", None if samples is None else samples.triangles)):
         h.update(name.encode())
         if a is not None:
             h.update(np.ascontiguousarray(a).tobytes())

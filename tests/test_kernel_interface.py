@@ -32,7 +32,8 @@ def test_python_constants_are_the_modules():
     for name in ("SUBPIXEL_BITS", "SUBPIXEL_ONE", "GUARD_BAND", "TILE_SIZE", "MAX_SAMPLES", "MAX_THREADS",
                  "LIGHT_MIN_DISTANCE", "COLOR_MAX", "MAX_ANISOTROPY", "MESH_NONE", "PIECE_WHOLE", "PIECE_SWAPPED",
                  "MATERIAL_STRIDE", "LIGHT_STRIDE", "INT_PARAMS", "FLOAT_PARAMS", "STATS_COUNT",
-                 "LIGHT_POINT", "LIGHT_SUN", "LIGHT_SPOT", "P_PASS_MESH_INDEX", "F_LOD_BIAS", "S_TILES"):
+                 "LIGHT_POINT", "LIGHT_SUN", "LIGHT_SPOT", "P_PASS_MESH_INDEX", "F_LOD_BIAS", "S_TILES",
+                 "P_PASS_SAMPLE_TRIANGLE", "TRIANGLE_NONE"):
         assert hasattr(L, name), name
     assert L.SUBPIXEL_ONE == 1 << L.SUBPIXEL_BITS
     assert np.float32(L.COLOR_MAX) == L.COLOR_MAX and np.isfinite(np.float32(L.COLOR_MAX))
@@ -154,14 +155,14 @@ def frame_buffers():
     """render_tiles' buffers for a small demo frame with every pass."""
     scene = demo_scene(48, 32)
     settings = demo_settings(48, 32, aa="MSAA", aa_samples=4, shading="GOURAUD",
-                             passes=("depth", "normal", "uv", "coverage", "mesh_index"))
+                             passes=("depth", "normal", "uv", "coverage", "mesh_index", "cryptomatte_object"))
     p = pipeline.prepare(scene, settings)
     W, H, S = settings.width, settings.height, settings.samples
     mesh = np.repeat(np.arange(len(scene.meshes), dtype=np.int32), [len(m.triangles) for m in scene.meshes])
     outputs = dict(out_color=np.zeros((H, W, 4), np.float32), out_depth=np.zeros((H, W), np.float32),
                    out_normal=np.zeros((H, W, 3), np.float32), out_uv=np.zeros((H, W, 2), np.float32),
                    out_coverage=np.zeros((H, W, S), np.int32), out_mesh_index=np.zeros((H, W), np.int32),
-                   stats=np.zeros(L.STATS_COUNT, np.int64))
+                   out_sample_triangle=np.zeros((H, W, S), np.int32), stats=np.zeros(L.STATS_COUNT, np.int64))
     buffers = pipeline.kernel_buffers(p, sample_offsets(S), mesh, outputs)
     return buffers, len(p.tile_offsets) - 1
 
@@ -193,8 +194,8 @@ def test_render_tiles_refuses_a_read_only_output(frame_buffers, name):
         _kernels.render_tiles({**buffers, name: _read_only(buffers[name])}, 0, ntiles)
 
 
-@pytest.mark.parametrize("name", ["out_color", "out_depth", "out_coverage", "tri_xy", "corner_light", "materials",
-                                  "sample_xy", "tile_offsets", "ip"])
+@pytest.mark.parametrize("name", ["out_color", "out_depth", "out_coverage", "out_sample_triangle", "tri_xy",
+                                  "corner_light", "materials", "sample_xy", "tile_offsets", "ip"])
 def test_render_tiles_refuses_a_buffer_too_small(frame_buffers, name):
     buffers, ntiles = frame_buffers
     with pytest.raises(ValueError, match=f"render_tiles: '{name}' holds"):

@@ -38,7 +38,7 @@ from raster_digest_plugin import frame_digest  # noqa: E402
 BUILDS = {"scalar": {"TESSERA_RASTER": "scalar"},
           "avx2": {"TESSERA_RASTER": "blocks"},
           "baseline": {"TESSERA_RASTER": "blocks", "TESSERA_SIMD": "0"}}
-PASSES = ("depth", "coverage")
+PASSES = ("depth", "coverage", "cryptomatte_object")   # the last: every sample's visible triangle
 SAMPLES = (1, 2, 4, 8, 16)
 
 

@@ -56,6 +56,7 @@ typedef struct {
     float *out_uv;              /* H x W x 2 */
     int32_t *out_coverage;      /* H x W x samples: triangles covering each sample, before the depth test */
     int32_t *out_mesh_index;    /* H x W: see MESH_NONE */
+    int32_t *out_sample_triangle; /* H x W x samples: each sample's visible triangle, see TRIANGLE_NONE */
     int64_t *stats;             /* STATS_COUNT: the tile workers' statistics are added to these */
 } KernelFrame;
 

@@ -63,7 +63,7 @@ enum { TESSERA_FLOAT_PARAMS(TESSERA_ENUM_OFFSET) };
     X(P_PASS_DEPTH) X(P_PASS_NORMAL) X(P_PASS_UV) X(P_SKIP_UNUSED) \
     X(P_PASS_COVERAGE) \
     X(P_REGION_X0) X(P_REGION_Y0) X(P_REGION_X1) X(P_REGION_Y1) \
-    X(P_PASS_MESH_INDEX)
+    X(P_PASS_MESH_INDEX) X(P_PASS_SAMPLE_TRIANGLE)
 enum { TESSERA_INT_PARAMS(TESSERA_ENUM_NAME) INT_PARAMS };
 
 /* Statistics, int64, summed over threads. S_SAMPLES_TESTED counts the
@@ -98,7 +98,7 @@ enum { TESSERA_SHADING_MODES(TESSERA_ENUM_CODE) };
 
 /* Markers inside records: X(name, value). */
 #define TESSERA_MARKERS(X) \
-    X(PIECE_WHOLE, -1) X(PIECE_SWAPPED, -2) X(MESH_NONE, -1)
+    X(PIECE_WHOLE, -1) X(PIECE_SWAPPED, -2) X(MESH_NONE, -1) X(TRIANGLE_NONE, -1)
 /* How a screen triangle's vertices map to its original triangle's corners:
  * the same ones in order (PIECE_WHOLE), vertices 1 and 2 swapped
  * (PIECE_SWAPPED: a clockwise triangle made counter-clockwise), or, for a
@@ -107,7 +107,9 @@ enum { TESSERA_SHADING_MODES(TESSERA_ENUM_CODE) };
  * kilometres long.
  * The mesh_index pass: per pixel, the index in the scene's meshes of the
  * triangle that also gives the pixel's depth, normal and uv (the one covering
- * most of its samples), never blended; MESH_NONE where no triangle covers it. */
+ * most of its samples), never blended; MESH_NONE where no triangle covers it.
+ * The sample_triangle output: per sample, the original triangle that won its
+ * depth test (Cryptomatte's coverage counts these), TRIANGLE_NONE where none did. */
 #define TESSERA_ENUM_MARKER(name, value) name = value,
 enum { TESSERA_MARKERS(TESSERA_ENUM_MARKER) };
 

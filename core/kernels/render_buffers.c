@@ -66,6 +66,7 @@ static int check_render_sizes(const Buf *b, long tile_begin, long tile_end)
     if (ip[P_PASS_UV]) NEED(out_uv, 2 * pixels);
     if (ip[P_PASS_COVERAGE]) NEED(out_coverage, pixels * samples);
     if (ip[P_PASS_MESH_INDEX]) NEED(out_mesh_index, pixels);
+    if (ip[P_PASS_SAMPLE_TRIANGLE]) NEED(out_sample_triangle, pixels * samples);
     const int32_t *offsets = b[A_tile_offsets].view.buf;
     const int32_t first = offsets[tile_begin], last = offsets[tile_end];
     if (first < 0 || last < first) {

@@ -24,7 +24,8 @@
     X(texture_table, INT32, 0, textures.texture_table) \
     X(out_color, FLOAT32, 1, out_color) X(out_depth, FLOAT32, 1, out_depth) X(out_normal, FLOAT32, 1, out_normal) \
     X(out_uv, FLOAT32, 1, out_uv) X(out_coverage, INT32, 1, out_coverage) \
-    X(out_mesh_index, INT32, 1, out_mesh_index) X(stats, INT64, 1, stats)
+    X(out_mesh_index, INT32, 1, out_mesh_index) X(out_sample_triangle, INT32, 1, out_sample_triangle) \
+    X(stats, INT64, 1, stats)
 
 #define RENDER_ENUM(name, type, writable, field) A_##name,
 enum { TESSERA_RENDER_BUFFERS(RENDER_ENUM) RENDER_ARGS };

@@ -81,6 +81,21 @@ static int64_t drain_tiles(PoolJob *pool_job)
     return claimed;
 }
 
+/* The tile's per-sample visible triangles into out_sample_triangle, as their
+ * original indices (screen triangles are clipped pieces, which Cryptomatte
+ * must count as the triangle they came from); ids NULL: an empty tile. */
+static void write_sample_triangles(const KernelFrame *f, const int32_t *ids, int tx0, int ty0, int tx1, int ty1)
+{
+    const int samples = f->ip[P_SAMPLES], W = f->ip[P_WIDTH], H = f->ip[P_HEIGHT];
+    const size_t n = (size_t)(tx1 - tx0) * samples;
+    for (int py = ty0; py < ty1; py++) {
+        int32_t *out = f->out_sample_triangle + ((int64_t)(H - 1 - py) * W + tx0) * samples;
+        const int32_t *row = ids ? ids + ((size_t)(py - ty0) * TILE_SIZE) * samples : NULL;
+        for (size_t i = 0; i < n; i++)
+            out[i] = row && row[i] >= 0 ? f->tri.orig[row[i]] : TRIANGLE_NONE;
+    }
+}
+
 static void tile_task(PoolJob *pool_job, void *ctx, int seat, int64_t first)
 {
     TileJob *job = ctx;
@@ -127,6 +142,7 @@ static void tile_task(PoolJob *pool_job, void *ctx, int seat, int64_t first)
                     memset(f->out_coverage + ((int64_t)(H - 1 - py) * W + tx0) * samples, 0,
                            (size_t)(tx1 - tx0) * samples * sizeof(int32_t));
             }
+            if (f->ip[P_PASS_SAMPLE_TRIANGLE]) write_sample_triangles(f, NULL, tx0, ty0, tx1, ty1);
             stats[S_SHADE_NS] += now_ns() - t0;
             stats[S_TILES]++;
             continue;
@@ -140,6 +156,7 @@ static void tile_task(PoolJob *pool_job, void *ctx, int seat, int64_t first)
                 memcpy(f->out_coverage + ((int64_t)(H - 1 - py) * W + tx0) * samples,
                        coverage + (size_t)(py - ty0) * TILE_SIZE * samples,
                        (size_t)(tx1 - tx0) * samples * sizeof(int32_t));
+        if (f->ip[P_PASS_SAMPLE_TRIANGLE]) write_sample_triangles(f, ids, tx0, ty0, tx1, ty1);
         int64_t t1 = now_ns();
         shade_tile(f, tx0, ty0, tx1, ty1, ids, stats, batch, variant);
         int64_t t2 = now_ns();

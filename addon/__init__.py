@@ -2,7 +2,8 @@
 
 Import hierarchy (one direction only):
     __init__ -> engine, properties, panels, export
-    engine   -> export (Blender data -> tessera.Scene), result (tessera.Frame -> RenderResult)
+    engine   -> export (Blender data -> tessera.Scene), result (tessera.Frame -> RenderResult),
+                cryptomatte (its passes and metadata; result uses it too)
     export   -> tessera (the core; never imports bpy)
 Nothing in tessera imports from here.
 """

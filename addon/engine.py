@@ -19,7 +19,7 @@ import bpy
 
 import tessera
 
-from . import taa_history, timings
+from . import cryptomatte, taa_history, timings
 from .export.texture_cache import TEXTURES
 from .properties import samples_for
 from .result import core_passes, index_planes, register_passes, write_frame
@@ -156,8 +156,10 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
                                        progress=lambda f, i=i: self.update_progress((i + f) / len(views)))
             timed.add_core_report(frame.report)
             with timed.phase("result write"):
+                crypto, header = cryptomatte.planes(frame, scene_for_view, exported, view_layer)
                 write_frame(self, frame, exported.region, layer=view_layer.name, view=view,
-                            extra=index_planes(frame, scene_for_view, exported))
+                            extra={**index_planes(frame, scene_for_view, exported), **crypto})
+                cryptomatte.stamp(self, header)
             warnings += [w for w in frame.report.warnings if w not in warnings]
             reports.append(frame.report)
         for warning in warnings:

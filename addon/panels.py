@@ -146,6 +146,10 @@ class TESSERA_PT_passes(TesseraPanel, bpy.types.Panel):
         col.prop(view_layer.tessera, "use_pass_distance")
         col.prop(view_layer.tessera, "use_pass_normal_camera")
         col.prop(view_layer.tessera, "use_pass_instance")
+        # Blender's own Cryptomatte switches, which Cycles reads too (cryptomatte.py)
+        col.prop(view_layer, "use_pass_cryptomatte_object", text="Cryptomatte Object")
+        col.prop(view_layer, "use_pass_cryptomatte_material", text="Cryptomatte Material")
+        layout.prop(view_layer, "pass_cryptomatte_depth", text="Cryptomatte Levels")
 
 
 classes = (TESSERA_PT_shading, TESSERA_PT_sampling, TESSERA_PT_viewport, TESSERA_PT_textures, TESSERA_PT_performance, TESSERA_PT_passes)

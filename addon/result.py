@@ -11,6 +11,8 @@ pixel's one triangle (core's mesh and triangle passes), never a blend of two.
 """
 import numpy as np
 
+from . import cryptomatte
+
 BACKGROUND_DEPTH = 1e10
 # Floats of the widest pass written at once: 2 MiB, so that the band, flipped into
 # a buffer reused for every band, is still in cache when Blender copies it into
@@ -38,6 +40,7 @@ def register_passes(engine, scene, view_layer):
         engine.register_pass(scene, view_layer, "InstanceID", 1, "X", 'VALUE')
     if own is not None and own.use_pass_normal_camera:
         engine.register_pass(scene, view_layer, "NormalCamera", 3, "XYZ", 'VECTOR')
+    cryptomatte.register_passes(engine, scene, view_layer)
 
 
 def core_passes(view_layer) -> tuple:
@@ -49,7 +52,7 @@ def core_passes(view_layer) -> tuple:
               ("uv", view_layer.use_pass_uv), ("mesh", view_layer.use_pass_object_index or instance),
               ("triangle", view_layer.use_pass_material_index),
               ("distance", own is not None and own.use_pass_distance))
-    return tuple(name for name, on in wanted if on)
+    return tuple(name for name, on in wanted if on) + cryptomatte.core_passes(view_layer)
 
 
 def instance_ids(scene) -> np.ndarray:

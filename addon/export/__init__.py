@@ -100,11 +100,15 @@ class Export:
     seconds: float = 0.0                           # time taken
     object_pass_index: dict = field(default_factory=dict)   # Mesh.key -> its object's pass_index
     material_pass_index: list = field(default_factory=list)  # per scene material: its pass_index
+    # the names Cycles' Cryptomatte hashes: Mesh.key -> its object's name (an instance's: the
+    # instanced object's); per scene material, its Blender name (None: the default, a holdout)
+    object_names: dict = field(default_factory=dict)
+    material_names: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)    # seconds per step (see bench/export.py)
 
 
 class _Geometry:
-    __slots__ = ("mesh", "name", "rest", "need_uv", "uv_maps", "uses", "owners", "pass_index")
+    __slots__ = ("mesh", "name", "rest", "need_uv", "uv_maps", "uses", "owners", "pass_index", "object_names")
 
     def __init__(self, mesh, name, rest=None):
         self.mesh, self.name = mesh, name
@@ -114,6 +118,7 @@ class _Geometry:
         self.uses: list = []
         self.owners: set = set()      # original objects (and instancers) whose change changes it
         self.pass_index: dict = {}    # each use's Mesh.key -> its object's pass_index (the IndexOB pass)
+        self.object_names: dict = {}  # each use's Mesh.key -> its object's name (Cryptomatte)
 
 
 def clear_caches():
@@ -161,6 +166,7 @@ class MaterialTable:
         self.materials: list = []
         self.infos: list = []
         self.pass_indices: list = []   # each material's pass_index (the IndexMA pass), 0 for the default
+        self.names: list = []          # each material's Blender name, None for the default (Cryptomatte)
         self._index: dict = {}
         self._holdout = None
 
@@ -177,6 +183,7 @@ class MaterialTable:
             self.materials.append(info.material)
             self.infos.append(info)
             self.pass_indices.append(0 if bl_material is None else int(getattr(bl_material, "pass_index", 0)))
+            self.names.append(None if bl_material is None else bl_material.name)
         return i
 
     def holdout(self) -> int:
@@ -185,6 +192,7 @@ class MaterialTable:
             self.materials.append(tessera.Material("holdout", kd=(0, 0, 0), holdout=True))
             self.infos.append(_material.MaterialInfo(self.materials[-1]))
             self.pass_indices.append(0)
+            self.names.append(None)
         return self._holdout
 
 
@@ -240,6 +248,7 @@ def walk_instances(depsgraph, table: MaterialTable, log, tm=None):
         key_of_use = _instance_key(inst, obj)
         g.uses.append((matrix, lut, name, key_of_use))
         g.pass_index[key_of_use] = int(getattr(obj, "pass_index", 0))
+        g.object_names[key_of_use] = obj.name
 
     for what, names in sorted(unsupported.items()):
         shown = ", ".join(f"'{n}'" for n in sorted(names)[:5]) + (" ..." if len(names) > 5 else "")
@@ -323,6 +332,8 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
     object_pass_index = {k: v for g in geometries.values() for k, v in g.pass_index.items()}
     return Export(scene=tscene, width=width, height=height, background=background, region=region,
                   object_pass_index=object_pass_index, material_pass_index=list(table.pass_indices),
+                  object_names={k: v for g in geometries.values() for k, v in g.object_names.items()},
+                  material_names=list(table.names),
                   warnings=log.warnings, notes=log.notes, seconds=time.perf_counter() - t0, timings=dict(tm))
 
 

@@ -23,7 +23,9 @@ SETTING = "Render Properties > Performance > Memory Budget, scene.tessera.memory
 TEXEL_BYTES = 16 * 4 / 3       # float32 RGBA level 0 and its pyramid
 # Blender result channels a core pass becomes (mesh: IndexOB and InstanceID; triangle: IndexMA;
 # NormalCamera's 3 more beside Normal are not counted)
-PASS_CHANNELS = {"depth": 1, "normal": 3, "uv": 3, "mesh": 2, "triangle": 1, "distance": 1}
+PASS_CHANNELS = {"depth": 1, "normal": 3, "uv": 3, "mesh": 2, "triangle": 1, "distance": 1,
+                 # three RGBA passes at Blender's default pass_cryptomatte_depth (6)
+                 "cryptomatte_object": 12, "cryptomatte_material": 12}
 RESULT_PART = "Blender's render result"
 
 

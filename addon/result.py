@@ -15,6 +15,8 @@ passes), so that scripts and compositor setups made for Cycles find them.
 import bpy
 import numpy as np
 
+from . import cryptomatte
+
 OBJECT_INDEX, MATERIAL_INDEX = (("Object Index", "Material Index") if bpy.app.version >= (5, 0, 0)
                                 else ("IndexOB", "IndexMA"))
 
@@ -47,6 +49,7 @@ def register_passes(engine, scene, view_layer):
         engine.register_pass(scene, view_layer, "InstanceID", 1, "X", 'VALUE')
     if own is not None and own.use_pass_normal_camera:
         engine.register_pass(scene, view_layer, "NormalCamera", 3, "XYZ", 'VECTOR')
+    cryptomatte.register_passes(engine, scene, view_layer)
 
 
 def core_passes(view_layer) -> tuple:
@@ -59,7 +62,7 @@ def core_passes(view_layer) -> tuple:
               ("triangle", view_layer.use_pass_material_index),
               ("distance", own is not None and own.use_pass_distance),
               ("vector", view_layer.use_pass_vector))
-    return tuple(name for name, on in wanted if on)
+    return tuple(name for name, on in wanted if on) + cryptomatte.core_passes(view_layer)
 
 
 def instance_ids(scene) -> np.ndarray:

@@ -31,3 +31,5 @@ class Frame:
     mesh: Optional[np.ndarray] = None
     # (H, W, 4) float32: Cycles' Vector pass in pixels, y up (motion.py)
     vector: Optional[np.ndarray] = None
+    # the Cryptomatte passes' samples (tessera.cryptomatte.CryptomatteSamples): .layers() ranks them
+    cryptomatte: Optional[object] = None

@@ -8,6 +8,7 @@ place, so no half-written file ever has a final name.
 """
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import os
@@ -35,12 +36,18 @@ SAMPLE_RULE = ("every pass but coverage comes from one surface per pixel: the tr
                "pixel's samples (the one whose depth, normal and uv it shows), never a blend of two")
 
 
-def _passes(frame) -> dict:
-    return {name: getattr(frame, name) for name in PASS_CONVENTIONS if getattr(frame, name, None) is not None}
+UNITS = "scene units (Blender: metres at a unit scale of 1)"
+MATRIX_LAYOUT = "row-major, column vectors: p_world = M @ p_camera (homogeneous)"
 
 
-def frame_record(frame, camera) -> dict:
-    """The sidecar's content: JSON-able (lists, numbers, strings)."""
+def _passes(frame, only=None) -> dict:
+    return {name: getattr(frame, name) for name in PASS_CONVENTIONS
+            if getattr(frame, name, None) is not None and (only is None or name in only)}
+
+
+def frame_record(frame, camera, extra=None, only=None) -> dict:
+    """The sidecar's content: JSON-able (lists, numbers, strings). ``extra``: more
+    passes, name -> (array, conventions); ``only``: the core passes to state (default all)."""
     H, W = frame.color.shape[:2]
     c = camera_conventions(camera, W, H)
     listed = lambda a: None if a is None else np.asarray(a, np.float64).tolist()  # noqa: E731
@@ -50,7 +57,9 @@ def frame_record(frame, camera) -> dict:
         "color": {"meaning": "scene-linear RGB, alpha premultiplied", "rows": "top row first"},
         "rows": "every array is stored top row first (row 0 is the top of the image)",
         "sample": SAMPLE_RULE,
-        "passes": {name: PASS_CONVENTIONS[name] for name in _passes(frame)},
+        "units": UNITS,
+        "passes": {**{name: PASS_CONVENTIONS[name] for name in _passes(frame, only)},
+                   **{name: conventions for name, (_, conventions) in (extra or {}).items()}},
         "camera": {
             "orthographic": c["orthographic"],
             "K_opencv": listed(c["K"]),
@@ -61,8 +70,32 @@ def frame_record(frame, camera) -> dict:
             "axes": {"opencv": "x right, y down, looking down +z",
                      "blender": "x right, y up, looking down -z (Blender's and OpenGL's camera)"},
             "projection_opengl": listed(c["projection"]),
+            "matrix_layout": MATRIX_LAYOUT,
         },
     }
+
+
+def header_attributes(record: dict) -> dict:
+    """The sidecar's facts as EXR header entries (``tessera/...``): strings, and the
+    matrices as matrix33 / matrix44 (MATRIX_LAYOUT); ``tessera/conventions`` is the
+    whole sidecar as JSON, for a reader that wants one entry."""
+    cam = record["camera"]
+    out = {"tessera/version": record["tessera"], "tessera/units": record["units"],
+           "tessera/rows": record["rows"], "tessera/sample": record["sample"],
+           "tessera/camera_axes_opencv": cam["axes"]["opencv"],
+           "tessera/camera_axes_blender": cam["axes"]["blender"],
+           "tessera/matrix_layout": MATRIX_LAYOUT,
+           "tessera/camera_to_world_blender": np.array(cam["camera_to_world_blender"]),
+           "tessera/camera_to_world_opencv": np.array(cam["camera_to_world_opencv"]),
+           "tessera/orthographic": int(cam["orthographic"])}
+    if cam["K_opencv"] is not None:
+        out["tessera/K_opencv"] = np.array(cam["K_opencv"])
+        out["tessera/K_convention"] = cam["K_convention"]
+    for name, conventions in record["passes"].items():
+        for key, value in conventions.items():
+            out[f"tessera/{name}/{key}"] = value if isinstance(value, str) else json.dumps(value)
+    out["tessera/conventions"] = json.dumps(record, allow_nan=True)
+    return out
 
 
 def _atomic(path: str, write) -> None:
@@ -80,11 +113,13 @@ def _atomic(path: str, write) -> None:
         raise
 
 
-def write_npz(path, frame, camera) -> None:
-    """The colour, every pass the frame has, K (NaN for an orthographic camera) and the poses."""
+def write_npz(path, frame, camera, extra=None, only=None) -> None:
+    """The colour, the frame's passes (``only`` those, if given) and ``extra``'s, K (NaN for an
+    orthographic camera) and the poses."""
     H, W = frame.color.shape[:2]
     c = camera_conventions(camera, W, H)
-    arrays = {"color": frame.color, **_passes(frame),
+    arrays = {"color": frame.color, **_passes(frame, only),
+              **{name: array for name, (array, _) in (extra or {}).items()},
               "K_opencv": c["K"] if c["K"] is not None else np.full((3, 3), np.nan),
               "camera_to_world_opencv": c["camera_to_world_opencv"],
               "camera_to_world_blender": c["camera_to_world_opengl"]}
@@ -96,16 +131,33 @@ def write_npz(path, frame, camera) -> None:
     _atomic(path, write)
 
 
-def write_sidecar(path, frame, camera) -> None:
-    text = json.dumps(frame_record(frame, camera), indent=1, allow_nan=True)
+def write_sidecar(path, frame, camera, extra=None, only=None) -> None:
+    text = json.dumps(frame_record(frame, camera, extra, only), indent=1, allow_nan=True)
     _atomic(path, lambda f: f.write(text.encode()))
 
 
-def write_sample(stem, frame, camera) -> tuple:
-    """``stem``.exr (colour and passes), ``stem``.npz and ``stem``.json; their paths."""
+def _exr_channels(name, array) -> tuple:
+    k = 1 if np.ndim(array) == 2 else np.shape(array)[-1]
+    return (name,) if k == 1 else tuple(f"{name}.{axis}" for axis in "XYZW"[:k])
+
+
+def write_sample(stem, frame, camera, extra=None, only=None) -> tuple:
+    """``stem``.exr (colour and passes, the conventions in its header), ``stem``.npz and
+    ``stem``.json; their paths. ``extra``: more passes, name -> ((H, W[, k]) array,
+    conventions dict as in PASS_CONVENTIONS); ``only``: the core passes to write
+    (default: every one the frame has)."""
     stem = os.fspath(stem)
     paths = (stem + ".exr", stem + ".npz", stem + ".json")
-    write_image(paths[0], frame, passes=True, bits=32)
-    write_npz(paths[1], frame, camera)
-    write_sidecar(paths[2], frame, camera)
+    extra = dict(extra or {})
+    record = frame_record(frame, camera, extra, only)
+    channels = [(name, _exr_channels(name, array), array) for name, (array, _) in extra.items()]
+    if only is not None:
+        frame = _only(frame, only)
+    write_image(paths[0], frame, passes=True, bits=32, extra=channels, attributes=header_attributes(record))
+    write_npz(paths[1], frame, camera, extra, only)
+    write_sidecar(paths[2], frame, camera, extra, only)
     return paths
+
+
+def _only(frame, only):
+    return dataclasses.replace(frame, **{name: None for name in PASS_CONVENTIONS if name not in only})

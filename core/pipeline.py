@@ -227,13 +227,19 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
         used = np.bincount(corners.material[tris.orig], minlength=len(scene.materials))
         used_materials = {int(i) for i in np.nonzero(used)[0]}
     textured = [scene.materials[i] for i in sorted(used_materials) if scene.materials[i].texture is not None]
+    if textured and not settings.color:
+        report.skip("texture", f"passes only: {len(textured)} textured materials left unsampled")
+        textured = []
     textures = list({id(m.texture): m.texture for m in textured}.values())
     texture_index = {id(t): i for i, t in enumerate(textures)}
     if textures:
         with report.stage("texture", f"{len(textures)} textures, mip pyramids packed"):
             texels, level_table, texture_table = pack_textures(textures)
     else:
-        report.skip("texture", "no visible material has a texture: no sampling, no UV derivatives")
+        if not settings.color and not report.skipped("texture"):
+            report.skip("texture", "passes only: no texture sampled")
+        elif not report.skipped("texture"):
+            report.skip("texture", "no visible material has a texture: no sampling, no UV derivatives")
         texels, level_table, texture_table = pack_textures([])
     filters = {m.filter or settings.texture_filter for m in textured}
     mip_filters = {"TRILINEAR", "ANISOTROPIC"}
@@ -243,13 +249,22 @@ def prepare(scene: Scene, settings: RenderSettings, cancel: Optional[Callable[[]
         report.mark("uv derivatives", "analytic screen derivatives for trilinear mip selection (in raster+shade)")
 
     materials = pack_materials(scene.materials, texture_index, settings.texture_filter, settings.skip_unused)
-    lit = settings.lighting == "BLINN_PHONG"
+    lit = settings.lighting == "BLINN_PHONG" and settings.color
     n_lights = len(scene.lights) if lit else 0
     lights = pack_lights(scene.lights, origin)
-    ip, fp = _frame_params(scene, settings, origin, n_lights, bool(textures), corners.has_colors, threads)
+    has_colors = corners.has_colors and settings.color
+    ip, fp = _frame_params(scene, settings, origin, n_lights, bool(textures), has_colors, threads)
     ip[L.P_NEED_UV_DERIVATIVES] = bool(textures) and (bool(filters & mip_filters) or not settings.skip_unused)
 
-    if not lit:
+    if not settings.color:
+        # the kernel's unlit path: one multiply-add per pixel, the least it can write into Combined
+        ip[L.P_LIGHTING] = L.LIGHTING_CODES["UNLIT"]
+        report.mark("passes only", "data passes " + (", ".join(settings.passes) or "(none)")
+                    + "; colour work left out (see the skipped lines)")
+        report.skip("lighting", "passes only: no light loop, Combined is flat base colour + emission")
+        if corners.has_colors:
+            report.skip("vertex colours", "passes only: not interpolated")
+    elif not lit:
         report.skip("lighting", "UNLIT: base colour + emission only")
     elif not scene.lights:
         report.skip("light loop", "no lights: ambient and emission only")

@@ -91,17 +91,31 @@ def check_target(path, *, passes: bool = False, bits: Optional[int] = None) -> t
     return ext, bits
 
 
-def write_image(path, frame_or_array, *, passes: bool = False, bits: Optional[int] = None) -> None:
+def write_image(path, frame_or_array, *, passes: bool = False, bits: Optional[int] = None,
+                extra: tuple = (), attributes: Optional[dict] = None) -> None:
     """Write a Frame or a linear premultiplied array (H, W[, 1|3|4]) to ``path``.
 
     The extension picks the format (see the module docstring); ``bits`` picks
     8/16 for PNG and TIFF, 16 (half) / 32 (float) for EXR. ``passes=True``
     adds the frame's passes (depth, normal, uv, ...), where present, to an EXR.
+    ``extra``: more EXR channels, (name, channel names, (H, W[, k]) array) each,
+    written as float32; ``attributes``: header entries, name -> a string, a number,
+    or a 3x3 / 4x4 matrix.
     """
     path = os.fspath(path)
-    ext, bits = check_target(path, passes=passes, bits=bits)
-    color, extra = _gather(path, frame_or_array, passes)
-    pixels, spec = _encode(ext, bits, color, extra)
+    ext, bits = check_target(path, passes=passes or bool(extra), bits=bits)
+    color, gathered = _gather(path, frame_or_array, passes)
+    for name, channels, values in extra:
+        values = np.asarray(values, np.float32)
+        values = values[:, :, None] if values.ndim == 2 else values
+        if values.shape != color.shape[:2] + (len(channels),):
+            raise ValueError(f"cannot write {path!r}: {name} has shape {values.shape} "
+                             f"for a {color.shape[1]}x{color.shape[0]} image")
+        _reject_nonfinite(path, name, values)
+        gathered.append((name, tuple(channels), values))
+    pixels, spec = _encode(ext, bits, color, gathered)
+    for name, value in (attributes or {}).items():
+        _set_attribute(spec, name, value)
     tmp = _reserve_temp(path, ext)
     try:
         _write_with_oiio(tmp, pixels, spec, path)
@@ -222,6 +236,22 @@ def _encode(ext, bits, color, extra):
             spec.attribute("CompressionQuality", 95)
     spec.attribute("Software", f"Tessera {_version()}")
     return pixels, spec
+
+
+def _set_attribute(spec, name: str, value) -> None:
+    if isinstance(value, str):
+        spec.attribute(name, value)
+    elif isinstance(value, (bool, int, np.integer)):
+        spec.attribute(name, int(value))
+    elif np.ndim(value) == 0:
+        spec.attribute(name, float(value))
+    else:
+        m = np.asarray(value, np.float32)
+        kinds = {(3, 3): "matrix33", (4, 4): "matrix44"}
+        if m.shape not in kinds:
+            raise ValueError(f"header attribute {name!r}: expected a string, a number or a 3x3/4x4 matrix, "
+                             f"got shape {m.shape}")
+        spec.attribute(name, oiio.TypeDesc(kinds[m.shape]), tuple(m.reshape(-1).tolist()))
 
 
 def _version() -> str:

@@ -418,6 +418,10 @@ class RenderSettings:
     # Added to every mip level D: negative sharpens, positive blurs. TAA adds
     # -0.5 log2 N of its own, since N jittered sub-frames sample a pixel N times.
     lod_bias: float = 0.0
+    # False: a passes-only render. The data passes are made as usual, but no
+    # light, texture or vertex colour is evaluated: Combined holds each
+    # surface's flat base colour (the kernel's cheapest shade) and its alpha.
+    color: bool = True
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -436,7 +440,7 @@ class RenderSettings:
                              "for SSAA (k x k samples, k = 2, 3, 4)")
         if self.aa == "TAA" and not 1 <= self.aa_samples <= 1024:
             raise ValueError(f"render settings: aa_samples {self.aa_samples!r} (TAA sub-frames) must be in [1, 1024]")
-        for name in ("backface_culling", "two_sided", "skip_unused"):
+        for name in ("backface_culling", "two_sided", "skip_unused", "color"):
             v = getattr(self, name)
             if not (isinstance(v, (bool, np.bool_)) or _is_int(v) and v in (0, 1)):
                 raise ValueError(f"render settings: {name} {v!r} must be True or False")

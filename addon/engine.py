@@ -22,8 +22,14 @@ import tessera
 from . import taa_history, timings
 from .export.texture_cache import TEXTURES
 from .properties import samples_for
-from .result import core_passes, index_planes, register_passes, write_frame
+from .result import core_passes, index_planes, register_passes, stamp_fields, write_frame
 from .settings import render_settings
+
+# Callables told of each frame rendered, (core frame, core scene, export, view
+# layer name, view name), after it is in Blender's result: the way a headless
+# script (tessera_tools.render_frames) has core's own arrays without reading
+# them back from Blender.
+FRAME_LISTENERS = []
 
 # TAA histories carried between frames (scene.tessera.taa_carry_history), by
 # scene datablock and view layer: see taa_history.
@@ -134,7 +140,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
             self._result_bytes = _budget.check_before_export(depsgraph, probe, budget, len(views))
         self.update_stats("", f"Tessera | {view_layer.name} | exporting scene")
         with timed.phase("export"):
-            exported = export_scene(depsgraph, cancel=self.test_break,
+            exported = export_scene(depsgraph, cancel=self.test_break, textures=not props.passes_only,
                                     status=lambda text: self.update_stats("", text))
         timed.export_steps = dict(exported.timings)
         if self.test_break():
@@ -158,6 +164,12 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
             with timed.phase("result write"):
                 write_frame(self, frame, exported.region, layer=view_layer.name, view=view,
                             extra=index_planes(frame, scene_for_view, exported))
+                if i == 0:   # the image's header: Blender writes the whole result's stamp data there
+                    result = self.get_result()
+                    for name, text in stamp_fields(frame, scene_for_view).items():
+                        result.stamp_data_add_field(name, text)
+            for listener in FRAME_LISTENERS:
+                listener(frame, scene_for_view, exported, view_layer.name, view)
             warnings += [w for w in frame.report.warnings if w not in warnings]
             reports.append(frame.report)
         for warning in warnings:

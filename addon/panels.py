@@ -137,6 +137,7 @@ class TESSERA_PT_passes(TesseraPanel, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         view_layer = context.view_layer
+        layout.prop(context.scene.tessera, "passes_only")
         col = layout.column(heading="Include", align=True)
         col.prop(view_layer, "use_pass_z")
         col.prop(view_layer, "use_pass_normal")

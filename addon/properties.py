@@ -85,6 +85,11 @@ class TesseraSceneSettings(bpy.types.PropertyGroup):
                     "and uses a box projection",
         default=60.0, min=0.1, soft_max=600.0, unit="TIME_ABSOLUTE")
     backface_culling: BoolProperty(name="Backface Culling", default=False)
+    passes_only: BoolProperty(
+        name="Passes Only",
+        description="Render the data passes (depth, normals, ids, ...) without lighting, textures or vertex "
+                    "colours: Combined holds each surface's flat base colour. For data sets",
+        default=False)
     two_sided: BoolProperty(
         name="Two-Sided Lighting", description="Light back faces with the flipped normal, as Eevee does",
         default=True)

@@ -65,6 +65,19 @@ def instance_ids(scene) -> np.ndarray:
     return ids
 
 
+def object_index_table(scene, exported) -> np.ndarray:
+    """IndexOB by core mesh, and 0 last (background: the mesh pass's -1 takes it)."""
+    return np.array([exported.object_pass_index.get(m.key, 0) for m in scene.meshes] + [0], np.float32)
+
+
+def material_index_table(scene, exported) -> np.ndarray:
+    """IndexMA by core triangle, and 0 last (background: the triangle pass's -1 takes it)."""
+    materials = (np.concatenate([m.material_indices for m in scene.meshes]) if scene.meshes
+                 else np.zeros(0, np.int32))
+    by_material = np.array(list(exported.material_pass_index) + [0], np.float32)
+    return by_material[np.append(materials, len(by_material) - 1)]
+
+
 def index_planes(frame, scene, exported) -> dict:
     """Copiers for IndexOB, InstanceID, IndexMA and NormalCamera, as write_frame's ``extra``:
     Blender name -> (channels, copy(out, rows, cols)) filling one band, bottom row first.
@@ -83,22 +96,32 @@ def index_planes(frame, scene, exported) -> dict:
 
     planes = {}
     if frame.mesh is not None:
-        planes["IndexOB"] = (1, from_table(frame.mesh, lambda: np.array(
-            [exported.object_pass_index.get(m.key, 0) for m in scene.meshes] + [0], np.float32)))
+        planes["IndexOB"] = (1, from_table(frame.mesh, lambda: object_index_table(scene, exported)))
         planes["InstanceID"] = (1, from_table(frame.mesh, lambda: instance_ids(scene)))
     if frame.triangle is not None:
-        def material_table():
-            materials = (np.concatenate([m.material_indices for m in scene.meshes]) if scene.meshes
-                         else np.zeros(0, np.int32))
-            by_material = np.array(list(exported.material_pass_index) + [0], np.float32)
-            return by_material[np.append(materials, len(by_material) - 1)]   # background: the trailing 0
-        planes["IndexMA"] = (1, from_table(frame.triangle, material_table))
+        planes["IndexMA"] = (1, from_table(frame.triangle, lambda: material_index_table(scene, exported)))
     if frame.normal is not None:
         # row vectors: n_camera = R n_world, R the view's rotation (orthonormal: no renormalizing)
         rotation = scene.camera.view[:3, :3].T.astype(np.float32)
         planes["NormalCamera"] = (3, lambda out, rows, cols: np.matmul(band(frame.normal, rows, cols), rotation,
                                                                        out=out))
     return planes
+
+
+def stamp_fields(frame, scene) -> dict:
+    """The conventions of tessera.dataset's sidecar as metadata text fields of Blender's own
+    image (F12, the multilayer EXR's header): the passes by core name as the result holds them,
+    Depth and Distance with Blender's 1e10 for background, matrices as JSON rows."""
+    import json  # noqa: PLC0415
+
+    from tessera.dataset import frame_record, header_attributes  # noqa: PLC0415
+
+    record = frame_record(frame, scene.camera)
+    for name in ("depth", "distance"):
+        if name in record["passes"]:
+            record["passes"][name] = dict(record["passes"][name], background=BACKGROUND_DEPTH)
+    return {name: value if isinstance(value, str) else json.dumps(np.asarray(value).tolist())
+            for name, value in header_attributes(record).items() if name != "tessera/conventions"}
 
 
 def _band_rows(width: int) -> int:

@@ -26,5 +26,6 @@ def render_settings(props, exported, passes=(), memory_budget=None):
         aa=props.aa, aa_samples=samples,
         texture_filter=props.texture_filter, backface_culling=props.backface_culling,
         two_sided=props.two_sided, background=exported.background, passes=tuple(passes),
-        threads=props.threads, region=exported.region, memory_budget=memory_budget)
+        threads=props.threads, region=exported.region, memory_budget=memory_budget,
+        color=not props.passes_only)
     return scene, settings, note

@@ -277,14 +277,15 @@ def build_meshes(geometries: dict, all_uvs: bool, log, tm, unwrap: Optional[dict
 
 
 def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Callable[[], bool]] = None,
-                 status: Optional[Callable[[str], None]] = None) -> Export:
+                 status: Optional[Callable[[str], None]] = None, textures: bool = True) -> Export:
     """Translate an evaluated depsgraph into a tessera scene.
 
     ``uvs``: export UV layers for every mesh (True), only for meshes whose
     materials sample an image (False), or also when the view layer's UV pass
     is enabled (None, the default). ``cancel()`` is polled during an xatlas
     unwrap (True raises tessera.RenderCancelled), ``status(text)`` hears its
-    progress."""
+    progress. ``textures=False`` (a passes-only render) reads no image: a textured
+    material keeps its socket's plain colour and asks for no UVs."""
     t0 = time.perf_counter()
     tm = _mesh.Timings()
     log = Log()
@@ -303,7 +304,7 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
     t = tm.lap("camera, world", t0)
 
     _texture_cache.TEXTURES.drop_removed_images()
-    table = MaterialTable(_material.MaterialConverter(log, frame=scene.frame_current))
+    table = MaterialTable(_material.MaterialConverter(log, frame=scene.frame_current, textures=textures))
     geometries, lights = walk_instances(depsgraph, table, log, tm)
     t = tm.lap("instances, lights, materials", t)
     tm["instances, lights, materials"] -= tm.get(EVALUATION_STEP, 0.0)
@@ -319,7 +320,8 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
     t = tm.lap("tessera.Scene", t)
     log.note(f"{len(meshes)} mesh instances of {sum(1 for g in geometries.values() if g.uses)} meshes, "
              f"{n_triangles} triangles, {len(lights)} lights, {len(materials)} materials; "
-             f"textures: {converter.textures_read} read, {converter.textures_cached} from cache")
+             f"textures: {converter.textures_read} read, {converter.textures_cached} from cache"
+             + (f", {converter.textures_skipped} left unread (passes only)" if converter.textures_skipped else ""))
     object_pass_index = {k: v for g in geometries.values() for k, v in g.pass_index.items()}
     return Export(scene=tscene, width=width, height=height, background=background, region=region,
                   object_pass_index=object_pass_index, material_pass_index=list(table.pass_indices),

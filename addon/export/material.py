@@ -146,12 +146,14 @@ def _value(node, names, default, material_name, log, what=None):
 class MaterialConverter:
     """Turns Blender materials into MaterialInfo, collecting warnings and notes in ``log``."""
 
-    def __init__(self, log, cache: TextureCache = TEXTURES, frame: int = 1):
+    def __init__(self, log, cache: TextureCache = TEXTURES, frame: int = 1, textures: bool = True):
         self.log = log
         self.cache = cache
         self.frame = frame            # the scene frame: image sequences and movies show its image
+        self.textures = textures      # False (a passes-only render): images are never read
         self.textures_read = 0
         self.textures_cached = 0
+        self.textures_skipped = 0
 
     def default(self) -> MaterialInfo:
         """Blender's default surface for empty slots: a default Principled BSDF."""
@@ -212,6 +214,9 @@ class MaterialConverter:
         if src.bl_idname != "ShaderNodeTexImage" or src_socket.identifier != "Color":
             self.log.warn(f"material '{name}': '{src.name}' linked into {socket.name} is not supported "
                           "(only an Image Texture's Color linked directly); using the input's value")
+            return {"kd": value * scale}, info
+        if not self.textures:
+            self.textures_skipped += 1
             return {"kd": value * scale}, info
         tex, cached = texture_for_image(src.image, name, self.log, self.cache, src.image_user, self.frame)
         if cached:

@@ -67,6 +67,9 @@ def _add_render(commands) -> None:
     p.add_argument("--width", type=int, default=None, help="pixels (default: 640, or the .blend's)")
     p.add_argument("--height", type=int, default=None, help="pixels (default: 360, or the .blend's)")
     p.add_argument("--frame", type=int, default=None, help="frame of a .blend to render (default: its current)")
+    p.add_argument("--frames", default=None, metavar="A-B",
+                   help="frames of a .blend (N or A-B), each written as a data-set sample: the -o pattern's "
+                        "#### becomes the frame number (.exr, with .npz and .json beside it); needs --passes")
     p.add_argument("--lighting", choices=LIGHTING_MODES, default=None, help="(default: BLINN_PHONG)")
     p.add_argument("--shading", choices=SHADING_MODES, default=None, help="(default: PHONG)")
     p.add_argument("--aa", choices=AA_MODES, default=None,
@@ -75,8 +78,13 @@ def _add_render(commands) -> None:
                    help="samples per pixel: MSAA 1, 2, 4, 8, 16; SSAA 4, 9, 16 (k x k); TAA sub-frames")
     p.add_argument("--texture-filter", choices=FILTERS, default=None, help="(default: TRILINEAR)")
     p.add_argument("--threads", type=int, default=None, help="worker threads, 0 = all cores (default)")
-    p.add_argument("--passes", type=_pass_list, default=(), metavar=",".join(PASSES),
-                   help="extra passes, comma-separated; stored as channels of an .exr output (demo only)")
+    p.add_argument("--passes", default=None, metavar="NAMES",
+                   help="passes, comma-separated. The demo: extra channels of an .exr output "
+                        f"({','.join(PASSES)}). A .blend: the data-set passes (depth, distance, normal, "
+                        "normal_camera, uv, object_index, material_index, instance, alpha), written per frame "
+                        "as .exr + .npz + .json")
+    p.add_argument("--passes-only", action="store_true",
+                   help="render the passes without lighting, textures or vertex colours (Combined: flat colour)")
     p.add_argument("--backface-culling", action="store_true", help="(demo only)")
     p.add_argument("--no-skip-unused", dest="skip_unused", action="store_false",
                    help="run every stage even when the scene does not need it (for benchmarks; demo only)")
@@ -181,8 +189,11 @@ def _is_blend(path: str) -> bool:
 
 
 def _run_blend(args) -> int:
-    demo_only = [flag for flag, used in (("--passes", bool(args.passes)),
-                                         ("--backface-culling", args.backface_culling),
+    if args.passes is not None or args.frames is not None:
+        return _run_frames(args)
+    if args.passes_only:
+        raise ValueError("--passes-only: name the passes too (--passes depth,normal,...)")
+    demo_only = [flag for flag, used in (("--backface-culling", args.backface_culling),
                                          ("--no-skip-unused", not args.skip_unused)) if used]
     if demo_only:
         raise ValueError(f"{', '.join(demo_only)}: not available for a .blend (set them in the file)")
@@ -190,6 +201,20 @@ def _run_blend(args) -> int:
         args, ("frame", "width", "height", "lighting", "shading", "aa", "aa_samples", "texture_filter", "threads")),
         "--", args.scene]
     return run_blender_module("tessera_tools.render_blend", argv)
+
+
+def _run_frames(args) -> int:
+    """--passes / --frames on a .blend: data-set samples per frame (tessera_tools.render_frames)."""
+    if args.passes is None:
+        raise ValueError("--frames: name the passes to write (--passes depth,normal,...)")
+    unused = [flag for flag, used in (("--backface-culling", args.backface_culling),
+                                      ("--no-skip-unused", not args.skip_unused)) if used]
+    if unused:
+        raise ValueError(f"{', '.join(unused)}: not available for a .blend (set them in the file)")
+    argv = ["-o", args.output, "--passes", args.passes, *_options(
+        args, ("frames", "frame", "passes_only", "width", "height", "lighting", "shading", "aa", "aa_samples",
+               "texture_filter", "threads")), "--", args.scene]
+    return run_blender_module("tessera_tools.render_frames", argv)
 
 
 def _run_compare(args) -> int:
@@ -207,19 +232,25 @@ def _run_render(args) -> int:
             raise ValueError(f"cannot read scene {args.scene!r}: unsupported scene file (known: .blend, "
                              "rendered through Blender)")
         return _run_blend(args)
+    if args.frames is not None:
+        raise ValueError("--frames: only for a .blend (the demo has one frame)")
+    try:
+        passes = _pass_list(args.passes) if args.passes is not None else ()
+    except argparse.ArgumentTypeError as e:
+        raise ValueError(f"--passes: {e}") from None
     width = 640 if args.width is None else args.width
     height = 360 if args.height is None else args.height
     aa = args.aa or ("MSAA" if args.aa_samples is not None else "NONE")
     settings = demo_settings(
         width, height, lighting=args.lighting or "BLINN_PHONG", shading=args.shading or "PHONG", aa=aa,
         aa_samples=args.aa_samples or 4, texture_filter=args.texture_filter or "TRILINEAR",
-        threads=0 if args.threads is None else args.threads, passes=args.passes, backface_culling=args.backface_culling,
-        skip_unused=args.skip_unused)
+        threads=0 if args.threads is None else args.threads, passes=passes, backface_culling=args.backface_culling,
+        skip_unused=args.skip_unused, color=not args.passes_only)
     scene = demo_scene(width, height)
     # an unwritable output should fail before the render, not after it
-    post.check_target(args.output, passes=bool(args.passes))
+    post.check_target(args.output, passes=bool(passes))
     frame = render(scene, settings)
-    post.write_image(args.output, frame, passes=bool(args.passes))
+    post.write_image(args.output, frame, passes=bool(passes))
     print(frame.report)
     print(f"wrote {args.output}: {settings.width}x{settings.height}, "
           f"channels {','.join(post.channel_names(args.output))}, {os.path.getsize(args.output)} bytes")

@@ -146,3 +146,36 @@ def test_report_arguments_pass_through_to_the_blender_side(monkeypatch):
     assert cli.main(["report", "--runs", "1", "--scenes", "thin_wires", "--help"]) == 0
     assert seen == [("tessera_tools.aa_study", ["--runs", "1", "--scenes", "thin_wires", "--help"])]
     assert "report" in cli.build_parser().format_help()
+
+
+def test_passes_and_frames_of_a_blend_run_render_frames_in_a_child_process(monkeypatch):
+    calls = []
+    monkeypatch.setattr(cli, "_find", lambda name: True)
+    monkeypatch.setattr(cli.subprocess, "run",
+                        lambda argv, **k: calls.append(argv) or subprocess.CompletedProcess(argv, 0))
+    assert main(["render", "a.blend", "--passes", "depth,instance", "--frames", "1-24", "--passes-only",
+                 "-o", "out/frame_####.exr"]) == 0
+    assert calls == [[sys.executable, "-m", "tessera_tools.render_frames", "-o", "out/frame_####.exr",
+                      "--passes", "depth,instance", "--frames", "1-24", "--passes-only", "--", "a.blend"]]
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["render", "a.blend", "--frames", "1-3", "-o", "f_####.exr"], "name the passes"),
+    (["render", "a.blend", "--passes-only", "-o", "f.exr"], "name the passes too"),
+    (["render", "--frames", "1-3", "-o", "f.exr"], "only for a .blend"),
+])
+def test_frames_and_passes_only_without_what_they_need_are_refused(argv, message, monkeypatch, capsys):
+    monkeypatch.setattr(cli, "_find", lambda name: True)
+    monkeypatch.setattr(cli.subprocess, "run", lambda *a, **k: pytest.fail("nothing is started"))
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_passes_only_demo_reports_what_it_left_out(tmp_path, capsys):
+    out = tmp_path / "x.exr"
+    assert main(["render", "-o", str(out), "--width", "40", "--height", "30", "--passes", "depth,mesh",
+                 "--passes-only"]) == 0
+    report = capsys.readouterr().out
+    assert "passes only" in report and "data passes depth, mesh" in report
+    assert [line.split()[1] for line in report.splitlines() if line.split()[:1] == ["lighting"]] == ["skipped"]
+    assert {"Z", "mesh"} <= set(post.channel_names(out))

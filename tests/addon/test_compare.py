@@ -7,14 +7,13 @@ child process, so nothing here touches this session's Blender state.
 import hashlib
 import pathlib
 import re
-import subprocess
-import sys
 
 import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-REPO = pathlib.Path(__file__).resolve().parents[2]
+from child_runs import build_in_child, tessera
+
 W, H = 64, 48
 GAP, LABEL = 2, 16          # tessera_tools/compare.py's layout: rows of Tessera | reference | FLIP map
 
@@ -102,14 +101,8 @@ bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "nocam.blend"))
 @pytest.fixture(scope="module")
 def blends(tmp_path_factory):
     out = tmp_path_factory.mktemp("blends")
-    done = subprocess.run([sys.executable, "-c", BUILD, str(out)], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    build_in_child(BUILD, out)
     return out
-
-
-def tessera(*argv, timeout=300):
-    return subprocess.run([sys.executable, "-m", "tessera", *map(str, argv)], cwd=REPO,
-                          capture_output=True, text=True, timeout=timeout)
 
 
 def metrics(stdout, renderer):
@@ -234,5 +227,5 @@ def test_render_blend_errors(blends, tmp_path):
     assert done.returncode == 2 and "no such file" in done.stderr and "Traceback" not in done.stderr
     done = tessera("render", blends / "cube.blend", "-o", tmp_path / "missing" / "out.png")
     assert done.returncode == 2 and "does not exist" in done.stderr
-    done = tessera("render", blends / "cube.blend", "-o", tmp_path / "out.exr", "--passes", "depth")
+    done = tessera("render", blends / "cube.blend", "-o", tmp_path / "out.exr", "--backface-culling")
     assert done.returncode == 2 and "not available for a .blend" in done.stderr

@@ -7,6 +7,8 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
+from child_runs import exr_channels
+
 
 
 def read(path):
@@ -196,17 +198,6 @@ def test_every_anti_aliasing_mode_renders_from_the_add_on(clean_scene, tmp_path,
     assert np.isfinite(img).all() and (alpha > 0.99).sum() > 200
     if aa in ("SSAA", "MSAA", "TAA"):
         assert ((alpha > 0.01) & (alpha < 0.99)).any()   # fractional coverage on the edges
-
-
-def exr_channels(path) -> dict:
-    """Every channel of a (multi-part, as Blender 5 writes, or single-part) EXR by name."""
-    out, first = {}, oiio.ImageBuf(str(path))
-    for part in range(max(1, first.nsubimages)):
-        buf = oiio.ImageBuf(str(path), part, 0)
-        pixels = buf.get_pixels(oiio.FLOAT)
-        for i, name in enumerate(buf.spec().channelnames):
-            out[name] = pixels[..., i]
-    return out
 
 
 def test_index_passes_are_cycles_indexob_and_indexma(clean_scene, tmp_path):

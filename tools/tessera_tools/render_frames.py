@@ -1,0 +1,238 @@
+"""Frames of a .blend as data-set samples: per frame a multilayer EXR (the conventions in
+its header), an ``.npz`` with the same arrays and a JSON sidecar (tessera.dataset).
+
+    python -m tessera_tools.render_frames FILE.blend --passes depth,normal,instance
+        --frames 1-24 -o out/frame_####.exr [--passes-only] [--width W --height H] [--aa ...]
+
+(``tessera render FILE.blend --passes ... --frames ... -o ...`` runs this in a Python
+that has ``bpy``.) From a script, in a process of its own (bpy wants the main thread)::
+
+    from tessera_tools.render_frames import render_frames
+    done = render_frames("scene.blend", range(1, 25), "out/frame_####.exr",
+                         ("depth", "normal", "instance"), {"passes_only": True})
+    for frame in done:
+        print(frame.number, frame.paths, frame.seconds)
+        print(frame.report)            # core's render report: what ran, what was left out
+
+Each frame is rendered by Blender's F12 path with the engine TESSERA (so the file's
+own settings, visibility and modifiers apply), with only the asked-for passes'
+view-layer flags on; the files are written from core's arrays, not read back from
+Blender. Every file goes to a temporary name first and is renamed into place.
+Everything is checked before the first render: a bad pass name, frame range or
+output pattern writes nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass
+
+from .pass_table import PASS_TABLE, flags_off_and_on, parse_passes, sample_passes
+
+_HASHES = re.compile(r"#+")
+# scene.tessera settings a caller may set; width, height and aa/aa_samples are handled apart
+SETTINGS = ("lighting", "shading", "texture_filter", "threads", "passes_only", "memory_budget")
+
+
+@dataclass
+class FrameDone:
+    number: int
+    paths: tuple        # (.exr, .npz, .json)
+    report: object      # tessera's RenderReport of the frame
+    seconds: float      # the render and the writes, wall clock
+
+
+def parse_frames(text) -> tuple:
+    """``"1-24"``, ``"7"`` (or an int, or a sequence of ints) -> the frame numbers; ValueError if bad."""
+    if isinstance(text, int):
+        return (text,)
+    if not isinstance(text, str):
+        frames = tuple(text)
+        if not frames or not all(isinstance(f, int) for f in frames):
+            raise ValueError(f"--frames {text!r}: expected frame numbers")
+        return frames
+    m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", text)
+    if m is None:
+        raise ValueError(f"--frames {text!r}: expected N or A-B (e.g. 1-24)")
+    first = int(m.group(1))
+    last = int(m.group(2)) if m.group(2) is not None else first
+    if last < first:
+        raise ValueError(f"--frames {text!r}: the range ends before it starts")
+    return tuple(range(first, last + 1))
+
+
+def frame_path(pattern: str, frame: int) -> str:
+    """Blender's rule: the last run of ``#`` becomes the frame number, zero-padded to its length."""
+    runs = list(_HASHES.finditer(pattern))
+    if not runs:
+        return pattern
+    run = runs[-1]
+    return pattern[:run.start()] + str(frame).zfill(run.end() - run.start()) + pattern[run.end():]
+
+
+def check_output(pattern: str, frames) -> list:
+    """Each frame's file stem (path without .exr); ValueError naming what is wrong."""
+    if not pattern.lower().endswith(".exr"):
+        raise ValueError(f"-o {pattern!r}: the output must be an .exr file pattern (e.g. out/frame_####.exr)")
+    if len(frames) > 1 and "#" not in os.path.basename(pattern):
+        raise ValueError(f"-o {pattern!r}: {len(frames)} frames need #### in the file name for the frame number")
+    folder = os.path.dirname(os.path.abspath(pattern))
+    if not os.path.isdir(folder):
+        raise ValueError(f"-o {pattern!r}: folder {folder!r} does not exist")
+    return [frame_path(pattern, f)[:-4] for f in frames]
+
+
+def render_frames(blend, frames, output_pattern, passes, settings=None, log=None) -> list:
+    """Render ``frames`` of ``blend`` into ``output_pattern`` (``####``: the frame number) with
+    ``passes`` (names of pass_table.PASS_TABLE); ``settings``: scene.tessera overrides (SETTINGS)
+    and ``width``, ``height``, ``aa``, ``aa_samples``. Returns a FrameDone per frame.
+    Needs bpy, on the thread that imported it; ``log(text)`` hears a line per frame."""
+    import bpy  # noqa: PLC0415 - the names above are checked without Blender
+
+    from tessera import dataset  # noqa: PLC0415
+    from tessera_addon import engine  # noqa: PLC0415
+    from tessera_addon.session import InputError, ensure_registered, open_blend  # noqa: PLC0415
+
+    from .common import set_tessera_aa  # noqa: PLC0415
+
+    names = parse_passes(passes)
+    frames = parse_frames(frames)
+    stems = check_output(os.fspath(output_pattern), frames)
+    settings = dict(settings or {})
+    unknown = set(settings) - set(SETTINGS) - {"width", "height", "aa", "aa_samples"}
+    if unknown:
+        raise ValueError(f"render_frames: unknown settings {sorted(unknown)}; known: "
+                         f"{', '.join(SETTINGS)}, width, height, aa, aa_samples")
+    ensure_registered()
+    try:
+        scene = open_blend(os.fspath(blend))
+        _apply(scene, settings, set_tessera_aa)
+    except InputError as e:
+        raise ValueError(str(e)) from None
+    layer = bpy.context.view_layer
+    for flag, on in flags_off_and_on(names).items():
+        owner, _, attr = flag.rpartition(".")
+        setattr(getattr(layer, owner) if owner else layer, attr, on)
+    r = scene.render
+    r.engine = "TESSERA"
+    r.use_single_layer = True          # the active view layer only
+    r.use_compositing = False          # the files come from core's arrays: Blender's post is wasted
+    r.use_sequencer = False
+
+    caught = []
+
+    def listen(frame, core_scene, exported, layer_name, view):
+        if layer_name == layer.name and not view:
+            caught.append((frame, core_scene, exported))
+
+    done = []
+    engine.FRAME_LISTENERS.append(listen)
+    try:
+        for number, stem in zip(frames, stems):
+            t0 = time.perf_counter()
+            caught.clear()
+            scene.frame_set(number)
+            try:
+                bpy.ops.render.render()
+            except RuntimeError as e:
+                raise RenderError(f"frame {number}: {str(e).strip()}") from None
+            if not caught:
+                raise RenderError(f"frame {number}: the engine rendered no frame (see the messages above)")
+            frame, core_scene, exported = caught[-1]
+            core, extra = sample_passes(names, frame, core_scene, exported)
+            paths = dataset.write_sample(stem, frame, core_scene.camera, extra=extra, only=core)
+            done.append(FrameDone(number, paths, frame.report, time.perf_counter() - t0))
+            if log is not None:
+                log(f"frame {number}: wrote {', '.join(paths)} in {done[-1].seconds:.2f} s")
+    finally:
+        engine.FRAME_LISTENERS.remove(listen)
+    return done
+
+
+class RenderError(RuntimeError):
+    """A frame did not render (exit 1)."""
+
+
+def _apply(scene, settings, set_tessera_aa) -> None:
+    r = scene.render
+    if settings.get("width") is not None or settings.get("height") is not None:
+        for name in ("width", "height"):
+            v = settings.get(name)
+            if v is not None and not (isinstance(v, int) and 1 <= v <= 65536):
+                raise ValueError(f"{name} {v!r} must be an integer between 1 and 65536")
+        r.resolution_x = settings.get("width") or r.resolution_x
+        r.resolution_y = settings.get("height") or r.resolution_y
+        r.resolution_percentage = 100
+    props = scene.tessera
+    for name in SETTINGS:
+        if settings.get(name) is not None:
+            setattr(props, name, settings[name])
+    set_tessera_aa(props, settings.get("aa"), settings.get("aa_samples"))
+
+
+def build_parser():
+    p = argparse.ArgumentParser(
+        prog="tessera render",
+        description="Render frames of FILE.blend with Tessera as data-set samples: per frame an EXR, an .npz "
+                    "and a JSON sidecar. The file is never saved.")
+    p.add_argument("file", metavar="FILE.blend")
+    p.add_argument("-o", "--output", required=True, help="EXR pattern, #### = the frame number")
+    p.add_argument("--passes", required=True, help=f"comma-separated: {','.join(PASS_TABLE)}")
+    p.add_argument("--frames", help="N or A-B (default: --frame, or the file's current frame)")
+    p.add_argument("--frame", type=int, help="one frame")
+    p.add_argument("--passes-only", action="store_true", help="no lighting, textures or vertex colours")
+    p.add_argument("--width", type=int)
+    p.add_argument("--height", type=int)
+    p.add_argument("--lighting", choices=("BLINN_PHONG", "UNLIT"))
+    p.add_argument("--shading", choices=("FLAT", "GOURAUD", "PHONG"))
+    p.add_argument("--aa", choices=("NONE", "SSAA", "MSAA", "FXAA", "TAA"))
+    p.add_argument("--aa-samples", type=int)
+    p.add_argument("--texture-filter", choices=("NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC"))
+    p.add_argument("--threads", type=int)
+    return p
+
+
+def run(args) -> int:
+    from .common import InputError  # noqa: PLC0415
+
+    try:
+        names = parse_passes(args.passes)
+        if args.frames is not None and args.frame is not None:
+            raise ValueError("give --frames or --frame, not both")
+        frames = parse_frames(args.frames) if args.frames is not None else None
+        if frames is None and args.frame is not None:
+            frames = (args.frame,)
+        if frames is not None:
+            check_output(args.output, frames)
+        if not os.path.isfile(args.file):
+            raise ValueError(f"{args.file!r}: no such file")
+        settings = {name: getattr(args, name) for name in ("width", "height", "lighting", "shading", "aa",
+                                                           "aa_samples", "texture_filter", "threads")}
+        settings["passes_only"] = args.passes_only or None
+        if frames is None:
+            import bpy  # noqa: PLC0415 - the file's current frame, known once it is open
+            from tessera_addon.session import open_blend  # noqa: PLC0415
+            frames = (open_blend(args.file).frame_current,)
+            check_output(args.output, frames)
+            del bpy
+        done = render_frames(args.file, frames, args.output, names, settings, log=print)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    except RenderError as e:
+        print(f"tessera render: render failed: {e}", file=sys.stderr)
+        return 1
+    seconds = [f.seconds for f in done]
+    print(f"wrote {len(done)} frames ({len(done) * 3} files), {sum(seconds):.2f} s")
+    return 0
+
+
+def main(argv=None):
+    from .common import run_command  # noqa: PLC0415
+    return run_command("render", run, build_parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -26,9 +26,10 @@ from .result import core_passes, index_planes, register_passes, stamp_fields, wr
 from .settings import render_settings
 
 # Callables told of each frame rendered, (core frame, core scene, export, view
-# layer name, view name), after it is in Blender's result: the way a headless
-# script (tessera_tools.render_frames) has core's own arrays without reading
-# them back from Blender.
+# layer name, view name), before it goes into Blender's result: the way a
+# headless script (tessera_tools.render_frames) has core's own arrays without
+# reading them back from Blender. A listener that returns True takes the frame:
+# Blender's result is then left unfilled.
 FRAME_LISTENERS = []
 
 # TAA histories carried between frames (scene.tessera.taa_carry_history), by
@@ -161,15 +162,18 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
                 frame = tessera.render(scene_for_view, settings, cancel=self.test_break, history=history,
                                        progress=lambda f, i=i: self.update_progress((i + f) / len(views)))
             timed.add_core_report(frame.report)
+            # every listener is told; one that answers True takes the frame, and
+            # Blender's result is left unfilled (nothing will read it)
+            taken = [listener(frame, scene_for_view, exported, view_layer.name, view)
+                     for listener in FRAME_LISTENERS]
             with timed.phase("result write"):
-                write_frame(self, frame, exported.region, layer=view_layer.name, view=view,
-                            extra=index_planes(frame, scene_for_view, exported))
-                if i == 0:   # the image's header: Blender writes the whole result's stamp data there
+                if not any(taken):
+                    write_frame(self, frame, exported.region, layer=view_layer.name, view=view,
+                                extra=index_planes(frame, scene_for_view, exported))
+                if i == 0 and not any(taken):   # Blender writes the whole result's stamp data into the header
                     result = self.get_result()
                     for name, text in stamp_fields(frame, scene_for_view).items():
                         result.stamp_data_add_field(name, text)
-            for listener in FRAME_LISTENERS:
-                listener(frame, scene_for_view, exported, view_layer.name, view)
             warnings += [w for w in frame.report.warnings if w not in warnings]
             reports.append(frame.report)
         for warning in warnings:

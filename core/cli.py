@@ -83,6 +83,8 @@ def _add_render(commands) -> None:
                         f"({','.join(PASSES)}). A .blend: the data-set passes (depth, distance, normal, "
                         "normal_camera, uv, object_index, material_index, instance, alpha), written per frame "
                         "as .exr + .npz + .json")
+    p.add_argument("--exr-compression", choices=("zip", "zips", "piz", "rle", "none"), default=None,
+                   help="the data-set EXRs' lossless compression (.blend with --passes; default zip)")
     p.add_argument("--passes-only", action="store_true",
                    help="render the passes without lighting, textures or vertex colours (Combined: flat colour)")
     p.add_argument("--backface-culling", action="store_true", help="(demo only)")
@@ -212,8 +214,8 @@ def _run_frames(args) -> int:
     if unused:
         raise ValueError(f"{', '.join(unused)}: not available for a .blend (set them in the file)")
     argv = ["-o", args.output, "--passes", args.passes, *_options(
-        args, ("frames", "frame", "passes_only", "width", "height", "lighting", "shading", "aa", "aa_samples",
-               "texture_filter", "threads")), "--", args.scene]
+        args, ("frames", "frame", "passes_only", "exr_compression", "width", "height", "lighting", "shading", "aa",
+               "aa_samples", "texture_filter", "threads")), "--", args.scene]
     return run_blender_module("tessera_tools.render_frames", argv)
 
 

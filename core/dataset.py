@@ -9,7 +9,6 @@ place, so no half-written file ever has a final name.
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import os
 
@@ -113,9 +112,10 @@ def _atomic(path: str, write) -> None:
         raise
 
 
-def write_npz(path, frame, camera, extra=None, only=None) -> None:
+def write_npz(path, frame, camera, extra=None, only=None, compressed=False) -> None:
     """The colour, the frame's passes (``only`` those, if given) and ``extra``'s, K (NaN for an
-    orthographic camera) and the poses."""
+    orthographic camera) and the poses. Stored, not deflated, unless ``compressed``: zlib
+    takes seconds on a 1080p frame's passes, ten times the write (the EXR beside it is compressed)."""
     H, W = frame.color.shape[:2]
     c = camera_conventions(camera, W, H)
     arrays = {"color": frame.color, **_passes(frame, only),
@@ -124,11 +124,7 @@ def write_npz(path, frame, camera, extra=None, only=None) -> None:
               "camera_to_world_opencv": c["camera_to_world_opencv"],
               "camera_to_world_blender": c["camera_to_world_opengl"]}
 
-    def write(f):
-        buffer = io.BytesIO()
-        np.savez_compressed(buffer, **arrays)
-        f.write(buffer.getvalue())
-    _atomic(path, write)
+    _atomic(path, lambda f: (np.savez_compressed if compressed else np.savez)(f, **arrays))
 
 
 def write_sidecar(path, frame, camera, extra=None, only=None) -> None:
@@ -141,11 +137,17 @@ def _exr_channels(name, array) -> tuple:
     return (name,) if k == 1 else tuple(f"{name}.{axis}" for axis in "XYZW"[:k])
 
 
-def write_sample(stem, frame, camera, extra=None, only=None) -> tuple:
+EXR_COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")
+
+
+def write_sample(stem, frame, camera, extra=None, only=None, exr_compression="zip", npz_compressed=False) -> tuple:
     """``stem``.exr (colour and passes, the conventions in its header), ``stem``.npz and
     ``stem``.json; their paths. ``extra``: more passes, name -> ((H, W[, k]) array,
     conventions dict as in PASS_CONVENTIONS); ``only``: the core passes to write
-    (default: every one the frame has)."""
+    (default: every one the frame has). ``exr_compression``: one of EXR_COMPRESSIONS, all
+    lossless ("none" writes a 1080p frame's passes about ten times faster than "zip")."""
+    if exr_compression not in EXR_COMPRESSIONS:
+        raise ValueError(f"EXR compression {exr_compression!r}: expected one of {', '.join(EXR_COMPRESSIONS)}")
     stem = os.fspath(stem)
     paths = (stem + ".exr", stem + ".npz", stem + ".json")
     extra = dict(extra or {})
@@ -153,8 +155,9 @@ def write_sample(stem, frame, camera, extra=None, only=None) -> tuple:
     channels = [(name, _exr_channels(name, array), array) for name, (array, _) in extra.items()]
     if only is not None:
         frame = _only(frame, only)
-    write_image(paths[0], frame, passes=True, bits=32, extra=channels, attributes=header_attributes(record))
-    write_npz(paths[1], frame, camera, extra, only)
+    attributes = {**header_attributes(record), "compression": exr_compression}
+    write_image(paths[0], frame, passes=True, bits=32, extra=channels, attributes=attributes)
+    write_npz(paths[1], frame, camera, extra, only, npz_compressed)
     write_sidecar(paths[2], frame, camera, extra, only)
     return paths
 

@@ -85,6 +85,8 @@ for f in (1, 2, 3):
     s.frame_set(f)
     s.render.filepath = os.path.join(out, f"f12_{f}.exr")
     bpy.ops.render.render(write_still=True)
+sys.stdout.flush()
+os._exit(0)   # bpy 4.2 segfaults at exit once the add-on is registered (tessera_tools.common.exit_process)
 ''' % {"W": W, "H": H}
 
 
@@ -141,7 +143,7 @@ def test_frames_are_written_as_exr_npz_json_triples_with_the_engine_s_passes(ble
 
 def test_passes_only_leaves_the_colour_work_out_and_says_so(blends, tmp_path):
     done = tessera("render", blends / "anim.blend", "--passes", "depth,instance", "--frame", 2, "--passes-only",
-                   "-o", tmp_path / "one.exr")
+                   "--exr-compression", "none", "-o", tmp_path / "one.exr")
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     out = done.stdout
     assert "passes only" in out and "data passes depth, mesh" in out
@@ -154,6 +156,7 @@ def test_passes_only_leaves_the_colour_work_out_and_says_so(blends, tmp_path):
     assert np.array_equal(ours["Z"][finite], ref["Depth.Z"][finite])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["one.exr", "one.json", "one.npz"]
     assert "normal" not in json.loads((tmp_path / "one.json").read_text())["passes"]
+    assert header(tmp_path / "one.exr")["compression"] == "none"
 
 
 @pytest.mark.parametrize("argv,message", [
@@ -185,7 +188,8 @@ def test_bad_output_is_a_clear_error_and_writes_nothing(blends, tmp_path):
 def test_the_python_api_renders_frames_in_a_script(blends, tmp_path):
     script = ("import sys\nfrom tessera_tools.render_frames import render_frames\n"
               "done = render_frames(sys.argv[1], '2-3', sys.argv[2], ('depth', 'alpha'), {'passes_only': True})\n"
-              "print([(f.number, f.report.ran('passes only')) for f in done])\n")
+              "print([(f.number, f.report.ran('passes only')) for f in done])\n"
+              "from tessera_tools.common import exit_process\nexit_process(0)\n")
     done = subprocess.run([sys.executable, "-c", script, str(blends / "anim.blend"), str(tmp_path / "s_##.exr")],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -5,6 +5,7 @@ Exit codes: 0 success, 1 a render failed, 2 bad input, 130 interrupted.
 """
 from __future__ import annotations
 
+import os
 import sys
 
 from tessera_addon.properties import AA_COUNTS
@@ -62,3 +63,12 @@ def set_tessera_aa(props, mode=None, samples=None):
         props.aa_samples = samples
 
 
+
+
+def exit_process(code: int) -> None:
+    """End a tool's process with ``code``, skipping the interpreter's teardown: bpy 4.2 LTS
+    segfaults there once the add-on's scene settings were registered (exit 139 after a
+    good run, checked with bpy 4.2.23; 5.3 exits cleanly)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

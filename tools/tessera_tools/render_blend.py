@@ -23,7 +23,7 @@ import bpy
 
 from tessera_addon.session import InputError, ensure_registered, open_blend
 
-from .common import AA_MODES, run_command, set_tessera_aa
+from .common import AA_MODES, exit_process, run_command, set_tessera_aa
 
 # extension -> (Blender file format, colour mode)
 FORMATS = {
@@ -114,4 +114,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

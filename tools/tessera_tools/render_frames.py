@@ -35,6 +35,8 @@ from .pass_table import PASS_TABLE, flags_off_and_on, parse_passes, sample_passe
 _HASHES = re.compile(r"#+")
 # scene.tessera settings a caller may set; width, height and aa/aa_samples are handled apart
 SETTINGS = ("lighting", "shading", "texture_filter", "threads", "passes_only", "memory_budget")
+# how the files are written (tessera.dataset.write_sample), not scene settings
+WRITING = ("exr_compression", "npz_compressed")
 
 
 @dataclass
@@ -102,10 +104,14 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
     frames = parse_frames(frames)
     stems = check_output(os.fspath(output_pattern), frames)
     settings = dict(settings or {})
-    unknown = set(settings) - set(SETTINGS) - {"width", "height", "aa", "aa_samples"}
+    unknown = set(settings) - set(SETTINGS) - set(WRITING) - {"width", "height", "aa", "aa_samples"}
     if unknown:
         raise ValueError(f"render_frames: unknown settings {sorted(unknown)}; known: "
-                         f"{', '.join(SETTINGS)}, width, height, aa, aa_samples")
+                         f"{', '.join(SETTINGS + WRITING)}, width, height, aa, aa_samples")
+    writing = {name: settings[name] for name in WRITING if settings.get(name) is not None}
+    if writing.get("exr_compression", "zip") not in dataset.EXR_COMPRESSIONS:
+        raise ValueError(f"EXR compression {writing['exr_compression']!r}: expected one of "
+                         f"{', '.join(dataset.EXR_COMPRESSIONS)}")
     ensure_registered()
     try:
         scene = open_blend(os.fspath(blend))
@@ -127,6 +133,8 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
     def listen(frame, core_scene, exported, layer_name, view):
         if layer_name == layer.name and not view:
             caught.append((frame, core_scene, exported))
+            return True     # the files come from core's arrays: Blender's result is never read
+        return False
 
     done = []
     engine.FRAME_LISTENERS.append(listen)
@@ -143,7 +151,7 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
                 raise RenderError(f"frame {number}: the engine rendered no frame (see the messages above)")
             frame, core_scene, exported = caught[-1]
             core, extra = sample_passes(names, frame, core_scene, exported)
-            paths = dataset.write_sample(stem, frame, core_scene.camera, extra=extra, only=core)
+            paths = dataset.write_sample(stem, frame, core_scene.camera, extra=extra, only=core, **writing)
             done.append(FrameDone(number, paths, frame.report, time.perf_counter() - t0))
             if log is not None:
                 log(f"frame {number}: wrote {', '.join(paths)} in {done[-1].seconds:.2f} s")
@@ -192,6 +200,8 @@ def build_parser():
     p.add_argument("--aa-samples", type=int)
     p.add_argument("--texture-filter", choices=("NEAREST", "BILINEAR", "TRILINEAR", "ANISOTROPIC"))
     p.add_argument("--threads", type=int)
+    p.add_argument("--exr-compression", choices=("zip", "zips", "piz", "rle", "none"),
+                   help="lossless EXR compression (default: zip; none writes about ten times faster)")
     return p
 
 
@@ -212,6 +222,7 @@ def run(args) -> int:
         settings = {name: getattr(args, name) for name in ("width", "height", "lighting", "shading", "aa",
                                                            "aa_samples", "texture_filter", "threads")}
         settings["passes_only"] = args.passes_only or None
+        settings["exr_compression"] = args.exr_compression
         if frames is None:
             import bpy  # noqa: PLC0415 - the file's current frame, known once it is open
             from tessera_addon.session import open_blend  # noqa: PLC0415
@@ -235,4 +246,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from .common import exit_process
+    exit_process(main())

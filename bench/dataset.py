@@ -13,7 +13,9 @@ Rows: ``sphere``, a 1M-triangle sphere turning over ``--frames`` frames, and ``r
   files are all in place (the child stamps time.time() after the write; the same clock);
   Python, bpy and the add-on's import, the file's opening and the first render are in it;
 - per frame: the median over the frames after the first (wall clock, in the child);
-- peak memory: the child's peak RSS (resource.getrusage, RUSAGE_SELF).
+- peak memory: the child's peak RSS (resource.getrusage, RUSAGE_SELF);
+- core ms, kernel ms (Tessera): the median core render (tessera.render's report total) and
+  its raster+shade stage, where passes-only saves its work (the rest is export and writes).
 
 Tessera writes per frame the multilayer EXR (zip, as Blender's; ``tessera-exr-none``:
 uncompressed), the .npz and the JSON sidecar with depth, distance, normal, normal_camera,
@@ -73,8 +75,11 @@ def child(engine: str, blend: str, frames: int, out: str, stamps: str) -> None:
                     "passes_only": engine == "tessera-passes-only",
                     "exr_compression": "none" if engine == "tessera-exr-none" else "zip"}
         record["ready"] = time.time()
-        render_frames(blend, range(1, frames + 1), os.path.join(out, "frame_####.exr"), PASSES, settings,
-                      log=lambda _text: record["written"].append(time.time()))
+        done = render_frames(blend, range(1, frames + 1), os.path.join(out, "frame_####.exr"), PASSES, settings,
+                             log=lambda _text: record["written"].append(time.time()))
+        # core's own time per frame and that of its kernel stage, from the render reports
+        record["core_ms"] = statistics.median(f.report.total_seconds * 1e3 for f in done[1:] or done)
+        record["kernel_ms"] = statistics.median(f.report.seconds("raster+shade") * 1e3 for f in done[1:] or done)
     else:
         import bpy  # noqa: PLC0415
         record["ready"] = time.time()
@@ -124,7 +129,8 @@ def measure(engine: str, blend: str, frames: int) -> dict:
     written = record["written"]
     steps = [b - a for a, b in zip(written, written[1:])]
     return {"startup": written[0] - start, "import": record["ready"] - start,
-            "per_frame": statistics.median(steps) if steps else float("nan"), "peak": record["peak_rss_mib"]}
+            "per_frame": statistics.median(steps) if steps else float("nan"), "peak": record["peak_rss_mib"],
+            "core_ms": record.get("core_ms", float("nan")), "kernel_ms": record.get("kernel_ms", float("nan"))}
 
 
 def main(argv=None) -> int:
@@ -162,15 +168,15 @@ def main(argv=None) -> int:
             for _ in range(args.runs):
                 for engine in engines:        # interleaved: every engine sees the same load
                     results[engine].append(measure(engine, blend, args.frames))
-            med = {e: {k: statistics.median(r[k] for r in rs) for k in ("startup", "import", "per_frame", "peak")}
-                   for e, rs in results.items()}
+            keys = ("startup", "import", "per_frame", "peak", "core_ms", "kernel_ms")
+            med = {e: {k: statistics.median(r[k] for r in rs) for k in keys} for e, rs in results.items()}
             base = med["tessera"]
             print(f"\n{row}: {'engine':<20} {'start-up s':>10} {'(bpy import)':>12} {'per frame s':>11} "
-                  f"{'peak MiB':>9}   ratios to Tessera (start-up, per frame, peak)")
+                  f"{'peak MiB':>9} {'core ms':>8} {'kernel ms':>9}   ratios to Tessera (start-up, per frame, peak)")
             for engine, m in med.items():
                 ratios = ", ".join(f"{m[k] / base[k]:.2f}" for k in ("startup", "per_frame", "peak"))
                 print(f"{row}: {engine:<20} {m['startup']:10.2f} {m['import']:12.2f} {m['per_frame']:11.3f} "
-                      f"{m['peak']:9.0f}   {ratios}")
+                      f"{m['peak']:9.0f} {m['core_ms']:8.0f} {m['kernel_ms']:9.0f}   {ratios}")
     return 0
 
 

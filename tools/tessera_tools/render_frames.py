@@ -89,9 +89,11 @@ def check_output(pattern: str, frames) -> list:
 
 def render_frames(blend, frames, output_pattern, passes, settings=None, log=None) -> list:
     """Render ``frames`` of ``blend`` into ``output_pattern`` (``####``: the frame number) with
-    ``passes`` (names of pass_table.PASS_TABLE); ``settings``: scene.tessera overrides (SETTINGS)
-    and ``width``, ``height``, ``aa``, ``aa_samples``. Returns a FrameDone per frame.
-    Needs bpy, on the thread that imported it; ``log(text)`` hears a line per frame."""
+    ``passes`` (names of pass_table.PASS_TABLE); ``settings``: scene.tessera overrides (SETTINGS),
+    ``width``, ``height``, ``aa``, ``aa_samples``, and how the files are written (WRITING:
+    ``exr_compression``, ``npz_compressed``). Returns a FrameDone per frame (picklable: a
+    worker process can send them back). Needs bpy, on the thread that imported it (a Dask
+    job: a child process per chunk of frames); ``log(text)`` hears a line per frame."""
     import bpy  # noqa: PLC0415 - the names above are checked without Blender
 
     from tessera import dataset  # noqa: PLC0415
@@ -125,6 +127,7 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
     r = scene.render
     r.engine = "TESSERA"
     r.use_single_layer = True          # the active view layer only
+    r.use_multiview = False            # one camera: the files hold one view
     r.use_compositing = False          # the files come from core's arrays: Blender's post is wasted
     r.use_sequencer = False
 

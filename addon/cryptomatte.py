@@ -37,16 +37,24 @@ def register_passes(engine, scene, view_layer):
             engine.register_pass(scene, view_layer, f"{_cm.TYPES[kind]}{i:02d}", 4, "RGBA", 'COLOR')
 
 
+def blender_names(scene, exported) -> tuple:
+    """(each core mesh's object name, each material's name): the names Cycles hashes."""
+    return tuple(exported.object_names.get(m.key, m.name) for m in scene.meshes), tuple(exported.material_names)
+
+
+def name_as_blender(frame, scene, exported):
+    """Make the frame's Cryptomatte layers (tessera.dataset's files) hash Blender's names."""
+    if frame.cryptomatte is not None:
+        frame.cryptomatte.mesh_names, frame.cryptomatte.material_names = blender_names(scene, exported)
+
+
 def planes(frame, scene, exported, view_layer) -> tuple:
     """(write_frame's extra planes for the Crypto passes, the metadata to stamp on the result)."""
     if frame.cryptomatte is None:
         return {}, {}
     out, header = {}, {}
     for kind in core_passes(view_layer):
-        if kind == "cryptomatte_object":
-            names = [exported.object_names.get(m.key, m.name) for m in scene.meshes]
-        else:
-            names = list(exported.material_names)
+        names = blender_names(scene, exported)[kind != "cryptomatte_object"]
         type_name = f"{view_layer.name}.{_cm.TYPES[kind]}"
         layer = frame.cryptomatte.layer(kind, names, levels=view_layer.pass_cryptomatte_depth, type_name=type_name)
         for i in range(layer_count(view_layer)):

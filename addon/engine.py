@@ -22,8 +22,15 @@ import tessera
 from . import cryptomatte, taa_history, timings
 from .export.texture_cache import TEXTURES
 from .properties import samples_for
-from .result import core_passes, index_planes, register_passes, write_frame
+from .result import core_passes, index_planes, register_passes, stamp_fields, write_frame
 from .settings import render_settings
+
+# Callables told of each frame rendered, (core frame, core scene, export, view
+# layer name, view name), before it goes into Blender's result: the way a
+# headless script (tessera_tools.render_frames) has core's own arrays without
+# reading them back from Blender. A listener that returns True takes the frame:
+# Blender's result is then left unfilled.
+FRAME_LISTENERS = []
 
 # TAA histories carried between frames (scene.tessera.taa_carry_history), by
 # scene datablock and view layer: see taa_history.
@@ -134,7 +141,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
             self._result_bytes = _budget.check_before_export(depsgraph, probe, budget, len(views))
         self.update_stats("", f"Tessera | {view_layer.name} | exporting scene")
         with timed.phase("export"):
-            exported = export_scene(depsgraph, cancel=self.test_break,
+            exported = export_scene(depsgraph, cancel=self.test_break, textures=not props.passes_only,
                                     status=lambda text: self.update_stats("", text))
             if "vector" in passes:
                 from .export.motion import timed_attach  # noqa: PLC0415
@@ -160,11 +167,20 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
                 frame = tessera.render(scene_for_view, settings, cancel=self.test_break, history=history,
                                        progress=lambda f, i=i: self.update_progress((i + f) / len(views)))
             timed.add_core_report(frame.report)
+            # every listener is told; one that answers True takes the frame, and
+            # Blender's result is left unfilled (nothing will read it)
+            taken = [listener(frame, scene_for_view, exported, view_layer.name, view)
+                     for listener in FRAME_LISTENERS]
             with timed.phase("result write"):
-                crypto, header = cryptomatte.planes(frame, scene_for_view, exported, view_layer)
-                write_frame(self, frame, exported.region, layer=view_layer.name, view=view,
-                            extra={**index_planes(frame, scene_for_view, exported), **crypto})
-                cryptomatte.stamp(self, header)
+                if not any(taken):
+                    crypto, header = cryptomatte.planes(frame, scene_for_view, exported, view_layer)
+                    write_frame(self, frame, exported.region, layer=view_layer.name, view=view,
+                                extra={**index_planes(frame, scene_for_view, exported), **crypto})
+                    cryptomatte.stamp(self, header)
+                if i == 0 and not any(taken):   # Blender writes the whole result's stamp data into the header
+                    result = self.get_result()
+                    for name, text in stamp_fields(frame, scene_for_view).items():
+                        result.stamp_data_add_field(name, text)
             warnings += [w for w in frame.report.warnings if w not in warnings]
             reports.append(frame.report)
         for warning in warnings:

@@ -23,9 +23,10 @@ AA_MODES = ("NONE", "SSAA", "MSAA", "FXAA", "TAA")
 MSAA_COUNTS = (1, 2, 4, 8, 16)
 # SSAA k x k: aa_samples counts the samples per pixel, k^2
 SSAA_COUNTS = (4, 9, 16)
-# Every pass but coverage comes from one sample of each pixel, never a blend of two
-# surfaces: the triangle covering most of the pixel's samples, the one whose depth,
-# normal and uv the pixel shows ("the pixel's triangle").
+# Every pass but coverage and Cryptomatte comes from one surface of each pixel, never
+# a blend of two: the surface seen through the pixel centre ("the pixel's triangle";
+# under MSAA the nearest of the pixel's triangles holding the centre, evaluated there,
+# or where none holds it the one covering most samples, at its point nearest the centre).
 #   depth     axial camera depth (z in camera space), +inf for background
 #   distance  Euclidean distance from the camera centre to the surface along the
 #             pixel centre's ray, +inf for background (depth is not distance)
@@ -464,6 +465,10 @@ class RenderSettings:
     lod_bias: float = 0.0
     # Cryptomatte's ranks kept per pixel (Blender's pass_cryptomatte_depth; 6: three RGBA layers)
     cryptomatte_levels: int = 6
+    # False: a passes-only render. The data passes are made as usual, but no
+    # light, texture or vertex colour is evaluated: Combined holds each
+    # surface's flat base colour (the kernel's cheapest shade) and its alpha.
+    color: bool = True
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -482,7 +487,7 @@ class RenderSettings:
                              "for SSAA (k x k samples, k = 2, 3, 4)")
         if self.aa == "TAA" and not 1 <= self.aa_samples <= 1024:
             raise ValueError(f"render settings: aa_samples {self.aa_samples!r} (TAA sub-frames) must be in [1, 1024]")
-        for name in ("backface_culling", "two_sided", "skip_unused"):
+        for name in ("backface_culling", "two_sided", "skip_unused", "color"):
             v = getattr(self, name)
             if not (isinstance(v, (bool, np.bool_)) or _is_int(v) and v in (0, 1)):
                 raise ValueError(f"render settings: {name} {v!r} must be True or False")

@@ -12,25 +12,13 @@ import pathlib
 
 import bpy
 import numpy as np
-import OpenImageIO as oiio
 import pytest
+from child_runs import exr_channels
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SAMPLES = REPO / "sample_blends"
 NEW_NAMES = bpy.app.version >= (5, 0, 0)          # Blender 5 renamed IndexOB and IndexMA
 OBJECT_INDEX, MATERIAL_INDEX = ("Object Index", "Material Index") if NEW_NAMES else ("IndexOB", "IndexMA")
-
-
-def exr_channels(path) -> dict:
-    """Every channel of a (multi-part, as Blender 5 writes, or single-part) EXR by name."""
-    out, first = {}, oiio.ImageBuf(str(path))
-    assert not first.has_error, first.geterror()
-    for part in range(max(1, first.nsubimages)):
-        buf = oiio.ImageBuf(str(path), part, 0)
-        pixels = buf.get_pixels(oiio.FLOAT)
-        for i, name in enumerate(buf.spec().channelnames):
-            out[name] = pixels[..., i]
-    return out
 
 
 def sample_blend(name: str, tmp_path) -> pathlib.Path:

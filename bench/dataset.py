@@ -19,10 +19,11 @@ Rows: ``sphere``, a 1M-triangle sphere turning over ``--frames`` frames, and ``r
 
 Tessera writes per frame the multilayer EXR (zip, as Blender's; ``tessera-exr-none``:
 uncompressed), the .npz and the JSON sidecar with depth, distance, normal, normal_camera,
-uv, object_index, material_index, instance and alpha; ``tessera-passes-only`` the same
+uv, object_index, material_index, instance, alpha, vector and cryptomatte (object and
+material, 6 levels); ``tessera-passes-only`` the same
 with scene.tessera.passes_only (no light, texture or vertex colour, no image read).
 Cycles renders 1 sample (no denoising, the adaptive sampler off) with Depth, Normal, UV,
-IndexOB and IndexMA on, and Workbench with Depth on; both write a multilayer EXR per frame
+Vector, Object and Material Index and both Cryptomatte layers on, and Workbench with Depth on; both write a multilayer EXR per frame
 through ``render(write_still=True)``. Figures are medians over ``--runs`` children per
 engine, the engines interleaved so that all see the same load.
 """
@@ -39,7 +40,7 @@ import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SIZE = (1920, 1080)
-PASSES = "depth,distance,normal,normal_camera,uv,object_index,material_index,instance,alpha"
+PASSES = "depth,distance,normal,normal_camera,uv,object_index,material_index,instance,alpha,vector,cryptomatte"
 ROOM = os.path.join(REPO, "sample_blends", "camera_in_room.blend")
 
 
@@ -93,8 +94,9 @@ def child(engine: str, blend: str, frames: int, out: str, stamps: str) -> None:
             r.engine = "CYCLES"
             scene.cycles.samples, scene.cycles.use_adaptive_sampling, scene.cycles.use_denoising = 1, False, False
             scene.cycles.device = "CPU"
-            layer.use_pass_normal = layer.use_pass_uv = True
+            layer.use_pass_normal = layer.use_pass_uv = layer.use_pass_vector = True
             layer.use_pass_object_index = layer.use_pass_material_index = True
+            layer.use_pass_cryptomatte_object = layer.use_pass_cryptomatte_material = True
         else:
             r.engine = "BLENDER_WORKBENCH"
             scene.display.render_aa = "OFF"

@@ -208,12 +208,21 @@ def test_bad_input_is_a_clear_error_and_writes_nothing(blends, tmp_path, argv, m
 def test_bad_output_is_a_clear_error_and_writes_nothing(blends, tmp_path):
     done = tessera("render", blends / "anim.blend", "--passes", "depth", "--frames", "1-2", "-o", tmp_path / "f.exr")
     assert done.returncode == 2 and "need #### in the file name" in done.stderr
+    (tmp_path / "a_file").write_text("")
     done = tessera("render", blends / "anim.blend", "--passes", "depth", "--frames", "1-2",
-                   "-o", tmp_path / "missing" / "f_####.exr")
-    assert done.returncode == 2 and "does not exist" in done.stderr
+                   "-o", tmp_path / "a_file" / "f_####.exr")
+    assert done.returncode == 2 and "is a file, not a folder" in done.stderr
     done = tessera("render", blends / "anim.blend", "--passes", "depth", "--frames", "1", "-o", tmp_path / "f.png")
     assert done.returncode == 2 and "must be an .exr" in done.stderr
-    assert list(tmp_path.iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir()] == ["a_file"]
+
+
+def test_a_missing_output_folder_is_made_as_blender_makes_it(blends, tmp_path):
+    done = tessera("render", blends / "anim.blend", "--passes", "depth", "--frame", 1,
+                   "-o", tmp_path / "out" / "nested" / "f_####.exr")
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert sorted(p.name for p in (tmp_path / "out" / "nested").iterdir()) == ["f_0001.exr", "f_0001.json",
+                                                                               "f_0001.npz"]
 
 
 def test_the_python_api_renders_frames_in_a_script(blends, tmp_path):

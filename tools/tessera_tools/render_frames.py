@@ -84,8 +84,13 @@ def check_output(pattern: str, frames) -> list:
     if len(frames) > 1 and "#" not in os.path.basename(pattern):
         raise ValueError(f"-o {pattern!r}: {len(frames)} frames need #### in the file name for the frame number")
     folder = os.path.dirname(os.path.abspath(pattern))
-    if not os.path.isdir(folder):
-        raise ValueError(f"-o {pattern!r}: folder {folder!r} does not exist")
+    existing = folder
+    while not os.path.exists(existing):     # a missing folder is made at the first write, as Blender does
+        existing = os.path.dirname(existing)
+    if not os.path.isdir(existing):
+        raise ValueError(f"-o {pattern!r}: {existing!r} is a file, not a folder")
+    if not os.access(existing, os.W_OK):
+        raise ValueError(f"-o {pattern!r}: folder {existing!r} is not writable")
     return [frame_path(pattern, f)[:-4] for f in frames]
 
 
@@ -157,6 +162,7 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
             frame, core_scene, exported = caught[-1]
             name_as_blender(frame, core_scene, exported)
             core, extra = sample_passes(names, frame, core_scene, exported)
+            os.makedirs(os.path.dirname(os.path.abspath(stem)), exist_ok=True)
             paths = dataset.write_sample(stem, frame, core_scene.camera, extra=extra, only=core, **writing)
             done.append(FrameDone(number, paths, frame.report, time.perf_counter() - t0))
             if log is not None:

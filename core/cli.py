@@ -70,6 +70,11 @@ def _add_render(commands) -> None:
     p.add_argument("--frames", default=None, metavar="A-B",
                    help="frames of a .blend (N or A-B), each written as a data-set sample: the -o pattern's "
                         "#### becomes the frame number (.exr, with .npz and .json beside it); needs --passes")
+    p.add_argument("--workers", type=int, default=None,
+                   help="--frames on this many local Dask worker processes (tessera_tools.farm)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="--frames on an existing Dask cluster instead")
+    p.add_argument("--chunk", type=int, default=None, help="frames per Dask task (default: 4)")
     p.add_argument("--lighting", choices=LIGHTING_MODES, default=None, help="(default: BLINN_PHONG)")
     p.add_argument("--shading", choices=SHADING_MODES, default=None, help="(default: PHONG)")
     p.add_argument("--aa", choices=AA_MODES, default=None,
@@ -213,10 +218,12 @@ def _run_frames(args) -> int:
                                       ("--no-skip-unused", not args.skip_unused)) if used]
     if unused:
         raise ValueError(f"{', '.join(unused)}: not available for a .blend (set them in the file)")
+    farm = args.workers is not None or args.scheduler is not None or args.chunk is not None
     argv = ["-o", args.output, "--passes", args.passes, *_options(
         args, ("frames", "frame", "passes_only", "exr_compression", "width", "height", "lighting", "shading", "aa",
-               "aa_samples", "texture_filter", "threads")), "--", args.scene]
-    return run_blender_module("tessera_tools.render_frames", argv)
+               "aa_samples", "texture_filter", "threads") + (("workers", "scheduler", "chunk") if farm else ())),
+            "--", args.scene]
+    return run_blender_module("tessera_tools.farm" if farm else "tessera_tools.render_frames", argv)
 
 
 def _run_compare(args) -> int:
@@ -236,6 +243,8 @@ def _run_render(args) -> int:
         return _run_blend(args)
     if args.frames is not None:
         raise ValueError("--frames: only for a .blend (the demo has one frame)")
+    if args.workers is not None or args.scheduler is not None or args.chunk is not None:
+        raise ValueError("--workers, --scheduler, --chunk: only for --frames of a .blend")
     try:
         passes = _pass_list(args.passes) if args.passes is not None else ()
     except argparse.ArgumentTypeError as e:

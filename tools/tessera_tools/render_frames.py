@@ -30,8 +30,6 @@ import sys
 import time
 from dataclasses import dataclass
 
-from tessera_addon.cryptomatte import name_as_blender
-
 from .pass_table import PASS_TABLE, flags_off_and_on, parse_passes, sample_passes
 
 _HASHES = re.compile(r"#+")
@@ -160,6 +158,7 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
             if not caught:
                 raise RenderError(f"frame {number}: the engine rendered no frame (see the messages above)")
             frame, core_scene, exported = caught[-1]
+            from tessera_addon.cryptomatte import name_as_blender  # noqa: PLC0415 - needs bpy
             name_as_blender(frame, core_scene, exported)
             core, extra = sample_passes(names, frame, core_scene, exported)
             os.makedirs(os.path.dirname(os.path.abspath(stem)), exist_ok=True)

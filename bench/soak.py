@@ -136,7 +136,10 @@ def build_files(folder: pathlib.Path) -> list:
 
     new_file(1920, 1080)
     bpy.ops.mesh.primitive_uv_sphere_add(segments=256, ring_count=128, location=(0, 0, 1))
-    bpy.context.scene.tessera.aa, bpy.context.scene.tessera.aa_samples = "MSAA", 16
+    # TAA's 16 sub-frames last about a second, so the Ctrl-C sent 0.1 s after render_pre always
+    # lands inside the render: an MSAA frame of this sphere (0.15 s) sometimes ended first, and the
+    # signal then reached Python only after the render, outside it
+    bpy.context.scene.tessera.aa, bpy.context.scene.tessera.aa_samples = "TAA", 16
     files.append(("ctrl-c", folder / "interrupt.blend", "interrupt"))
     bpy.ops.wm.save_as_mainfile(filepath=str(files[-1][1]))
 

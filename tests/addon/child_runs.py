@@ -21,6 +21,15 @@ def tessera(*argv, timeout=300):
                           capture_output=True, text=True, timeout=timeout)
 
 
+def multilayer_exr(scene, path) -> None:
+    """F12 (write_still) to a 32-bit multilayer EXR at ``path``; Blender 5 makes multilayer a media type."""
+    settings = scene.render.image_settings
+    if hasattr(settings, "media_type"):
+        settings.media_type = "MULTI_LAYER_IMAGE"
+    settings.file_format, settings.color_depth = "OPEN_EXR_MULTILAYER", "32"
+    scene.render.filepath = str(path)
+
+
 def exr_channels(path) -> dict:
     """Every channel of a (multi-part, as Blender 5 writes, or single-part) EXR by name."""
     out, first = {}, oiio.ImageBuf(str(path))

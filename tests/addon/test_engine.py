@@ -7,7 +7,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from child_runs import exr_channels
+from child_runs import exr_channels, multilayer_exr
 
 
 
@@ -216,12 +216,7 @@ def test_index_passes_are_cycles_indexob_and_indexma(clean_scene, tmp_path):
         obj.data.materials.append(mat)
         objects.append(obj)
     scene.tessera.aa = "MSAA"
-    settings = scene.render.image_settings
-    if hasattr(settings, "media_type"):                  # Blender 5: multilayer is a media type
-        settings.media_type = "MULTI_LAYER_IMAGE"
-    settings.file_format = "OPEN_EXR_MULTILAYER"
-    settings.color_depth = "32"
-    scene.render.filepath = str(tmp_path / "idx.exr")
+    multilayer_exr(scene, tmp_path / "idx.exr")
     bpy.ops.render.render(write_still=True)
     channels = exr_channels(tmp_path / "idx.exr")
     ob = next(v for n, v in channels.items() if n.endswith((".IndexOB.X", ".Object Index.X")))
@@ -266,11 +261,7 @@ def test_distance_and_instance_passes(clean_scene, tmp_path):
     grid = bpy.context.object
     scatter_cubes(grid, 0.06)
     scene.render.resolution_x, scene.render.resolution_y = 480, 360
-    settings = scene.render.image_settings
-    if hasattr(settings, "media_type"):
-        settings.media_type = "MULTI_LAYER_IMAGE"
-    settings.file_format, settings.color_depth = "OPEN_EXR_MULTILAYER", "32"
-    scene.render.filepath = str(tmp_path / "ids.exr")
+    multilayer_exr(scene, tmp_path / "ids.exr")
     bpy.ops.render.render(write_still=True)
     channels = exr_channels(tmp_path / "ids.exr")
     ids = next(v for n, v in channels.items() if n.endswith("InstanceID.X"))
@@ -297,11 +288,7 @@ def test_camera_space_normals(clean_scene, tmp_path):
     cam.location, cam.rotation_euler = (0.0, -6.0, 0.0), (1.5707963, 0.0, 0.0)   # looking along +y, level
     bpy.ops.mesh.primitive_plane_add(size=3.0, location=(0, 0, 0.6), rotation=(1.5707963, 0, 0))   # the wall
     bpy.ops.mesh.primitive_plane_add(size=20.0, location=(0, 0, -1.5))                           # the ground
-    settings = scene.render.image_settings
-    if hasattr(settings, "media_type"):
-        settings.media_type = "MULTI_LAYER_IMAGE"
-    settings.file_format, settings.color_depth = "OPEN_EXR_MULTILAYER", "32"
-    scene.render.filepath = str(tmp_path / "n.exr")
+    multilayer_exr(scene, tmp_path / "n.exr")
     scene.tessera.aa = "NONE"
     bpy.ops.render.render(write_still=True)
     ch = exr_channels(tmp_path / "n.exr")

@@ -9,6 +9,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
+from child_runs import multilayer_exr
 from tessera import cryptomatte as cm
 
 W, H = 96, 72
@@ -26,15 +27,6 @@ def exr_channels(path) -> dict:
             out[name] = pixels[..., i]
         header.update({a.name: a.value for a in buf.spec().extra_attribs})
     return out, header
-
-
-def multilayer_exr(scene, path):
-    settings = scene.render.image_settings
-    if hasattr(settings, "media_type"):                  # Blender 5: multilayer is a media type
-        settings.media_type = "MULTI_LAYER_IMAGE"
-    settings.file_format = "OPEN_EXR_MULTILAYER"
-    settings.color_depth = "32"
-    scene.render.filepath = str(path)
 
 
 def two_cubes(scene, depth=6):

@@ -13,7 +13,7 @@ import pathlib
 import bpy
 import numpy as np
 import pytest
-from child_runs import exr_channels
+from child_runs import exr_channels, multilayer_exr
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SAMPLES = REPO / "sample_blends"
@@ -42,14 +42,6 @@ def open_with_indices(path):
     for i, mat in enumerate(sorted(bpy.data.materials, key=lambda m: m.name)):
         mat.pass_index = 3 + i
     return scene
-
-
-def set_multilayer_exr(scene, path):
-    settings = scene.render.image_settings
-    if hasattr(settings, "media_type"):              # Blender 5: multilayer is a media type
-        settings.media_type = "MULTI_LAYER_IMAGE"
-    settings.file_format, settings.color_depth = "OPEN_EXR_MULTILAYER", "32"
-    scene.render.filepath = str(path)
 
 
 def one_ray_per_pixel_cycles(scene):
@@ -90,7 +82,7 @@ def test_data_passes_agree_with_cycles_on_a_sample_blend(tessera_addon, tmp_path
         layer = scene.view_layers["ViewLayer"]
         layer.use_pass_z = layer.use_pass_normal = True
         layer.use_pass_object_index = layer.use_pass_material_index = True
-        set_multilayer_exr(scene, tmp_path / f"{engine}.exr")
+        multilayer_exr(scene, tmp_path / f"{engine}.exr")
         assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
         passes[engine] = exr_channels(tmp_path / f"{engine}.exr")
     cycles, tessera = passes["CYCLES"], passes["TESSERA"]
@@ -220,7 +212,7 @@ def test_passes_are_bit_identical_across_runs_and_thread_counts(tessera_addon, t
             setattr(layer, flag, True)
         for flag in ALL_TESSERA_PASSES:
             setattr(layer.tessera, flag, True)
-        set_multilayer_exr(scene, tmp_path / f"run{i}.exr")
+        multilayer_exr(scene, tmp_path / f"run{i}.exr")
         assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
         runs.append(exr_channels(tmp_path / f"run{i}.exr"))
     names = set(runs[0])

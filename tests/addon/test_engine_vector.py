@@ -4,7 +4,8 @@ and what switching it on and off costs."""
 import bpy
 import numpy as np
 
-from test_engine import exr_channels, scatter_cubes
+from child_runs import exr_channels, multilayer_exr
+from test_engine import scatter_cubes
 
 # Cycles' first sample of a pixel, with its pixel filter 0.01 pixels wide, looks through the
 # pixel's centre, as Tessera's one sample does: Cycles' Vector is then the motion of the same
@@ -68,12 +69,7 @@ def render_passes(scene, path, engine):
     scene.render.engine = engine
     layer = scene.view_layers[0]
     layer.use_pass_vector = layer.use_pass_z = layer.use_pass_object_index = True
-    settings = scene.render.image_settings
-    if hasattr(settings, "media_type"):
-        settings.media_type = "MULTI_LAYER_IMAGE"
-    settings.file_format = "OPEN_EXR_MULTILAYER"
-    settings.color_depth = "32"
-    scene.render.filepath = str(path)
+    multilayer_exr(scene, path)
     bpy.ops.render.render(write_still=True)
     channels = exr_channels(path)
     pick = lambda *suffixes: next(v for n, v in channels.items() if n.endswith(suffixes))  # noqa: E731

@@ -61,6 +61,11 @@ class MemoryBudgetError(ValueError):
         self.need, self.budget, self.parts = need, budget, dict(parts)
 
 
+def _triangle_meshes(scene) -> np.ndarray:
+    """Each triangle's mesh, in the order assemble_corners lays the meshes out."""
+    return np.repeat(np.arange(len(scene.meshes), dtype=np.int32), [len(m.triangles) for m in scene.meshes])
+
+
 def _wants_ids(passes) -> bool:
     """The kernel writes one id per pixel: the triangle's or its mesh's."""
     return bool({"triangle", "mesh", "mesh_index", "vector"} & set(passes))
@@ -397,11 +402,10 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     coverage = output("coverage", (H, W, settings.samples), np.int32, 0)
     mesh_index = output("mesh_index", (H, W), np.int32, L.MESH_NONE)
     sample_triangle = output("sample_triangle", (H, W, settings.samples), np.int32, L.TRIANGLE_NONE)
-    # each triangle's mesh, in the order assemble_corners lays the meshes out; for the
-    # triangle pass the kernel's id is the triangle itself (the map is the identity)
-    mesh_of_triangle = (np.repeat(np.arange(len(scene.meshes), dtype=np.int32),
-                                  [len(m.triangles) for m in scene.meshes])
-                        if _wants_ids(passes) and len(corners) else np.zeros(1, np.int32))
+    # the kernel's id lut: each triangle's mesh, or for the triangle pass the triangle
+    # itself (the map is the identity)
+    ids_by_mesh = _wants_ids(passes) and len(corners) > 0
+    mesh_of_triangle = _triangle_meshes(scene) if ids_by_mesh else np.zeros(1, np.int32)
     kernel_ids = (np.arange(len(corners), dtype=np.int32) if _wants_triangles(passes) and len(corners)
                   else mesh_of_triangle)
     stats = np.zeros(L.STATS_COUNT, np.int64)
@@ -456,8 +460,7 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     cryptomatte = None
     if _wants_cryptomatte(passes):
         cryptomatte = CryptomatteSamples(
-            sample_triangle, np.repeat(np.arange(len(scene.meshes), dtype=np.int32),
-                                       [len(m.triangles) for m in scene.meshes]),
+            sample_triangle, mesh_of_triangle if ids_by_mesh else _triangle_meshes(scene),
             corners.material if len(corners) else np.zeros(0, np.int32),
             tuple(m.name for m in scene.meshes), tuple(m.name for m in scene.materials),
             _wants_cryptomatte(passes), settings.cryptomatte_levels)

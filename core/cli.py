@@ -6,7 +6,9 @@ Blender: this module never imports bpy; it checks that the interpreter could
 (``importlib.util.find_spec``) and runs the measuring tool in a separate
 process of the same interpreter, ``python -m tessera_tools.render_blend``,
 ``tessera_tools.compare`` or ``tessera_tools.aa_study`` (``tessera report``),
-whose output and exit code pass through.
+whose output and exit code pass through. ``--frames`` of a .blend goes to
+``tessera_tools.farm`` with the command line as given, so the farm's own options
+(SLURM's, listed by ``python -m tessera_tools.farm --help``) pass through too.
 """
 from __future__ import annotations
 
@@ -32,7 +34,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             # every option is the report's own (it answers --help too): pass them through
             args = argparse.Namespace(run=_run_report, report_args=argv[1:])
         else:
-            args = parser.parse_args(argv)
+            args, unknown = parser.parse_known_args(argv)
+            if unknown and not (args.command == "render" and _goes_to_farm(args)):
+                parser.parse_args(argv)     # the usual "unrecognized arguments" error, exit 2
+            args.raw = argv[1:]
     except SystemExit as e:  # --help, --version and usage errors: return the code instead of exiting
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     try:
@@ -68,13 +73,17 @@ def _add_render(commands) -> None:
     p.add_argument("--height", type=int, default=None, help="pixels (default: 360, or the .blend's)")
     p.add_argument("--frame", type=int, default=None, help="frame of a .blend to render (default: its current)")
     p.add_argument("--frames", default=None, metavar="A-B",
-                   help="frames of a .blend (N or A-B), each written as a data-set sample: the -o pattern's "
-                        "#### becomes the frame number (.exr, with .npz and .json beside it); needs --passes")
+                   help="frames of a .blend (N or A-B): the -o pattern's #### becomes the frame number; images "
+                        "by its extension, or with --passes data-set samples (.exr, .npz, .json). Rendered by "
+                        "local worker processes, or a Dask cluster (tessera_tools.farm); the same command "
+                        "again resumes")
     p.add_argument("--workers", type=int, default=None,
-                   help="--frames on this many local Dask worker processes (tessera_tools.farm)")
+                   help="--frames on this many local worker processes (default: cores / 2)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="--frames on an existing Dask cluster instead")
-    p.add_argument("--chunk", type=int, default=None, help="frames per Dask task (default: 4)")
+    p.add_argument("--slurm-jobs", type=int, default=None, metavar="N",
+                   help="--frames on N SLURM jobs (dask-jobqueue; more options: python -m tessera_tools.farm --help)")
+    p.add_argument("--chunk", type=int, default=None, help="frames per task (default: 4)")
     p.add_argument("--lighting", choices=LIGHTING_MODES, default=None, help="(default: BLINN_PHONG)")
     p.add_argument("--shading", choices=SHADING_MODES, default=None, help="(default: PHONG)")
     p.add_argument("--aa", choices=AA_MODES, default=None,
@@ -195,35 +204,52 @@ def _is_blend(path: str) -> bool:
     return path.lower().endswith(".blend")
 
 
+FARM_OPTIONS = ("workers", "scheduler", "slurm_jobs", "chunk")
+
+
+def _goes_to_farm(args) -> bool:
+    return bool(args.scene) and _is_blend(args.scene) and (
+        args.frames is not None or any(getattr(args, name) is not None for name in FARM_OPTIONS))
+
+
 def _run_blend(args) -> int:
-    if args.passes is not None or args.frames is not None:
+    if _goes_to_farm(args):
+        return _run_farm(args)
+    if args.passes is not None:
         return _run_frames(args)
     if args.passes_only:
         raise ValueError("--passes-only: name the passes too (--passes depth,normal,...)")
-    demo_only = [flag for flag, used in (("--backface-culling", args.backface_culling),
-                                         ("--no-skip-unused", not args.skip_unused)) if used]
-    if demo_only:
-        raise ValueError(f"{', '.join(demo_only)}: not available for a .blend (set them in the file)")
+    _demo_only(args)
     argv = ["-o", args.output, *_options(
         args, ("frame", "width", "height", "lighting", "shading", "aa", "aa_samples", "texture_filter", "threads")),
         "--", args.scene]
     return run_blender_module("tessera_tools.render_blend", argv)
 
 
+def _demo_only(args) -> None:
+    used = [flag for flag, on in (("--backface-culling", args.backface_culling),
+                                  ("--no-skip-unused", not args.skip_unused)) if on]
+    if used:
+        raise ValueError(f"{', '.join(used)}: not available for a .blend (set them in the file)")
+
+
 def _run_frames(args) -> int:
-    """--passes / --frames on a .blend: data-set samples per frame (tessera_tools.render_frames)."""
-    if args.passes is None:
-        raise ValueError("--frames: name the passes to write (--passes depth,normal,...)")
-    unused = [flag for flag, used in (("--backface-culling", args.backface_culling),
-                                      ("--no-skip-unused", not args.skip_unused)) if used]
-    if unused:
-        raise ValueError(f"{', '.join(unused)}: not available for a .blend (set them in the file)")
-    farm = args.workers is not None or args.scheduler is not None or args.chunk is not None
+    """--passes on a .blend's one frame: a data-set sample (tessera_tools.render_frames)."""
+    _demo_only(args)
     argv = ["-o", args.output, "--passes", args.passes, *_options(
-        args, ("frames", "frame", "passes_only", "exr_compression", "width", "height", "lighting", "shading", "aa",
-               "aa_samples", "texture_filter", "threads") + (("workers", "scheduler", "chunk") if farm else ())),
-            "--", args.scene]
-    return run_blender_module("tessera_tools.farm" if farm else "tessera_tools.render_frames", argv)
+        args, ("frame", "passes_only", "exr_compression", "width", "height", "lighting", "shading", "aa",
+               "aa_samples", "texture_filter", "threads")), "--", args.scene]
+    return run_blender_module("tessera_tools.render_frames", argv)
+
+
+def _run_farm(args) -> int:
+    """--frames of a .blend: tessera_tools.farm with the command line as given."""
+    _demo_only(args)
+    if args.frames is None:
+        raise ValueError("--workers, --scheduler, --slurm-jobs, --chunk: only with --frames A-B")
+    if "-o" not in args.raw and "--output" not in args.raw and not any(a.startswith("--output=") for a in args.raw):
+        raise ValueError("--frames: give the output pattern, -o out/frame_####.png (#### = the frame number)")
+    return run_blender_module("tessera_tools.farm", args.raw)
 
 
 def _run_compare(args) -> int:
@@ -243,8 +269,8 @@ def _run_render(args) -> int:
         return _run_blend(args)
     if args.frames is not None:
         raise ValueError("--frames: only for a .blend (the demo has one frame)")
-    if args.workers is not None or args.scheduler is not None or args.chunk is not None:
-        raise ValueError("--workers, --scheduler, --chunk: only for --frames of a .blend")
+    if any(getattr(args, name) is not None for name in FARM_OPTIONS):
+        raise ValueError("--workers, --scheduler, --slurm-jobs, --chunk: only for --frames of a .blend")
     try:
         passes = _pass_list(args.passes) if args.passes is not None else ()
     except argparse.ArgumentTypeError as e:

@@ -652,6 +652,58 @@ def build_camera_in_room(out):
     return save("camera_in_room", out)
 
 
+TURNTABLE_FRAMES = 24
+
+
+def keyframes(obj, path, values):
+    """Linear keys of ``obj.<path>`` at frames 1, 2, ... (one value per frame given)."""
+    edit = bpy.context.preferences.edit
+    kept = edit.keyframe_new_interpolation_type
+    edit.keyframe_new_interpolation_type = "LINEAR"
+    try:
+        for frame, value in values:
+            setattr(obj, path, value)
+            obj.keyframe_insert(path, frame=frame)
+    finally:
+        edit.keyframe_new_interpolation_type = kept
+
+
+def build_turntable(out):
+    """24 frames: the camera circles Suzanne on a tiled floor while a cube slides and turns
+    past: the animation of the farm's tests and benchmark."""
+    new_scene(world_color=(0.05, 0.06, 0.08))
+    tiles = material("Tiles", (0.8, 0.8, 0.8), roughness=0.7, specular=0.3, image=load_image("tiles.png", out))
+    bm = new_bm()
+    bmesh.ops.create_grid(bm, x_segments=16, y_segments=16, size=4.0, calc_uvs=True)
+    scale_uvs(bm, 8.0)
+    mesh_object("Floor", bm, [tiles])
+    bm = new_bm()
+    bmesh.ops.create_monkey(bm, calc_uvs=True)
+    suzanne = mesh_object("Suzanne", bm, [material("Suzanne", (0.75, 0.7, 0.65), roughness=0.3, specular=0.6)],
+                          smooth=True)
+    mod = suzanne.modifiers.new("Subdivision", "SUBSURF")
+    mod.levels = mod.render_levels = 2
+    suzanne.location = (0.0, 0.0, 1.0)
+    bm = new_bm()
+    add_box(bm, (0.0, 0.0, 0.0), (0.7, 0.7, 0.7))
+    cube = mesh_object("Cube", bm, [material("Red", (0.8, 0.12, 0.08), roughness=0.4, specular=0.5)])
+    last = TURNTABLE_FRAMES
+    keyframes(cube, "location", [(1, (-2.2, 1.4, 0.35)), (last, (2.2, 1.4, 0.35))])
+    keyframes(cube, "rotation_euler", [(1, (0.0, 0.0, 0.0)), (last, (0.0, 0.0, math.radians(180.0)))])
+    pivot = link(bpy.data.objects.new("CameraPivot", None))
+    cam = add_camera((0.0, -6.0, 2.6), (0.0, 0.0, 0.9), lens=40.0)
+    cam.parent = pivot
+    # a whole turn spread over the frames, so frame 1 and frame last + 1 would be the same view
+    keyframes(pivot, "rotation_euler", [(1, (0.0, 0.0, 0.0)),
+                                        (last, (0.0, 0.0, math.radians(360.0 * (last - 1) / last)))])
+    add_light("Sun", "SUN", (0.0, 0.0, 10.0), color=(1.0, 0.95, 0.88), energy=2.0, target=(0.5, 0.8, 0.0))
+    add_light("Fill", "POINT", (-3.0, -3.0, 3.0), color=(0.6, 0.75, 1.0), energy=300.0)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, last
+    scene.frame_set(1)
+    return save("turntable", out)
+
+
 SCENES = {
     "horizon_plane": build_horizon_plane,
     "suzanne_two_lights": build_suzanne_two_lights,
@@ -660,6 +712,7 @@ SCENES = {
     "thin_wires": build_thin_wires,
     "sun_spot": build_sun_spot,
     "camera_in_room": build_camera_in_room,
+    "turntable": build_turntable,
 }
 
 

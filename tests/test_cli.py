@@ -148,27 +148,42 @@ def test_report_arguments_pass_through_to_the_blender_side(monkeypatch):
     assert "report" in cli.build_parser().format_help()
 
 
-def test_passes_and_frames_of_a_blend_run_render_frames_in_a_child_process(monkeypatch):
+def test_frames_of_a_blend_go_to_the_farm_as_given_and_one_sample_to_render_frames(monkeypatch):
     calls = []
     monkeypatch.setattr(cli, "_find", lambda name: True)
     monkeypatch.setattr(cli.subprocess, "run",
                         lambda argv, **k: calls.append(argv) or subprocess.CompletedProcess(argv, 0))
-    assert main(["render", "a.blend", "--passes", "depth,instance", "--frames", "1-24", "--passes-only",
-                 "-o", "out/frame_####.exr"]) == 0
-    assert calls == [[sys.executable, "-m", "tessera_tools.render_frames", "-o", "out/frame_####.exr",
-                      "--passes", "depth,instance", "--frames", "1-24", "--passes-only", "--", "a.blend"]]
+    frames = ["render", "a.blend", "--passes", "depth,instance", "--frames", "1-24", "--passes-only",
+              "--slurm-jobs", "3", "--slurm-cpus", "4", "-o", "out/frame_####.exr"]
+    assert main(frames) == 0
+    assert main(["render", "a.blend", "--frames", "1-24", "-o", "out/f_####.png"]) == 0
+    assert main(["render", "a.blend", "--passes", "depth", "--frame", "3", "-o", "one.exr"]) == 0
+    assert calls == [[sys.executable, "-m", "tessera_tools.farm", *frames[1:]],
+                     [sys.executable, "-m", "tessera_tools.farm", "a.blend", "--frames", "1-24", "-o", "out/f_####.png"],
+                     [sys.executable, "-m", "tessera_tools.render_frames", "-o", "one.exr", "--passes", "depth",
+                      "--frame", "3", "--", "a.blend"]]
 
 
 @pytest.mark.parametrize("argv,message", [
-    (["render", "a.blend", "--frames", "1-3", "-o", "f_####.exr"], "name the passes"),
     (["render", "a.blend", "--passes-only", "-o", "f.exr"], "name the passes too"),
     (["render", "--frames", "1-3", "-o", "f.exr"], "only for a .blend"),
+    (["render", "--workers", "2", "-o", "f.png"], "only for --frames of a .blend"),
+    (["render", "a.blend", "--workers", "2", "-o", "f.png"], "only with --frames"),
+    (["render", "a.blend", "--frames", "1-3"], "give the output pattern"),
+    (["render", "a.blend", "--frames", "1-3", "--backface-culling", "-o", "f_#.png"], "not available for a .blend"),
 ])
 def test_frames_and_passes_only_without_what_they_need_are_refused(argv, message, monkeypatch, capsys):
     monkeypatch.setattr(cli, "_find", lambda name: True)
     monkeypatch.setattr(cli.subprocess, "run", lambda *a, **k: pytest.fail("nothing is started"))
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_an_unknown_option_is_refused_unless_it_goes_to_the_farm(monkeypatch, capsys):
+    monkeypatch.setattr(cli, "_find", lambda name: True)
+    monkeypatch.setattr(cli.subprocess, "run", lambda *a, **k: pytest.fail("nothing is started"))
+    assert main(["render", "a.blend", "--slurm-cpus", "4", "-o", "x.png"]) == 2
+    assert "unrecognized arguments: --slurm-cpus" in capsys.readouterr().err
 
 
 def test_passes_only_demo_reports_what_it_left_out(tmp_path, capsys):

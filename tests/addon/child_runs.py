@@ -16,9 +16,9 @@ def build_in_child(script: str, out, timeout=300) -> None:
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
 
 
-def tessera(*argv, timeout=300):
+def tessera(*argv, timeout=300, env=None):
     return subprocess.run([sys.executable, "-m", "tessera", *map(str, argv)], cwd=REPO,
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=timeout, env=env)
 
 
 def multilayer_exr(scene, path) -> None:

@@ -110,8 +110,8 @@ def test_frames_are_written_as_exr_npz_json_triples_with_the_engine_s_passes(ble
     done = tessera("render", blends / "anim.blend", "--passes", PASSES, "--frames", "1-3",
                    "-o", tmp_path / "frame_####.exr")
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == sorted(f"frame_{f:04d}.{ext}" for f in (1, 2, 3) for ext in ("exr", "json", "npz"))
+    names = sorted(p.name for p in tmp_path.iterdir())       # and the farm's job folder (test_farm.py)
+    assert names == sorted([".tessera-job"] + [f"frame_{f:04d}.{ext}" for f in (1, 2, 3) for ext in ("exr", "json", "npz")])
     depths = []
     for f in (1, 2, 3):
         ours, ref = channels(tmp_path / f"frame_{f:04d}.exr"), channels(blends / f"f12_{f}.exr")

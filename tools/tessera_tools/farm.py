@@ -1,24 +1,24 @@
-"""A frame range over Dask distributed workers: ``tessera render FILE.blend --passes ...
---frames A-B -o out/frame_####.exr --workers N`` (a local cluster) or ``--scheduler
-tcp://HOST:PORT`` (an existing one).
+"""A frame range of a .blend over worker processes: ``tessera render FILE.blend --frames A-B
+-o out/frame_####.png`` (images) or ``--passes ... -o out/frame_####.exr`` (data-set samples).
 
-    python -m tessera_tools.farm FILE.blend --passes P --frames A-B -o PATTERN
-        [--workers N | --scheduler ADDRESS] [--chunk K] [render_frames' options]
+    python -m tessera_tools.farm FILE.blend --frames A-B -o PATTERN [--passes P]
+        [--workers N | --scheduler tcp://HOST:PORT | --slurm-jobs N ...] [--chunk K]
+        [render_frames' options]
 
-bpy must run on the main thread of the process that imported it, and Dask runs a task on
-a worker thread, so a task (``render_chunk``) renders its chunk of frames in a child
-process, ``python -m tessera_tools.render_frames ... --frames A-B``: the same command,
-and so the same frames, as a local render. A blocking ``async def`` task would stop the
-worker's heartbeats for the length of a chunk; a thread waiting on a child does not.
+Where the chunks run (tessera_tools.farm_cluster): one local worker, this process's own
+children one after another (no scheduler is needed); N local workers, a Dask LocalCluster
+of N one-thread processes; ``--scheduler``, an existing Dask cluster; ``--slurm-jobs``,
+dask-jobqueue's SLURMCluster. A chunk of ``--chunk`` frames is one task
+(tessera_tools.farm_task.render_chunk), whose child process pays Blender's start-up and
+the file's opening once.
 
-Nothing is lost or rendered twice: each frame's files appear complete or not at all
-(render_frames writes a temporary name, then renames); a frame whose three files exist
-and read back is skipped, by the client when it plans and by the task when it starts (Dask
-may run a chunk again after the worker that finished it died), so a re-run resumes; a
-task whose child fails raises and Dask's retries run the rest again; a worker that dies
-has its chunks moved to the others. Every attempt at a chunk leaves a record under
-``OUT/.tessera-job/<job>/attempts/``, from which the report counts retries exactly.
-This module never imports bpy.
+The job: a manifest (the .blend's SHA-256, Tessera's version, the settings, the frames) in
+``OUT/.tessera-job/<id>/`` before the first task; frames already done are skipped, so the
+same command again resumes; Dask's retries (a chunk whose render failed) and its
+rescheduling (a chunk whose worker died) run a chunk again, and each attempt leaves a
+record, from which the report counts retries; at the end ``report.json`` (frames done,
+skipped, rendered, retried, failed, missing, where the time went) and ``frames.jsonl``
+(each frame's render report). This module never imports bpy.
 """
 from __future__ import annotations
 
@@ -26,19 +26,23 @@ import argparse
 import hashlib
 import json
 import os
-import subprocess
+import signal
+import statistics
 import sys
 import time
 import uuid
 
+from . import farm_cluster, farm_task
+from .farm_progress import Progress
+from .farm_task import attempts, frame_done, job_folder, read_frame_records, write_json
 from .pass_table import parse_passes
 from .render_frames import build_parser as render_parser
-from .render_frames import check_output, frame_path, parse_frames
+from .render_frames import check_output, parse_frames
 
-JOB_FOLDER = ".tessera-job"
 # render_frames' options passed through to every chunk's child
 PASSED = ("passes", "passes_only", "width", "height", "lighting", "shading", "aa", "aa_samples",
           "texture_filter", "exr_compression")
+RETRIES = 2
 
 
 def plan_chunks(frames, chunk: int) -> list:
@@ -54,27 +58,6 @@ def plan_chunks(frames, chunk: int) -> list:
     return [tuple(r) for r in runs]
 
 
-def frame_done(pattern: str, frame: int) -> bool:
-    """The frame's EXR, .npz and JSON exist and read back (the JSON parses, the .npz's index
-    and the EXR's header open): a frame a killed render left is never taken for done."""
-    stem = frame_path(pattern, frame)[:-4]
-    try:
-        with open(stem + ".json") as f:
-            json.load(f)
-        import numpy as np  # noqa: PLC0415
-        with np.load(stem + ".npz") as arrays:
-            if not arrays.files:
-                return False
-        import OpenImageIO as oiio  # noqa: PLC0415
-        inp = oiio.ImageInput.open(stem + ".exr")
-        if inp is None:
-            return False
-        inp.close()
-        return True
-    except (OSError, ValueError):
-        return False
-
-
 def _file_hash(path: str) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -83,144 +66,125 @@ def _file_hash(path: str) -> str:
     return h.hexdigest()
 
 
-def make_job(blend: str, frames, pattern: str, render_args: list, threads: int, chunk: int) -> dict:
+def make_job(blend: str, frames, pattern: str, render_args: list, threads: int, chunk: int,
+             samples: bool) -> dict:
     """The job's description, written as its manifest: what a re-run must match to share it."""
     from tessera import __version__  # noqa: PLC0415
 
     blend = os.path.abspath(blend)
     pattern = os.path.abspath(pattern)
     job = {"blend": blend, "blend_sha256": _file_hash(blend), "tessera": __version__, "frames": list(frames),
-           "output": pattern, "render_args": render_args, "threads": threads, "chunk": chunk}
+           "output": pattern, "samples": samples, "render_args": render_args, "threads": threads, "chunk": chunk}
     job["id"] = hashlib.sha256(json.dumps(job, sort_keys=True).encode()).hexdigest()[:16]
     return job
 
 
-def job_folder(job: dict) -> str:
-    return os.path.join(os.path.dirname(job["output"]), JOB_FOLDER, job["id"])
-
-
-def write_manifest(job: dict) -> str:
+def write_manifest(job: dict, where: str) -> str:
     folder = job_folder(job)
     os.makedirs(os.path.join(folder, "attempts"), exist_ok=True)
     path = os.path.join(folder, "manifest.json")
-    tmp = f"{path}.{uuid.uuid4().hex[:8]}.tmp"
-    with open(tmp, "w") as f:
-        json.dump(dict(job, started=time.time()), f, indent=1)
-    os.replace(tmp, path)
+    write_json(path, dict(job, started=time.time(), cluster=where))
     return path
 
 
-def render_chunk(chunk: tuple, job: dict) -> dict:
-    """A Dask task: render the chunk's frames not done yet in a child process; the attempt's
-    record beside the job. Raises RuntimeError (Dask retries it) when the child fails."""
-    first, last = chunk
-    todo = [n for n in range(first, last + 1) if not frame_done(job["output"], n)]
-    try:
-        from distributed import get_worker  # noqa: PLC0415
-        worker = get_worker().name
-    except (ImportError, ValueError):
-        worker = None
-    record = {"chunk": [first, last], "worker": worker, "pid": os.getpid(), "start": time.time(),
-              "todo": todo, "skipped": sorted(set(range(first, last + 1)) - set(todo))}
-    attempt = os.path.join(job_folder(job), "attempts", f"{first:06d}-{last:06d}.{uuid.uuid4().hex[:8]}.json")
-    _write_json(attempt, record)
-    for a, b in plan_chunks(todo, len(todo) or 1):
-        argv = [sys.executable, "-m", "tessera_tools.render_frames", job["blend"], "-o", job["output"],
-                "--frames", f"{a}-{b}", "--threads", str(job["threads"]), *job["render_args"]]
-        done = subprocess.run(argv, capture_output=True, text=True)
-        if done.returncode != 0:
-            record["error"] = done.stderr[-2000:]
-            _write_json(attempt, record)
-            raise RuntimeError(f"frames {a}-{b} on worker {worker}: exit {done.returncode}: {done.stderr[-800:]}")
-    record["end"] = time.time()
-    _write_json(attempt, record)
-    return {"chunk": [first, last], "worker": worker, "rendered": todo, "skipped": record["skipped"]}
-
-
-def _write_json(path: str, value) -> None:
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as f:
-        json.dump(value, f)
-    os.replace(tmp, path)
-
-
-def attempts(job: dict) -> dict:
-    """(first, last) -> the attempt records of that chunk, oldest first."""
-    folder = os.path.join(job_folder(job), "attempts")
-    out: dict = {}
-    for name in sorted(os.listdir(folder)) if os.path.isdir(folder) else ():
-        if name.endswith(".json"):
-            with open(os.path.join(folder, name)) as f:
-                rec = json.load(f)
-            out.setdefault(tuple(rec["chunk"]), []).append(rec)
-    for recs in out.values():
-        recs.sort(key=lambda r: r["start"])
-    return out
-
-
-def default_workers() -> int:
-    """Two cores a worker (bpy's process and Tessera's threads), at least one."""
-    return max(1, (os.cpu_count() or 1) // 2)
-
-
-def connect(workers: int | None, scheduler: str | None):
-    """A Client on an existing scheduler, or on a local cluster of ``workers`` processes of one
-    thread each (spawned, not forked)."""
-    import dask  # noqa: PLC0415
-    from distributed import Client, LocalCluster  # noqa: PLC0415
-
-    # one chunk at a time per worker thread, the rest kept on the scheduler: a chunk queued
-    # on a worker that dies would count as a failure it never started
-    dask.config.set({"distributed.scheduler.worker-saturation": 1.0})
-    if scheduler:
-        return Client(scheduler, timeout="30s")
-    cluster = LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address=":0")
-    return Client(cluster)
-
-
-def run_job(job: dict, client, log=print) -> dict:
-    """Submit the chunks not done, follow them to the end, and return the report."""
-    from distributed import as_completed  # noqa: PLC0415
-
+def run_job(job: dict, cluster, log=print) -> dict:
+    """Submit the chunks not done, follow them to the end (a progress line), and return the report."""
     frames = job["frames"]
-    done_before = [n for n in frames if frame_done(job["output"], n)]
-    todo = [n for n in frames if n not in set(done_before)]
+    t0 = time.time()
+    job = dict(job, run=uuid.uuid4().hex)   # this run's attempts carry it (not part of the job's identity)
+    done_before = [n for n in frames if frame_done(job, n)]
+    todo = sorted(set(frames) - set(done_before))
     chunks = plan_chunks(todo, job["chunk"])
-    log(f"job {job['id']}: {len(frames)} frames, {len(done_before)} already done, {len(chunks)} chunks of at most "
-        f"{job['chunk']}; dashboard {client.dashboard_link}")
-    keys = [f"tessera-{job['id']}-{a:06d}-{b:06d}" for a, b in chunks]
-    futures = client.map(render_chunk, chunks, job=job, key=keys, pure=False, retries=2) if chunks else []
-    t0, rendered, failed = time.time(), 0, []
-    for future in as_completed(futures):
-        try:
-            result = future.result()
-        except Exception as e:   # noqa: BLE001 - a chunk's failure is reported, the others go on
-            failed.append(f"{future.key}: {e}")
-            log(f"  failed: {future.key}: {e}")
-        else:
-            rendered += len(result["rendered"])
-            rate = rendered / max(time.time() - t0, 1e-9)
-            left = len(todo) - rendered
-            log(f"  {len(done_before) + rendered}/{len(frames)} frames, {rate:.2f} frames/s, "
-                f"ETA {left / rate if rate else float('inf'):.0f} s (chunk {result['chunk'][0]}-{result['chunk'][1]} "
-                f"on {result['worker']})")
-        future.release()
-    records = attempts(job)
-    retried = sorted(f"{a}-{b}" for (a, b), recs in records.items() if len(recs) > 1 and (a, b) in set(chunks))
-    missing = [n for n in frames if not frame_done(job["output"], n)]
-    report = {"frames": len(frames), "skipped": len(done_before), "rendered": rendered, "retried_chunks": retried,
-              "failed": failed, "missing": missing, "seconds": round(time.time() - t0, 2)}
-    _write_json(os.path.join(job_folder(job), "report.json"), report)
-    log(f"job {job['id']}: {len(frames) - len(missing)} of {len(frames)} frames done ({len(done_before)} skipped, "
-        f"{rendered} rendered), {len(retried)} chunks retried, {len(failed)} failed, {report['seconds']} s")
+    log(f"job {job['id']}: {len(frames)} frames, {len(done_before)} already done, {len(chunks)} chunks of at "
+        f"most {job['chunk']} on {cluster.description}")
+    if cluster.dashboard:
+        log(f"dashboard: {cluster.dashboard}")
+    progress = Progress(len(frames), len(done_before), stream=sys.stdout)
+    pending = dict(zip(cluster.submit(chunks, job, RETRIES), chunks))
+    unseen = set(todo)   # frames of this run not yet seen written
+    failed, interrupted = [], False
+    try:
+        while pending:
+            for future in cluster.wait(list(pending), timeout=1.0):
+                chunk = pending.pop(future)
+                try:
+                    future.result()
+                except Exception as e:   # noqa: BLE001 - a chunk's failure is reported, the others go on
+                    failed.append({"chunk": list(chunk), "error": f"{type(e).__name__}: {e}"[-2000:]})
+                    progress.note(f"chunk {chunk[0]}-{chunk[1]} failed: {type(e).__name__}: {str(e)[-300:]}")
+            unseen -= {n for n in unseen if _written(job, n)}
+            progress.update(len(frames) - len(unseen))
+    except KeyboardInterrupt:
+        interrupted = True
+        progress.note("interrupted: cancelling the chunks still running (their renders stop, nothing "
+                      "half-written stays); the same command resumes")
+        cluster.cancel(list(pending))
+    progress.close()
+    report = _report(job, frames, done_before, chunks, failed, t0, interrupted)
+    log(f"job {job['id']}: {report['done']} of {len(frames)} frames done ({len(done_before)} skipped, "
+        f"{report['rendered']} rendered), {len(report['retried_chunks'])} chunks retried, {len(failed)} failed"
+        + (f", {len(report['missing'])} missing" if report["missing"] else "")
+        + f", {report['seconds']} s, {report['frames_per_second']} frames/s")
+    log(f"report: {os.path.join(job_folder(job), 'report.json')}")
     return report
+
+
+def _written(job: dict, frame: int) -> bool:
+    # the frame's last file to be renamed into place (a sample's JSON) is there
+    return os.path.exists(farm_task.frame_files(job["output"], frame, job["samples"])[-1])
+
+
+def _report(job, frames, done_before, chunks, failed, t0, interrupted) -> dict:
+    # this run's attempts (an earlier run's are in the folder too), and the frames their children wrote
+    mine = {c: [r for r in recs if r.get("run") == job["run"]] for c, recs in attempts(job).items()}
+    retried = sorted(f"{a}-{b}" for a, b in chunks if len(mine.get((a, b), [])) > 1)
+    records = [frame for c in chunks for rec in mine.get(c, []) for frame in read_frame_records(rec["frames"])]
+    missing = [n for n in frames if not frame_done(job, n)]
+    rendered = len(frames) - len(missing) - len(done_before)
+    seconds = time.time() - t0
+    report = {"job": job["id"], "frames": len(frames), "done": len(frames) - len(missing),
+              "skipped": len(done_before), "rendered": rendered, "retried_chunks": retried,
+              "attempts": {f"{a}-{b}": len(mine.get((a, b), [])) for a, b in chunks},
+              "renders_per_frame": _renders_per_frame(records),
+              "failed": failed, "missing": missing, "interrupted": interrupted, "seconds": round(seconds, 2),
+              "frames_per_second": round(rendered / seconds, 3) if seconds > 0 else None,
+              "median_seconds": _medians(records),
+              "peak_rss_mib_per_render_process": max((r.get("peak_rss_mib", 0) for r in records), default=None)}
+    write_json(os.path.join(job_folder(job), "report.json"), report)
+    with open(os.path.join(job_folder(job), "frames.jsonl"), "a") as f:
+        for rec in sorted(records, key=lambda r: r["frame"]):
+            f.write(json.dumps(rec) + "\n")
+    return report
+
+
+def _renders_per_frame(records) -> dict:
+    """How many times each frame of this run was rendered to the end (its files written and
+    its record kept): 1 each when nothing was rendered twice."""
+    counts: dict = {}
+    for r in records:
+        counts[r["frame"]] = counts.get(r["frame"], 0) + 1
+    return {str(n): counts[n] for n in sorted(counts)}
+
+
+def _medians(records) -> dict:
+    """Median seconds a frame spent in each step, and the start-up and file open of a process."""
+    out = {}
+    steps = sorted({k for r in records for k in r.get("times", {})})
+    for step in steps:
+        out[step] = round(statistics.median(r["times"][step] for r in records if step in r.get("times", {})), 4)
+    if records:
+        out["frame"] = round(statistics.median(r["seconds"] for r in records), 4)
+    for step in ("startup", "add-on register", "file open"):
+        values = [r["process"][step] for r in records if r.get("process", {}).get(step) is not None]
+        if values:
+            out[f"process {step}"] = round(statistics.median(values), 4)
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = render_parser()
-    p.prog = "tessera render (on Dask)"
-    p.add_argument("--workers", type=int, help=f"local worker processes (default: cores / 2 = {default_workers()})")
-    p.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT (instead of local workers)")
+    p.prog = "tessera render --frames"
+    farm_cluster.add_arguments(p)
     p.add_argument("--chunk", type=int, default=4, help="frames per task (default: %(default)s)")
     return p
 
@@ -228,19 +192,21 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        parse_passes(args.passes)
+        names = parse_passes(args.passes) if args.passes else ()
+        if args.passes_only and not names:
+            raise ValueError("--passes-only: name the passes too (--passes depth,normal,...)")
         if args.frames is None:
-            raise ValueError("--frames A-B: the range to spread over the workers")
+            raise ValueError("--frames A-B: the range to render")
         frames = parse_frames(args.frames)
-        check_output(args.output, frames)
+        check_output(args.output, frames, samples=bool(names))
         if not os.path.isfile(args.file):
             raise ValueError(f"{args.file!r}: no such file")
-        if args.workers is not None and args.scheduler:
-            raise ValueError("give --workers or --scheduler, not both")
-        if args.workers is not None and args.workers < 1:
-            raise ValueError(f"--workers {args.workers}: must be at least 1")
-        workers = args.workers or default_workers()
-        threads = args.threads or max(1, (os.cpu_count() or 1) // workers)
+        if args.frame is not None:
+            raise ValueError("give --frames or --frame, not both")
+        where = farm_cluster.choose(args)
+        if args.threads is not None and args.threads < 0:
+            raise ValueError(f"--threads {args.threads}: must be 0 (all cores) or more")
+        threads = args.threads or where.threads_per_worker
         render_args = []
         for name in PASSED:
             value = getattr(args, name)
@@ -248,20 +214,30 @@ def main(argv=None) -> int:
                 continue
             flag = "--" + name.replace("_", "-")
             render_args += [flag] if value is True else [flag, str(value)]
-        job = make_job(args.file, frames, args.output, render_args, threads, args.chunk)
+        job = make_job(args.file, frames, args.output, render_args, threads, args.chunk, samples=bool(names))
         plan_chunks(frames, args.chunk)
     except ValueError as e:
         print(f"tessera render: error: {e}", file=sys.stderr)
         return 2
-    os.makedirs(os.path.dirname(job["output"]), exist_ok=True)
-    write_manifest(job)
-    client = connect(workers, args.scheduler)
+    if args.slurm_print_script:
+        print(farm_cluster.slurm_cluster(args).job_script())
+        return 0
+    signal.signal(signal.SIGTERM, signal.default_int_handler)   # a kill is a Ctrl-C: tasks cancelled
     try:
-        report = run_job(job, client)
+        cluster = where.start()
+    except KeyboardInterrupt:
+        return 130
+    except (OSError, TimeoutError, ValueError) as e:
+        print(f"tessera render: cannot reach the cluster ({where.description}): {e}", file=sys.stderr)
+        return 1
+    try:
+        os.makedirs(os.path.dirname(job["output"]), exist_ok=True)
+        write_manifest(job, where.description)
+        report = run_job(job, cluster)
     finally:
-        client.close()
-        if not args.scheduler and client.cluster is not None:
-            client.cluster.close()
+        cluster.close()
+    if report["interrupted"]:
+        return 130
     return 0 if not report["missing"] and not report["failed"] else 1
 
 

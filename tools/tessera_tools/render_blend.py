@@ -24,16 +24,7 @@ import bpy
 from tessera_addon.session import InputError, ensure_registered, open_blend
 
 from .common import AA_MODES, exit_process, run_command, set_tessera_aa
-
-# extension -> (Blender file format, colour mode)
-FORMATS = {
-    ".png": ("PNG", "RGBA"),
-    ".exr": ("OPEN_EXR", "RGBA"),
-    ".tif": ("TIFF", "RGBA"),
-    ".tiff": ("TIFF", "RGBA"),
-    ".jpg": ("JPEG", "RGB"),
-    ".jpeg": ("JPEG", "RGB"),
-}
+from .render_frames import IMAGE_FORMATS as FORMATS   # extension -> (Blender file format, colour mode)
 OVERRIDES = ("lighting", "shading", "texture_filter", "threads")
 
 

@@ -1,8 +1,11 @@
-"""Frames of a .blend as data-set samples: per frame a multilayer EXR (the conventions in
-its header), an ``.npz`` with the same arrays and a JSON sidecar (tessera.dataset).
+"""Frames of a .blend: as data-set samples (``--passes``: per frame a multilayer EXR with
+the conventions in its header, an ``.npz`` with the same arrays and a JSON sidecar,
+tessera.dataset), or as images written by Blender's own writer (no ``--passes``: the
+format by the extension, as F12's, colour-managed).
 
-    python -m tessera_tools.render_frames FILE.blend --passes depth,normal,instance
+    python -m tessera_tools.render_frames FILE.blend [--passes depth,normal,instance]
         --frames 1-24 -o out/frame_####.exr [--passes-only] [--width W --height H] [--aa ...]
+        [--report-file frames.jsonl]
 
 (``tessera render FILE.blend --passes ... --frames ... -o ...`` runs this in a Python
 that has ``bpy``.) From a script, in a process of its own (bpy wants the main thread)::
@@ -16,14 +19,19 @@ that has ``bpy``.) From a script, in a process of its own (bpy wants the main th
 
 Each frame is rendered by Blender's F12 path with the engine TESSERA (so the file's
 own settings, visibility and modifiers apply), with only the asked-for passes'
-view-layer flags on; the files are written from core's arrays, not read back from
-Blender. Every file goes to a temporary name first and is renamed into place.
+view-layer flags on; a sample's files are written from core's arrays, not read back
+from Blender. Every file goes to a temporary name first and is renamed into place.
 Everything is checked before the first render: a bad pass name, frame range or
-output pattern writes nothing.
+output pattern writes nothing. ``--report-file`` gets a JSON line per frame: where its
+time went (frame change, export, core render, Blender's share, file write) and core's
+render report. Run by tessera_tools.farm (``--watch-parent``), the process stops
+cleanly, temporary files removed, when it is sent SIGTERM or its parent dies.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import os
 import re
 import sys
@@ -37,14 +45,25 @@ _HASHES = re.compile(r"#+")
 SETTINGS = ("lighting", "shading", "texture_filter", "threads", "passes_only", "memory_budget")
 # how the files are written (tessera.dataset.write_sample), not scene settings
 WRITING = ("exr_compression", "npz_compressed")
+# an image sequence's extension -> (Blender's file format, colour mode)
+IMAGE_FORMATS = {
+    ".png": ("PNG", "RGBA"),
+    ".exr": ("OPEN_EXR", "RGBA"),
+    ".tif": ("TIFF", "RGBA"),
+    ".tiff": ("TIFF", "RGBA"),
+    ".jpg": ("JPEG", "RGB"),
+    ".jpeg": ("JPEG", "RGB"),
+}
+SAMPLE_SUFFIXES = (".exr", ".npz", ".json")
 
 
 @dataclass
 class FrameDone:
     number: int
-    paths: tuple        # (.exr, .npz, .json)
+    paths: tuple        # (.exr, .npz, .json), or the image
     report: object      # tessera's RenderReport of the frame
     seconds: float      # the render and the writes, wall clock
+    times: dict = dataclasses.field(default_factory=dict)   # seconds by step (frame_times)
 
 
 def parse_frames(text) -> tuple:
@@ -75,10 +94,24 @@ def frame_path(pattern: str, frame: int) -> str:
     return pattern[:run.start()] + str(frame).zfill(run.end() - run.start()) + pattern[run.end():]
 
 
-def check_output(pattern: str, frames) -> list:
-    """Each frame's file stem (path without .exr); ValueError naming what is wrong."""
-    if not pattern.lower().endswith(".exr"):
+def frame_files(pattern: str, frame: int, samples: bool = True) -> tuple:
+    """The files frame ``frame`` writes: a sample's .exr, .npz and .json, or the one image."""
+    path = frame_path(pattern, frame)
+    if not samples:
+        return (path,)
+    stem = os.path.splitext(path)[0]
+    return tuple(stem + suffix for suffix in SAMPLE_SUFFIXES)
+
+
+def check_output(pattern: str, frames, samples: bool = True) -> list:
+    """Each frame's path without its extension; ValueError naming what is wrong. ``samples``:
+    data-set samples (an .exr pattern), else images (IMAGE_FORMATS' extensions)."""
+    ext = os.path.splitext(pattern)[1].lower()
+    if samples and ext != ".exr":
         raise ValueError(f"-o {pattern!r}: the output must be an .exr file pattern (e.g. out/frame_####.exr)")
+    if not samples and ext not in IMAGE_FORMATS:
+        raise ValueError(f"-o {pattern!r}: unsupported extension {ext or '(none)'!r}; supported: "
+                         f"{', '.join(IMAGE_FORMATS)}")
     if len(frames) > 1 and "#" not in os.path.basename(pattern):
         raise ValueError(f"-o {pattern!r}: {len(frames)} frames need #### in the file name for the frame number")
     folder = os.path.dirname(os.path.abspath(pattern))
@@ -89,16 +122,19 @@ def check_output(pattern: str, frames) -> list:
         raise ValueError(f"-o {pattern!r}: {existing!r} is a file, not a folder")
     if not os.access(existing, os.W_OK):
         raise ValueError(f"-o {pattern!r}: folder {existing!r} is not writable")
-    return [frame_path(pattern, f)[:-4] for f in frames]
+    return [os.path.splitext(frame_path(pattern, f))[0] for f in frames]
 
 
-def render_frames(blend, frames, output_pattern, passes, settings=None, log=None) -> list:
+def render_frames(blend, frames, output_pattern, passes, settings=None, log=None, report_file=None) -> list:
     """Render ``frames`` of ``blend`` into ``output_pattern`` (``####``: the frame number) with
-    ``passes`` (names of pass_table.PASS_TABLE); ``settings``: scene.tessera overrides (SETTINGS),
-    ``width``, ``height``, ``aa``, ``aa_samples``, and how the files are written (WRITING:
-    ``exr_compression``, ``npz_compressed``). Returns a FrameDone per frame (picklable: a
-    worker process can send them back). Needs bpy, on the thread that imported it (a Dask
-    job: a child process per chunk of frames); ``log(text)`` hears a line per frame."""
+    ``passes`` (names of pass_table.PASS_TABLE; none: images by the pattern's extension, written
+    by Blender); ``settings``: scene.tessera overrides (SETTINGS), ``width``, ``height``, ``aa``,
+    ``aa_samples``, and how the files are written (WRITING: ``exr_compression``,
+    ``npz_compressed``). Returns a FrameDone per frame (picklable: a worker process can send
+    them back). Needs bpy, on the thread that imported it (a Dask job: a child process per
+    chunk of frames); ``log(text)`` hears a line per frame; ``report_file`` (a path) gets each
+    frame's record as a JSON line (frame_record)."""
+    started = time.perf_counter()
     import bpy  # noqa: PLC0415 - the names above are checked without Blender
 
     from tessera import dataset  # noqa: PLC0415
@@ -107,9 +143,9 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
 
     from .common import set_tessera_aa  # noqa: PLC0415
 
-    names = parse_passes(passes)
+    names = parse_passes(passes) if passes else ()
     frames = parse_frames(frames)
-    stems = check_output(os.fspath(output_pattern), frames)
+    stems = check_output(os.fspath(output_pattern), frames, samples=bool(names))
     settings = dict(settings or {})
     unknown = set(settings) - set(SETTINGS) - set(WRITING) - {"width", "height", "aa", "aa_samples"}
     if unknown:
@@ -119,12 +155,16 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
     if writing.get("exr_compression", "zip") not in dataset.EXR_COMPRESSIONS:
         raise ValueError(f"EXR compression {writing['exr_compression']!r}: expected one of "
                          f"{', '.join(dataset.EXR_COMPRESSIONS)}")
+    if settings.get("passes_only") and not names:
+        raise ValueError("--passes-only: name the passes too (--passes depth,normal,...)")
     ensure_registered()
+    ready = time.perf_counter()
     try:
         scene = open_blend(os.fspath(blend))
         _apply(scene, settings, set_tessera_aa)
     except InputError as e:
         raise ValueError(str(e)) from None
+    opened = time.perf_counter()
     layer = bpy.context.view_layer
     for flag, on in flags_off_and_on(names).items():
         owner, _, attr = flag.rpartition(".")
@@ -133,15 +173,26 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
     r.engine = "TESSERA"
     r.use_single_layer = True          # the active view layer only
     r.use_multiview = False            # one camera: the files hold one view
-    r.use_compositing = False          # the files come from core's arrays: Blender's post is wasted
-    r.use_sequencer = False
+    if names:
+        r.use_compositing = False      # the files come from core's arrays: Blender's post is wasted
+        r.use_sequencer = False
+    else:
+        fmt, mode = IMAGE_FORMATS[os.path.splitext(os.fspath(output_pattern))[1].lower()]
+        r.image_settings.file_format = fmt
+        r.image_settings.color_mode = mode
+        if fmt == "OPEN_EXR":
+            r.image_settings.color_depth = "32"
+        r.use_file_extension = False
+    process = {"startup": _since_launch(started), "add-on register": ready - started,
+               "file open": opened - ready}
+    records = open(report_file, "a") if report_file else None   # noqa: SIM115 - closed below
 
     caught = []
 
     def listen(frame, core_scene, exported, layer_name, view):
         if layer_name == layer.name and not view:
             caught.append((frame, core_scene, exported))
-            return True     # the files come from core's arrays: Blender's result is never read
+            return bool(names)   # a sample's files come from core's arrays: Blender's result is never read
         return False
 
     done = []
@@ -151,24 +202,99 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
             t0 = time.perf_counter()
             caught.clear()
             scene.frame_set(number)
-            try:
-                bpy.ops.render.render()
-            except RuntimeError as e:
-                raise RenderError(f"frame {number}: {str(e).strip()}") from None
-            if not caught:
-                raise RenderError(f"frame {number}: the engine rendered no frame (see the messages above)")
-            frame, core_scene, exported = caught[-1]
-            from tessera_addon.cryptomatte import name_as_blender  # noqa: PLC0415 - needs bpy
-            name_as_blender(frame, core_scene, exported)
-            core, extra = sample_passes(names, frame, core_scene, exported)
-            os.makedirs(os.path.dirname(os.path.abspath(stem)), exist_ok=True)
-            paths = dataset.write_sample(stem, frame, core_scene.camera, extra=extra, only=core, **writing)
-            done.append(FrameDone(number, paths, frame.report, time.perf_counter() - t0))
+            t_set = time.perf_counter()
+            if names:
+                paths, written = _render_sample(bpy, dataset, names, stem, caught, writing, number)
+            else:
+                paths, written = _render_image(bpy, r, frame_path(os.fspath(output_pattern), number), caught, number)
+            t_end = time.perf_counter()
+            times = frame_times(t_set - t0, written - t_set, t_end - written)
+            done.append(FrameDone(number, paths, caught[-1][0].report, t_end - t0, times))
+            if records is not None:
+                records.write(json.dumps(frame_record(done[-1], process if len(done) == 1 else None)) + "\n")
+                records.flush()
             if log is not None:
                 log(f"frame {number}: wrote {', '.join(paths)} in {done[-1].seconds:.2f} s")
     finally:
         engine.FRAME_LISTENERS.remove(listen)
+        if records is not None:
+            records.close()
     return done
+
+
+def _render_sample(bpy, dataset, names, stem, caught, writing, number):
+    _render_operator(bpy, number, caught)
+    frame, core_scene, exported = caught[-1]
+    from tessera_addon.cryptomatte import name_as_blender  # noqa: PLC0415 - needs bpy
+    name_as_blender(frame, core_scene, exported)
+    rendered = time.perf_counter()
+    core, extra = sample_passes(names, frame, core_scene, exported)
+    os.makedirs(os.path.dirname(os.path.abspath(stem)), exist_ok=True)
+    return dataset.write_sample(stem, frame, core_scene.camera, extra=extra, only=core, **writing), rendered
+
+
+def _render_image(bpy, render, path, caught, number):
+    """Blender renders and writes the image (its colour management and file settings) to a
+    temporary name beside ``path``; renamed into place only once it is there."""
+    from tessera.post import _remove_quietly, _reserve_temp  # noqa: PLC0415
+
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = _reserve_temp(path, os.path.splitext(path)[1])
+    try:
+        os.truncate(tmp, 0)
+        render.filepath = tmp
+        _render_operator(bpy, number, caught, write_still=True)
+        rendered = time.perf_counter()
+        if os.path.getsize(tmp) == 0:
+            raise RenderError(f"frame {number}: Blender wrote no image (see the messages above)")
+        os.replace(tmp, path)
+    except BaseException:
+        _remove_quietly(tmp)
+        raise
+    # Blender writes the file after the engine returns: in frame_times it is Blender's share
+    return (path,), rendered
+
+
+def _render_operator(bpy, number, caught, write_still=False):
+    try:
+        bpy.ops.render.render(write_still=write_still)
+    except RuntimeError as e:
+        raise RenderError(f"frame {number}: {str(e).strip()}") from None
+    if not caught:
+        raise RenderError(f"frame {number}: the engine rendered no frame (see the messages above)")
+
+
+def frame_times(frame_change, render, write) -> dict:
+    """Where a frame's wall-clock seconds went: the frame change (scene.frame_set), the render
+    operator split by the engine's own timings (export, core render, result write) and
+    Blender's share around them (depsgraph, set-up), and the file write."""
+    from tessera_addon import timings  # noqa: PLC0415
+
+    engine = {name: sum(t.phases.get(name, 0.0) for t in timings.LAST) for name in timings.PHASES}
+    inside = sum(t.seconds for t in timings.LAST)
+    return {"frame change": frame_change, **engine, "blender": max(0.0, render - inside), "file write": write}
+
+
+def frame_record(done: FrameDone, process=None) -> dict:
+    """A frame's line in the report file (JSON): its files, seconds, time split and core's report;
+    the first line of a process also has the process's start-up (``process``)."""
+    import resource  # noqa: PLC0415 - POSIX only, as the farm is
+
+    record = {"frame": done.number, "files": list(done.paths), "seconds": done.seconds, "times": done.times,
+              "report": dataclasses.asdict(done.report) if dataclasses.is_dataclass(done.report) else str(done.report),
+              "pid": os.getpid(), "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    if process:
+        record["process"] = process
+    return record
+
+
+def _since_launch(now: float):
+    """Seconds from the launcher's clock (TESSERA_LAUNCHED, time.time() when it started this
+    process) to ``now`` (a perf_counter reading): the interpreter's start-up; None if unknown."""
+    launched = os.environ.get("TESSERA_LAUNCHED")
+    if not launched:
+        return None
+    return max(0.0, time.time() - (time.perf_counter() - now) - float(launched))
 
 
 class RenderError(RuntimeError):
@@ -195,11 +321,12 @@ def _apply(scene, settings, set_tessera_aa) -> None:
 def build_parser():
     p = argparse.ArgumentParser(
         prog="tessera render",
-        description="Render frames of FILE.blend with Tessera as data-set samples: per frame an EXR, an .npz "
-                    "and a JSON sidecar. The file is never saved.")
+        description="Render frames of FILE.blend with Tessera: with --passes as data-set samples (per frame an "
+                    "EXR, an .npz and a JSON sidecar), without as images written by Blender (format by the "
+                    f"extension: {', '.join(IMAGE_FORMATS)}). The file is never saved.")
     p.add_argument("file", metavar="FILE.blend")
-    p.add_argument("-o", "--output", required=True, help="EXR pattern, #### = the frame number")
-    p.add_argument("--passes", required=True, help=f"comma-separated: {','.join(PASS_TABLE)}")
+    p.add_argument("-o", "--output", required=True, help="file pattern, #### = the frame number")
+    p.add_argument("--passes", help=f"comma-separated: {','.join(PASS_TABLE)}")
     p.add_argument("--frames", help="N or A-B (default: --frame, or the file's current frame)")
     p.add_argument("--frame", type=int, help="one frame")
     p.add_argument("--passes-only", action="store_true", help="no lighting, textures or vertex colours")
@@ -213,21 +340,28 @@ def build_parser():
     p.add_argument("--threads", type=int)
     p.add_argument("--exr-compression", choices=("zip", "zips", "piz", "rle", "none"),
                    help="lossless EXR compression (default: zip; none writes about ten times faster)")
+    p.add_argument("--report-file", help="append a JSON line per frame: its files, time split and render report")
+    p.add_argument("--watch-parent", action="store_true", help=argparse.SUPPRESS)   # tessera_tools.farm's child
     return p
 
 
 def run(args) -> int:
     from .common import InputError  # noqa: PLC0415
 
+    if args.watch_parent:
+        from .farm_task import stop_with_parent  # noqa: PLC0415
+        stop_with_parent()
     try:
-        names = parse_passes(args.passes)
+        names = parse_passes(args.passes) if args.passes else ()
+        if args.passes_only and not names:
+            raise ValueError("--passes-only: name the passes too (--passes depth,normal,...)")
         if args.frames is not None and args.frame is not None:
             raise ValueError("give --frames or --frame, not both")
         frames = parse_frames(args.frames) if args.frames is not None else None
         if frames is None and args.frame is not None:
             frames = (args.frame,)
         if frames is not None:
-            check_output(args.output, frames)
+            check_output(args.output, frames, samples=bool(names))
         if not os.path.isfile(args.file):
             raise ValueError(f"{args.file!r}: no such file")
         settings = {name: getattr(args, name) for name in ("width", "height", "lighting", "shading", "aa",
@@ -238,16 +372,17 @@ def run(args) -> int:
             import bpy  # noqa: PLC0415 - the file's current frame, known once it is open
             from tessera_addon.session import open_blend  # noqa: PLC0415
             frames = (open_blend(args.file).frame_current,)
-            check_output(args.output, frames)
+            check_output(args.output, frames, samples=bool(names))
             del bpy
-        done = render_frames(args.file, frames, args.output, names, settings, log=print)
+        done = render_frames(args.file, frames, args.output, names, settings, log=print,
+                             report_file=args.report_file)
     except ValueError as e:
         raise InputError(str(e)) from None
     except RenderError as e:
         print(f"tessera render: render failed: {e}", file=sys.stderr)
         return 1
     seconds = [f.seconds for f in done]
-    print(f"wrote {len(done)} frames ({len(done) * 3} files), {sum(seconds):.2f} s")
+    print(f"wrote {len(done)} frames ({sum(len(f.paths) for f in done)} files), {sum(seconds):.2f} s")
     return 0
 
 

@@ -71,7 +71,7 @@ def test_temporaries_are_the_post_writers_hidden_names_of_the_frame_only(tmp_pat
 def fake_render_child(output):
     """A process whose command line is a render child's of ``output`` (it only sleeps)."""
     return subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)", "-m",
-                             "tessera_tools.render_frames", "x.blend", "-o", output])
+                             "tessera_tools.render_server", "x.blend", "-o", output])
 
 
 def test_an_earlier_attempts_child_still_rendering_here_is_stopped_first(tmp_path):

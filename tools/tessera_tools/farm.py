@@ -120,7 +120,7 @@ def run_job(job: dict, cluster, log=print) -> dict:
                       "half-written stays); the same command resumes")
         cluster.cancel(list(pending))
     progress.close()
-    report = _report(job, frames, done_before, chunks, failed, t0, interrupted)
+    report = _report(job, frames, done_before, chunks, failed, t0, interrupted, cluster)
     log(f"job {job['id']}: {report['done']} of {len(frames)} frames done ({len(done_before)} skipped, "
         f"{report['rendered']} rendered), {len(report['retried_chunks'])} chunks retried, {len(failed)} failed"
         + (f", {len(report['missing'])} missing" if report["missing"] else "")
@@ -134,7 +134,7 @@ def _written(job: dict, frame: int) -> bool:
     return os.path.exists(farm_task.frame_files(job["output"], frame, job["samples"])[-1])
 
 
-def _report(job, frames, done_before, chunks, failed, t0, interrupted) -> dict:
+def _report(job, frames, done_before, chunks, failed, t0, interrupted, cluster_start) -> dict:
     # this run's attempts (an earlier run's are in the folder too), and the frames their children wrote
     mine = {c: [r for r in recs if r.get("run") == job["run"]] for c, recs in attempts(job).items()}
     retried = sorted(f"{a}-{b}" for a, b in chunks if len(mine.get((a, b), [])) > 1)
@@ -148,6 +148,8 @@ def _report(job, frames, done_before, chunks, failed, t0, interrupted) -> dict:
               "renders_per_frame": _renders_per_frame(records),
               "failed": failed, "missing": missing, "interrupted": interrupted, "seconds": round(seconds, 2),
               "frames_per_second": round(rendered / seconds, 3) if seconds > 0 else None,
+              "render_processes": len({(r.get("host"), r["pid"]) for r in records}),
+              "cluster_start_seconds": getattr(cluster_start, "seconds", None),
               "median_seconds": _medians(records),
               "peak_rss_mib_per_render_process": max((r.get("peak_rss_mib", 0) for r in records), default=None)}
     write_json(os.path.join(job_folder(job), "report.json"), report)
@@ -223,8 +225,10 @@ def main(argv=None) -> int:
         print(farm_cluster.slurm_cluster(args).job_script())
         return 0
     signal.signal(signal.SIGTERM, signal.default_int_handler)   # a kill is a Ctrl-C: tasks cancelled
+    started = time.perf_counter()
     try:
         cluster = where.start()
+        cluster.seconds = round(time.perf_counter() - started, 3)   # the report states the cluster's start-up
     except KeyboardInterrupt:
         return 130
     except (OSError, TimeoutError, ValueError) as e:

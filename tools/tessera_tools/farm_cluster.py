@@ -21,7 +21,7 @@ import threading
 from dataclasses import dataclass, field
 
 from .farm_task import cpus
-from .farm_task import render_chunk
+from .farm_task import close_render_child, render_chunk
 
 # One chunk per worker thread on the worker, the rest kept on the scheduler: a chunk queued
 # on a worker that dies would be counted as a failure it never started. A scheduler started
@@ -134,6 +134,7 @@ class Serial:
 
     def close(self) -> None:
         self.pool.shutdown(wait=True)
+        close_render_child()
 
 
 @dataclass

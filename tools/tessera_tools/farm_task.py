@@ -1,22 +1,24 @@
 """One chunk of a farm job (tessera_tools.farm) on a worker, and the rules its render child keeps.
 
 bpy must run on the main thread of the process that imported it, and Dask runs a task on a
-worker thread, so a task (``render_chunk``) renders its frames in a child process,
-``python -m tessera_tools.render_frames ... --frames A-B --watch-parent``: the same command,
-and so the same frames, as a local render. The thread waits on the child without blocking
-the worker's event loop, so the worker's heartbeats go on for the length of a chunk.
+worker thread, so a task (``render_chunk``) has its frames rendered by a child process,
+``python -m tessera_tools.render_server``: the .blend opened once with the job's settings,
+kept from chunk to chunk of the job (``RenderServer``), so a worker pays Blender's start-up
+once; a frame it renders is the same as a one-process render of it (render_frames'
+FrameRenderer renders every frame on its own). The task's thread waits on the child without
+blocking the worker's event loop, so the worker's heartbeats go on for the length of a chunk.
 
 What a chunk does so that nothing is lost or rendered twice:
-- before it starts, it stops an earlier attempt's child of the same chunk still running on
-  this host (its worker died, or its client went away), removes that attempt's temporary
-  files, and skips the frames already done (``frame_done``: every file there and readable);
-- while its child runs it watches the task: a task that Dask cancels (the client released
+- before it starts, it stops an earlier, unfinished attempt's child of the same chunk still
+  running on this host (its worker was thought dead), removes the chunk's temporary files,
+  and skips the frames already done (``frame_done``: every file there and readable);
+- while its child renders it watches the task: a task that Dask cancels (the client released
   it, or the worker is closing) stops its child (SIGTERM, then SIGKILL);
-- the child stops itself, removing its temporary file, on SIGTERM or when its parent, the
-  worker, dies (``stop_with_parent``);
+- the child stops itself, removing the temporary file of the frame it writes, on SIGTERM or
+  when its parent, the worker, dies (``stop_with_parent``);
 - every attempt leaves a record (``attempts/<first>-<last>.<id>.json``: worker, host, child
-  pid, frames to do and done, error) beside the job, and the child's output in ``.log``, its
-  per-frame records in ``.frames.jsonl``.
+  pid and log, frames to do and done, error, cancel) beside the job, and the child's
+  per-frame records in ``.frames.jsonl``; the child's output is in ``children/``.
 This module never imports bpy.
 """
 from __future__ import annotations
@@ -118,28 +120,121 @@ def render_chunk(chunk: tuple, job: dict, workers_by_host=None, stop=None) -> di
               "stopped_earlier": stopped, "removed_temporaries": removed, "child": None,
               "frames": attempt + ".frames.jsonl"}
     write_json(attempt + ".json", record)
-    with open(attempt + ".log", "ab") as log:
-        for a, b in _runs(todo):
-            argv = [sys.executable, "-m", "tessera_tools.render_frames", job["blend"], "-o", job["output"],
-                    "--frames", f"{a}-{b}", "--threads", str(threads), "--watch-parent",
-                    "--report-file", attempt + ".frames.jsonl", *job["render_args"]]
-            env = dict(os.environ, TESSERA_LAUNCHED=repr(time.time()))
-            child = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
-            record["child"] = child.pid
+    for a, b in _runs(todo):
+        server = RenderServer.for_job(job, threads, cancelled)
+        if server is None:
+            return _cancelled(record, attempt, a, b, worker)
+        record["child"], record["child_log"] = server.pid, server.log_path
+        write_json(attempt + ".json", record)
+        reply = server.request(f"{a}-{b}", attempt + ".frames.jsonl", cancelled)
+        if reply is None:
+            return _cancelled(record, attempt, a, b, worker)
+        if "error" in reply:
+            record["error"] = reply["error"]
             write_json(attempt + ".json", record)
-            code = _wait(child, cancelled)
-            if code is None:
-                record["cancelled"] = time.time()
-                write_json(attempt + ".json", record)
-                raise ChunkCancelled(f"frames {a}-{b} on worker {worker}: the task was cancelled; its render stopped")
-            if code != 0:
-                record["error"] = _tail(attempt + ".log")
-                write_json(attempt + ".json", record)
-                raise RuntimeError(f"frames {a}-{b} on worker {worker}: the render exited with {code}: "
-                                   f"{record['error'][-800:]}")
+            raise RuntimeError(f"frames {a}-{b} on worker {worker}: {reply['error'][-800:]}")
     record["end"] = time.time()
     write_json(attempt + ".json", record)
     return {"chunk": [first, last], "worker": worker, "rendered": todo, "skipped": record["skipped"]}
+
+
+def _cancelled(record, attempt, a, b, worker):
+    record["cancelled"] = time.time()
+    write_json(attempt + ".json", record)
+    raise ChunkCancelled(f"frames {a}-{b} on worker {worker}: the task was cancelled; its render stopped")
+
+
+class RenderServer:
+    """This process's render child (tessera_tools.render_server), kept from chunk to chunk of
+    one job: one at a time, since a worker runs one chunk at a time. A child that fails, is
+    stopped or belongs to another job (or thread count) is replaced."""
+    current = None
+
+    def __init__(self, job: dict, threads: int):
+        self.key = (job["id"], threads)
+        folder = os.path.join(job_folder(job), "children")
+        os.makedirs(folder, exist_ok=True)
+        self.log_path = os.path.join(folder, f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:6]}.log")
+        read_end, write_end = os.pipe()
+        argv = [sys.executable, "-m", "tessera_tools.render_server", job["blend"], "-o", job["output"],
+                "--threads", str(threads), "--reply-fd", str(write_end), *job["render_args"]]
+        env = dict(os.environ, TESSERA_LAUNCHED=repr(time.time()))
+        with open(self.log_path, "ab") as log:
+            self.child = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT,
+                                          pass_fds=(write_end,), env=env)
+        os.close(write_end)
+        self.replies, self.pending = read_end, b""
+        self.pid = self.child.pid
+
+    @classmethod
+    def for_job(cls, job, threads, cancelled):
+        """The running child for this job, or a new one once it has opened the file; None if the
+        task was cancelled meanwhile. RuntimeError if a new child cannot open the file."""
+        server = cls.current
+        if server is not None and (server.key != (job["id"], threads) or server.child.poll() is not None):
+            server.close()
+            server = None
+        if server is None:
+            server = cls(job, threads)
+            ready = server._reply(cancelled)
+            if ready is None:
+                return None
+            if "error" in ready:
+                server.close()
+                raise RuntimeError(f"the render child cannot start: {ready['error']}")
+            cls.current = server
+        return server
+
+    def request(self, frames: str, report_file: str, cancelled):
+        """Render ``frames``; the child's reply, or None after stopping it on a cancel."""
+        try:
+            self.child.stdin.write((json.dumps({"frames": frames, "report_file": report_file}) + "\n").encode())
+            self.child.stdin.flush()
+        except OSError:
+            pass    # it died: _reply says how
+        return self._reply(cancelled)
+
+    def _reply(self, cancelled):
+        import select  # noqa: PLC0415
+
+        while b"\n" not in self.pending:
+            readable, _, _ = select.select([self.replies], [], [], POLL_SECONDS)
+            if readable:
+                block = os.read(self.replies, 65536)
+                if block:
+                    self.pending += block
+                    continue
+                code = self.child.wait()
+                self.close()
+                raise RuntimeError(f"the render child exited with {code}: {_tail(self.log_path)[-1500:]}")
+            if cancelled():
+                self.close(stop=True)
+                return None
+        line, self.pending = self.pending.split(b"\n", 1)
+        return json.loads(line)
+
+    def close(self, stop: bool = False) -> None:
+        """End the child: stopped at once (``stop``), else by closing its input (it exits when idle)."""
+        if RenderServer.current is self:
+            RenderServer.current = None
+        if stop:
+            stop_process(self.child.pid, self.child)
+        else:
+            try:
+                self.child.stdin.close()
+                self.child.wait(timeout=STOP_GRACE_SECONDS)
+            except (OSError, subprocess.TimeoutExpired):
+                stop_process(self.child.pid, self.child)
+        try:
+            os.close(self.replies)
+        except OSError:
+            pass
+
+
+def close_render_child() -> None:
+    """End this process's render child, if it has one (the farm's one-worker run, at its end)."""
+    if RenderServer.current is not None:
+        RenderServer.current.close()
 
 
 def _runs(frames) -> list:
@@ -176,17 +271,6 @@ def cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:
         return os.cpu_count() or 1
-
-
-def _wait(child, cancelled):
-    """The child's exit code, or None after stopping it because the task was cancelled."""
-    while True:
-        try:
-            return child.wait(timeout=POLL_SECONDS)
-        except subprocess.TimeoutExpired:
-            if cancelled():
-                stop_process(child.pid, child)
-                return None
 
 
 def stop_process(pid: int, child=None) -> None:
@@ -226,7 +310,7 @@ def _renders_job(pid: int, job: dict) -> bool:
             argv = f.read().split(b"\0")
     except OSError:
         return False
-    return b"tessera_tools.render_frames" in argv and os.fsencode(job["output"]) in argv
+    return b"tessera_tools.render_server" in argv and os.fsencode(job["output"]) in argv
 
 
 def stop_earlier_attempts(job: dict, chunk) -> list:
@@ -237,8 +321,10 @@ def stop_earlier_attempts(job: dict, chunk) -> list:
     host = socket.gethostname()
     for rec in attempts(job).get(tuple(chunk), []):
         pid = rec.get("child")
-        if rec.get("end") or rec.get("host") != host or not pid or pid == os.getpid():
+        if any(rec.get(k) for k in ("end", "error", "cancelled")) or rec.get("host") != host or not pid:
             continue
+        if RenderServer.current is not None and pid == RenderServer.current.pid:
+            continue    # this worker's own child: the earlier attempt was this worker's
         if _alive(pid) and _renders_job(pid, job):
             stop_process(pid)
             stopped.append(pid)

@@ -34,6 +34,7 @@ import dataclasses
 import json
 import os
 import re
+import socket
 import sys
 import time
 from dataclasses import dataclass
@@ -134,92 +135,117 @@ def render_frames(blend, frames, output_pattern, passes, settings=None, log=None
     them back). Needs bpy, on the thread that imported it (a Dask job: a child process per
     chunk of frames); ``log(text)`` hears a line per frame; ``report_file`` (a path) gets each
     frame's record as a JSON line (frame_record)."""
-    started = time.perf_counter()
-    import bpy  # noqa: PLC0415 - the names above are checked without Blender
-
-    from tessera import dataset  # noqa: PLC0415
-    from tessera_addon import engine  # noqa: PLC0415
-    from tessera_addon.session import InputError, ensure_registered, open_blend  # noqa: PLC0415
-
-    from .common import set_tessera_aa  # noqa: PLC0415
-
-    names = parse_passes(passes) if passes else ()
     frames = parse_frames(frames)
-    stems = check_output(os.fspath(output_pattern), frames, samples=bool(names))
-    settings = dict(settings or {})
-    unknown = set(settings) - set(SETTINGS) - set(WRITING) - {"width", "height", "aa", "aa_samples"}
-    if unknown:
-        raise ValueError(f"render_frames: unknown settings {sorted(unknown)}; known: "
-                         f"{', '.join(SETTINGS + WRITING)}, width, height, aa, aa_samples")
-    writing = {name: settings[name] for name in WRITING if settings.get(name) is not None}
-    if writing.get("exr_compression", "zip") not in dataset.EXR_COMPRESSIONS:
-        raise ValueError(f"EXR compression {writing['exr_compression']!r}: expected one of "
-                         f"{', '.join(dataset.EXR_COMPRESSIONS)}")
-    if settings.get("passes_only") and not names:
-        raise ValueError("--passes-only: name the passes too (--passes depth,normal,...)")
-    ensure_registered()
-    ready = time.perf_counter()
-    try:
-        scene = open_blend(os.fspath(blend))
-        _apply(scene, settings, set_tessera_aa)
-    except InputError as e:
-        raise ValueError(str(e)) from None
-    opened = time.perf_counter()
-    layer = bpy.context.view_layer
-    for flag, on in flags_off_and_on(names).items():
-        owner, _, attr = flag.rpartition(".")
-        setattr(getattr(layer, owner) if owner else layer, attr, on)
-    r = scene.render
-    r.engine = "TESSERA"
-    r.use_single_layer = True          # the active view layer only
-    r.use_multiview = False            # one camera: the files hold one view
-    if names:
-        r.use_compositing = False      # the files come from core's arrays: Blender's post is wasted
-        r.use_sequencer = False
-    else:
-        fmt, mode = IMAGE_FORMATS[os.path.splitext(os.fspath(output_pattern))[1].lower()]
-        r.image_settings.file_format = fmt
-        r.image_settings.color_mode = mode
-        if fmt == "OPEN_EXR":
-            r.image_settings.color_depth = "32"
-        r.use_file_extension = False
-    process = {"startup": _since_launch(started), "add-on register": ready - started,
-               "file open": opened - ready}
-    records = open(report_file, "a") if report_file else None   # noqa: SIM115 - closed below
+    check_output(os.fspath(output_pattern), frames, samples=bool(passes))
+    return FrameRenderer(blend, output_pattern, passes, settings).render(frames, log=log, report_file=report_file)
 
-    caught = []
 
-    def listen(frame, core_scene, exported, layer_name, view):
-        if layer_name == layer.name and not view:
-            caught.append((frame, core_scene, exported))
-            return bool(names)   # a sample's files come from core's arrays: Blender's result is never read
-        return False
+class FrameRenderer:
+    """A .blend opened once with the settings applied, then frames rendered on request
+    (render_server keeps one in a farm worker's child for chunk after chunk). Every frame is
+    rendered on its own: TAA history is never carried from the frame before (a frame is the
+    same image whichever frames a process rendered first, as a one-frame range renders it)."""
 
-    done = []
-    engine.FRAME_LISTENERS.append(listen)
-    try:
-        for number, stem in zip(frames, stems):
-            t0 = time.perf_counter()
-            caught.clear()
-            scene.frame_set(number)
-            t_set = time.perf_counter()
-            if names:
-                paths, written = _render_sample(bpy, dataset, names, stem, caught, writing, number)
-            else:
-                paths, written = _render_image(bpy, r, frame_path(os.fspath(output_pattern), number), caught, number)
-            t_end = time.perf_counter()
-            times = frame_times(t_set - t0, written - t_set, t_end - written)
-            done.append(FrameDone(number, paths, caught[-1][0].report, t_end - t0, times))
+    def __init__(self, blend, output_pattern, passes, settings=None):
+        started = time.perf_counter()
+        import bpy  # noqa: PLC0415 - the names above are checked without Blender
+
+        from tessera import dataset  # noqa: PLC0415
+        from tessera_addon.session import InputError, ensure_registered, open_blend  # noqa: PLC0415
+
+        from .common import set_tessera_aa  # noqa: PLC0415
+
+        self.names = names = parse_passes(passes) if passes else ()
+        self.pattern = os.fspath(output_pattern)
+        check_output(self.pattern, (1,), samples=bool(names))
+        settings = dict(settings or {})
+        unknown = set(settings) - set(SETTINGS) - set(WRITING) - {"width", "height", "aa", "aa_samples"}
+        if unknown:
+            raise ValueError(f"render_frames: unknown settings {sorted(unknown)}; known: "
+                             f"{', '.join(SETTINGS + WRITING)}, width, height, aa, aa_samples")
+        self.writing = {name: settings[name] for name in WRITING if settings.get(name) is not None}
+        if self.writing.get("exr_compression", "zip") not in dataset.EXR_COMPRESSIONS:
+            raise ValueError(f"EXR compression {self.writing['exr_compression']!r}: expected one of "
+                             f"{', '.join(dataset.EXR_COMPRESSIONS)}")
+        if settings.get("passes_only") and not names:
+            raise ValueError("--passes-only: name the passes too (--passes depth,normal,...)")
+        ensure_registered()
+        ready = time.perf_counter()
+        try:
+            self.scene = scene = open_blend(os.fspath(blend))
+            _apply(scene, settings, set_tessera_aa)
+        except InputError as e:
+            raise ValueError(str(e)) from None
+        opened = time.perf_counter()
+        self.layer = layer = bpy.context.view_layer
+        for flag, on in flags_off_and_on(names).items():
+            owner, _, attr = flag.rpartition(".")
+            setattr(getattr(layer, owner) if owner else layer, attr, on)
+        scene.tessera.taa_carry_history = False
+        r = scene.render
+        r.engine = "TESSERA"
+        r.use_single_layer = True          # the active view layer only
+        r.use_multiview = False            # one camera: the files hold one view
+        if names:
+            r.use_compositing = False      # the files come from core's arrays: Blender's post is wasted
+            r.use_sequencer = False
+        else:
+            fmt, mode = IMAGE_FORMATS[os.path.splitext(self.pattern)[1].lower()]
+            r.image_settings.file_format = fmt
+            r.image_settings.color_mode = mode
+            if fmt == "OPEN_EXR":
+                r.image_settings.color_depth = "32"
+            r.use_file_extension = False
+        # the process's start-up, stated with the first frame it renders
+        self.process = {"startup": _since_launch(started), "add-on register": ready - started,
+                        "file open": opened - ready}
+        self.rendered = 0
+
+    def render(self, frames, log=None, report_file=None) -> list:
+        import bpy  # noqa: PLC0415
+
+        from tessera import dataset  # noqa: PLC0415
+        from tessera_addon import engine  # noqa: PLC0415
+
+        frames = parse_frames(frames)
+        stems = check_output(self.pattern, frames, samples=bool(self.names))
+        names, scene, r = self.names, self.scene, self.scene.render
+        caught = []
+
+        def listen(frame, core_scene, exported, layer_name, view):
+            if layer_name == self.layer.name and not view:
+                caught.append((frame, core_scene, exported))
+                return bool(names)   # a sample's files come from core's arrays: Blender's result is never read
+            return False
+
+        done = []
+        records = open(report_file, "a") if report_file else None   # noqa: SIM115 - closed below
+        engine.FRAME_LISTENERS.append(listen)
+        try:
+            for number, stem in zip(frames, stems):
+                t0 = time.perf_counter()
+                caught.clear()
+                scene.frame_set(number)
+                t_set = time.perf_counter()
+                if names:
+                    paths, written = _render_sample(bpy, dataset, names, stem, caught, self.writing, number)
+                else:
+                    paths, written = _render_image(bpy, r, frame_path(self.pattern, number), caught, number)
+                t_end = time.perf_counter()
+                times = frame_times(t_set - t0, written - t_set, t_end - written)
+                done.append(FrameDone(number, paths, caught[-1][0].report, t_end - t0, times))
+                self.rendered += 1
+                if records is not None:
+                    records.write(json.dumps(frame_record(done[-1], self.process if self.rendered == 1 else None))
+                                  + "\n")
+                    records.flush()
+                if log is not None:
+                    log(f"frame {number}: wrote {', '.join(paths)} in {done[-1].seconds:.2f} s")
+        finally:
+            engine.FRAME_LISTENERS.remove(listen)
             if records is not None:
-                records.write(json.dumps(frame_record(done[-1], process if len(done) == 1 else None)) + "\n")
-                records.flush()
-            if log is not None:
-                log(f"frame {number}: wrote {', '.join(paths)} in {done[-1].seconds:.2f} s")
-    finally:
-        engine.FRAME_LISTENERS.remove(listen)
-        if records is not None:
-            records.close()
-    return done
+                records.close()
+        return done
 
 
 def _render_sample(bpy, dataset, names, stem, caught, writing, number):
@@ -282,7 +308,7 @@ def frame_record(done: FrameDone, process=None) -> dict:
 
     record = {"frame": done.number, "files": list(done.paths), "seconds": done.seconds, "times": done.times,
               "report": dataclasses.asdict(done.report) if dataclasses.is_dataclass(done.report) else str(done.report),
-              "pid": os.getpid(), "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+              "pid": os.getpid(), "host": socket.gethostname(), "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
     if process:
         record["process"] = process
     return record
@@ -345,6 +371,15 @@ def build_parser():
     return p
 
 
+def settings_from_args(args) -> dict:
+    """render_frames' settings from the command line's options."""
+    settings = {name: getattr(args, name) for name in ("width", "height", "lighting", "shading", "aa", "aa_samples",
+                                                       "texture_filter", "threads")}
+    settings["passes_only"] = args.passes_only or None
+    settings["exr_compression"] = args.exr_compression
+    return settings
+
+
 def run(args) -> int:
     from .common import InputError  # noqa: PLC0415
 
@@ -364,10 +399,7 @@ def run(args) -> int:
             check_output(args.output, frames, samples=bool(names))
         if not os.path.isfile(args.file):
             raise ValueError(f"{args.file!r}: no such file")
-        settings = {name: getattr(args, name) for name in ("width", "height", "lighting", "shading", "aa",
-                                                           "aa_samples", "texture_filter", "threads")}
-        settings["passes_only"] = args.passes_only or None
-        settings["exr_compression"] = args.exr_compression
+        settings = settings_from_args(args)
         if frames is None:
             import bpy  # noqa: PLC0415 - the file's current frame, known once it is open
             from tessera_addon.session import open_blend  # noqa: PLC0415

@@ -1,0 +1,81 @@
+"""A farm worker's render child: the .blend opened once, then chunk after chunk on request,
+so that a worker pays Blender's start-up and the file's opening once, not once a chunk.
+
+    python -m tessera_tools.render_server FILE.blend -o PATTERN [--passes ...] [render options]
+        --reply-fd N [--idle-exit SECONDS]
+
+Requests come on stdin, a JSON line each: ``{"frames": "A-B", "report_file": PATH}``. Each
+gets one reply line on file descriptor N (stdout carries Blender's own messages):
+``{"done": [frames]}``, or ``{"error": "..."}`` when a frame did not render (the child
+goes on). The first line on N is ``{"ready": true}`` once the file is open, or
+``{"error": ...}`` if it cannot be (the child then exits 2). End of stdin, SIGTERM, the
+parent's death (farm_task.stop_with_parent) or ``--idle-exit`` seconds without a request
+end it; a frame being written when it stops leaves no file behind.
+"""
+from __future__ import annotations
+
+import json
+import os
+import select
+import sys
+
+from .pass_table import parse_passes
+from .render_frames import FrameRenderer, RenderError, build_parser as render_parser, settings_from_args
+
+IDLE_EXIT_SECONDS = 600.0
+
+
+def build_parser():
+    p = render_parser()
+    p.prog = "python -m tessera_tools.render_server"
+    p.add_argument("--reply-fd", type=int, required=True, help="the file descriptor replies are written to")
+    p.add_argument("--idle-exit", type=float, default=IDLE_EXIT_SECONDS,
+                   help="exit after this many seconds without a request (default: %(default)s)")
+    return p
+
+
+def serve(args) -> int:
+    from tessera_addon.session import InputError  # noqa: PLC0415
+
+    from .farm_task import stop_with_parent  # noqa: PLC0415
+
+    stop_with_parent()
+    replies = os.fdopen(args.reply_fd, "w", buffering=1)
+
+    def send(message: dict) -> None:
+        replies.write(json.dumps(message) + "\n")
+        replies.flush()
+
+    try:
+        names = parse_passes(args.passes) if args.passes else ()
+        renderer = FrameRenderer(args.file, args.output, names, settings_from_args(args))
+    except (ValueError, InputError) as e:
+        send({"error": str(e)})
+        return 2
+    send({"ready": True, "pid": os.getpid()})
+    while True:
+        readable, _, _ = select.select([sys.stdin], [], [], args.idle_exit)
+        if not readable:
+            return 0
+        line = sys.stdin.readline()
+        if not line:
+            return 0
+        request = json.loads(line)
+        try:
+            done = renderer.render(request["frames"], log=print, report_file=request.get("report_file"))
+        except (RenderError, ValueError) as e:
+            sys.stdout.flush()
+            send({"error": str(e)})
+            continue
+        sys.stdout.flush()
+        send({"done": [f.number for f in done]})
+
+
+def main(argv=None) -> int:
+    from .common import run_command  # noqa: PLC0415
+    return run_command("render", serve, build_parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    from .common import exit_process
+    exit_process(main())

@@ -656,16 +656,21 @@ TURNTABLE_FRAMES = 24
 
 
 def keyframes(obj, path, values):
-    """Linear keys of ``obj.<path>`` at frames 1, 2, ... (one value per frame given)."""
-    edit = bpy.context.preferences.edit
-    kept = edit.keyframe_new_interpolation_type
-    edit.keyframe_new_interpolation_type = "LINEAR"
-    try:
-        for frame, value in values:
-            setattr(obj, path, value)
-            obj.keyframe_insert(path, frame=frame)
-    finally:
-        edit.keyframe_new_interpolation_type = kept
+    """Keys of ``obj.<path>`` at the given frames, interpolated linearly between them."""
+    for frame, value in values:
+        setattr(obj, path, value)
+        obj.keyframe_insert(path, frame=frame)
+    for curve in _fcurves(obj):
+        if curve.data_path == path:
+            for key in curve.keyframe_points:
+                key.interpolation = "LINEAR"
+
+
+def _fcurves(obj):
+    anim = obj.animation_data
+    if hasattr(anim.action, "fcurves"):        # Blender 4.x: the action's own F-curves
+        return anim.action.fcurves
+    return anim.action.layers[0].strips[0].channelbag(anim.action_slot).fcurves   # 5.x: layered actions
 
 
 def build_turntable(out):

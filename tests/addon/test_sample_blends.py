@@ -307,3 +307,21 @@ def test_build_script_reproduces_the_scenes(tmp_path):
     assert sorted(p.name for p in (tmp_path / "textures").glob("*.png")) == committed
     for tex in committed:
         assert np.array_equal(read_png(tmp_path / "textures" / tex), read_png(SAMPLES / "textures" / tex)), tex
+
+
+@pytest.mark.parametrize("sample", ["turntable"], indirect=True)
+def test_turntable(sample):
+    scene = sample
+    assert (scene.frame_start, scene.frame_end) == (1, 24)
+    eyes, cubes = [], []
+    for f in (1, 7, 13, 24):
+        scene.frame_set(f)
+        eyes.append(np.array(scene.camera.matrix_world.translation))
+        cubes.append(np.array(scene.objects["Cube"].matrix_world.translation))
+    radius = [np.hypot(*e[:2]) for e in eyes]
+    assert np.allclose(radius, radius[0], atol=1e-4) and radius[0] > 5     # a circle about Suzanne
+    angles = np.degrees([math.atan2(e[1], e[0]) for e in eyes])
+    steps = np.diff(np.unwrap(np.radians(angles)))
+    assert np.allclose(np.degrees(steps[:2]), 6 * 15.0, atol=1e-3)           # 15 degrees a frame, linear
+    assert cubes[0][0] < -2 and cubes[-1][0] > 2                              # the cube crosses the frame
+    assert len(scene.objects["Suzanne"].modifiers) == 1

@@ -175,10 +175,12 @@ def blender_available() -> bool:
     return _find("bpy")
 
 
-def run_blender_module(module: str, argv: Sequence[str]) -> int:
+def run_blender_module(module: str, argv: Sequence[str], replace: bool = False) -> int:
     """``python -m <module> argv`` in a child process of this interpreter; its exit code.
 
-    The child's output and errors go straight to this process's stdout and stderr."""
+    The child's output and errors go straight to this process's stdout and stderr.
+    ``replace``: this process becomes the module (exec), so that a signal sent to it (Ctrl-C,
+    a kill) reaches the module itself, which handles it (the farm cancels its job)."""
     if not blender_available():
         raise ValueError(BLENDER_NEEDED)
     if not _find("tessera_tools"):
@@ -186,6 +188,8 @@ def run_blender_module(module: str, argv: Sequence[str]) -> int:
                          "from the checkout: pip install -e tools (scripts/setup.sh does)")
     sys.stdout.flush()
     sys.stderr.flush()
+    if replace:
+        os.execv(sys.executable, [sys.executable, "-m", module, *argv])
     return subprocess.run([sys.executable, "-m", module, *argv]).returncode
 
 
@@ -249,7 +253,7 @@ def _run_farm(args) -> int:
         raise ValueError("--workers, --scheduler, --slurm-jobs, --chunk: only with --frames A-B")
     if "-o" not in args.raw and "--output" not in args.raw and not any(a.startswith("--output=") for a in args.raw):
         raise ValueError("--frames: give the output pattern, -o out/frame_####.png (#### = the frame number)")
-    return run_blender_module("tessera_tools.farm", args.raw)
+    return run_blender_module("tessera_tools.farm", args.raw, replace=True)
 
 
 def _run_compare(args) -> int:

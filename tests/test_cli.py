@@ -148,19 +148,31 @@ def test_report_arguments_pass_through_to_the_blender_side(monkeypatch):
     assert "report" in cli.build_parser().format_help()
 
 
-def test_frames_of_a_blend_go_to_the_farm_as_given_and_one_sample_to_render_frames(monkeypatch):
+class Exec(Exception):
+    """What the fake os.execv raises: the process would have become ``argv``."""
+
+
+def test_frames_of_a_blend_become_the_farm_as_given_and_one_sample_goes_to_render_frames(monkeypatch):
     calls = []
     monkeypatch.setattr(cli, "_find", lambda name: True)
     monkeypatch.setattr(cli.subprocess, "run",
                         lambda argv, **k: calls.append(argv) or subprocess.CompletedProcess(argv, 0))
+
+    def execv(path, argv):
+        raise Exec(path, argv)
+
+    monkeypatch.setattr(cli.os, "execv", execv)
     frames = ["render", "a.blend", "--passes", "depth,instance", "--frames", "1-24", "--passes-only",
               "--slurm-jobs", "3", "--slurm-cpus", "4", "-o", "out/frame_####.exr"]
-    assert main(frames) == 0
-    assert main(["render", "a.blend", "--frames", "1-24", "-o", "out/f_####.png"]) == 0
+    with pytest.raises(Exec) as became:
+        main(frames)
+    assert became.value.args == (sys.executable, [sys.executable, "-m", "tessera_tools.farm", *frames[1:]])
+    with pytest.raises(Exec) as became:
+        main(["render", "a.blend", "--frames", "1-24", "-o", "out/f_####.png"])
+    assert became.value.args[1] == [sys.executable, "-m", "tessera_tools.farm", "a.blend", "--frames", "1-24",
+                                    "-o", "out/f_####.png"]
     assert main(["render", "a.blend", "--passes", "depth", "--frame", "3", "-o", "one.exr"]) == 0
-    assert calls == [[sys.executable, "-m", "tessera_tools.farm", *frames[1:]],
-                     [sys.executable, "-m", "tessera_tools.farm", "a.blend", "--frames", "1-24", "-o", "out/f_####.png"],
-                     [sys.executable, "-m", "tessera_tools.render_frames", "-o", "one.exr", "--passes", "depth",
+    assert calls == [[sys.executable, "-m", "tessera_tools.render_frames", "-o", "one.exr", "--passes", "depth",
                       "--frame", "3", "--", "a.blend"]]
 
 

@@ -235,8 +235,49 @@ def test_a_client_killed_mid_job_stops_its_work_and_the_rerun_renders_only_the_m
             assert image.tobytes() == pixels(tmp_path / "one" / f"f_{n:04d}.png").tobytes(), n
 
 
+def render_children(output) -> list:
+    """Live render children of the job writing ``output`` (their command line names it)."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            argv = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"tessera_tools.render_server" in argv and str(output).encode() in argv and alive(int(pid)):
+            found.append(int(pid))
+    return found
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_kill_of_the_command_stops_its_renders_at_once_and_leaves_nothing(tmp_path, workers):
+    out = tmp_path / "farm"
+    argv = [sys.executable, "-m", "tessera", "render", TURNTABLE, "--frames", "1-48", "--workers", workers,
+            "--aa-samples", 16, "--width", 960, "--height", 720, "-o", out / "f_####.png"]
+    with open(tmp_path / "log", "w+") as log:
+        command = subprocess.Popen(list(map(str, argv)), cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            wait_until(lambda: len(list(out.glob("f_*.png"))) >= 3, 300, "three frames")
+            wait_until(lambda: render_children(out / "f_####.png"), 60, "a render child at work")
+            os.kill(command.pid, signal.SIGTERM)        # the command itself: it is the farm (exec)
+            started = time.monotonic()
+            assert command.wait(timeout=60) == 130
+            assert time.monotonic() - started < 10      # the renders stop at once, not after a grace
+        finally:
+            command.kill()
+        log.seek(0)
+        text = log.read()
+    assert "interrupted" in text and "Traceback" not in text, text[-3000:]
+    wait_until(lambda: not render_children(out / "f_####.png"), 30, "the render children to stop")
+    assert not leftovers(out)
+    report = json.loads((job_folder(out) / "report.json").read_text())
+    assert report["interrupted"] and report["missing"] and 3 <= report["done"] < 48
+
+
 def test_bad_farm_options_are_clear_errors(tmp_path):
     for argv, message in ((["--workers", 2, "--scheduler", "tcp://127.0.0.1:1"], "not both"),
+                          (["--width", 0], "--width 0: must be between 1 and 65536"),
+                          (["--aa", "MSAA", "--aa-samples", 3], "MSAA takes 1, 2, 4, 8, 16 samples, not 3"),
+                          (["--report-file", tmp_path / "r.jsonl"], "frames.jsonl"),
                           (["--workers", 0], "at least 1"), (["--chunk", 0], "at least 1"),
                           (["--scheduler", "127.0.0.1:8786"], "expected an address like tcp://"),
                           (["--passes-only"], "name the passes too"), (["--passes", "depht"], "depht")):
@@ -249,3 +290,12 @@ def test_bad_farm_options_are_clear_errors(tmp_path):
                    env=dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="3s"))
     assert done.returncode == 1 and "cannot reach the cluster" in done.stderr and "Traceback" not in done.stderr
     assert list(tmp_path.iterdir()) == []
+    (tmp_path / "text.blend").write_text("not a blend")
+    done = tessera("render", tmp_path / "text.blend", "--frames", "1-3", "-o", tmp_path / "out" / "f_####.png")
+    assert done.returncode == 2 and "not a .blend file" in done.stderr
+    # a setting only Blender's side refuses ends the job at its first chunk: one render child, one attempt
+    done = tessera("render", TURNTABLE, "--frames", "1-12", "--aa", "TAA", "--aa-samples", 300,
+                   "-o", tmp_path / "out" / "f_####.png")
+    assert done.returncode == 1 and "the job ends" in done.stdout and "TAA takes 1 ... 256" in done.stdout
+    assert "Traceback" not in done.stdout + done.stderr
+    assert len(attempt_records(tmp_path / "out")) == 1 and not list((tmp_path / "out").glob("f_*"))

@@ -109,16 +109,26 @@ def run_job(job: dict, cluster, log=print) -> dict:
                 chunk = pending.pop(future)
                 try:
                     future.result()
+                except farm_task.CannotStart as e:   # every chunk would fail so: the job ends
+                    failed.append({"chunk": list(chunk), "error": str(e)[-2000:]})
+                    progress.note(f"chunk {chunk[0]}-{chunk[1]} failed, the job ends: {str(e)[-600:]}")
+                    cluster.release(future)
+                    _stop(cluster, list(pending))
+                    pending.clear()
+                    break
                 except Exception as e:   # noqa: BLE001 - a chunk's failure is reported, the others go on
                     failed.append({"chunk": list(chunk), "error": f"{type(e).__name__}: {e}"[-2000:]})
                     progress.note(f"chunk {chunk[0]}-{chunk[1]} failed: {type(e).__name__}: {str(e)[-300:]}")
+                # at once: a finished chunk whose result the scheduler still holds on a worker is run
+                # again when that worker dies (it would only find its frames done, but costs a start)
+                cluster.release(future)
             unseen -= {n for n in unseen if _written(job, n)}
             progress.update(len(frames) - len(unseen))
     except KeyboardInterrupt:
         interrupted = True
         progress.note("interrupted: cancelling the chunks still running (their renders stop, nothing "
                       "half-written stays); the same command resumes")
-        cluster.cancel(list(pending))
+        _stop(cluster, list(pending))
     progress.close()
     report = _report(job, frames, done_before, chunks, failed, t0, interrupted, cluster)
     log(f"job {job['id']}: {report['done']} of {len(frames)} frames done ({len(done_before)} skipped, "
@@ -129,12 +139,21 @@ def run_job(job: dict, cluster, log=print) -> dict:
     return report
 
 
+def _stop(cluster, futures) -> None:
+    """Cancel ``futures`` and wait for their renders to stop; a second Ctrl-C meanwhile is ignored."""
+    kept = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        cluster.cancel(futures)
+    finally:
+        signal.signal(signal.SIGINT, kept)
+
+
 def _written(job: dict, frame: int) -> bool:
     # the frame's last file to be renamed into place (a sample's JSON) is there
     return os.path.exists(farm_task.frame_files(job["output"], frame, job["samples"])[-1])
 
 
-def _report(job, frames, done_before, chunks, failed, t0, interrupted, cluster_start) -> dict:
+def _report(job, frames, done_before, chunks, failed, t0, interrupted, cluster) -> dict:
     # this run's attempts (an earlier run's are in the folder too), and the frames their children wrote
     mine = {c: [r for r in recs if r.get("run") == job["run"]] for c, recs in attempts(job).items()}
     retried = sorted(f"{a}-{b}" for a, b in chunks if len(mine.get((a, b), [])) > 1)
@@ -149,7 +168,7 @@ def _report(job, frames, done_before, chunks, failed, t0, interrupted, cluster_s
               "failed": failed, "missing": missing, "interrupted": interrupted, "seconds": round(seconds, 2),
               "frames_per_second": round(rendered / seconds, 3) if seconds > 0 else None,
               "render_processes": len({(r.get("host"), r["pid"]) for r in records}),
-              "cluster_start_seconds": getattr(cluster_start, "seconds", None),
+              "cluster_start_seconds": getattr(cluster, "seconds", None),
               "median_seconds": _medians(records),
               "peak_rss_mib_per_render_process": max((r.get("peak_rss_mib", 0) for r in records), default=None)}
     write_json(os.path.join(job_folder(job), "report.json"), report)
@@ -183,6 +202,42 @@ def _medians(records) -> dict:
     return out
 
 
+# the first bytes of a .blend: plain, gzip- or zstd-compressed
+BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
+
+
+def check_blend(path: str) -> None:
+    """ValueError unless ``path`` is a file that starts as a .blend does (checked here, without
+    Blender, so that a wrong file fails once, not in every worker)."""
+    if not os.path.isfile(path):
+        raise ValueError(f"{path!r}: no such file")
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if not head.startswith(BLEND_MAGIC):
+        raise ValueError(f"{path!r}: not a .blend file (it does not start as one)")
+
+
+def check_settings(args) -> None:
+    """The render options every worker would refuse, refused here once (tessera.RenderSettings'
+    rules)."""
+    from tessera.scene import MSAA_COUNTS, SSAA_COUNTS  # noqa: PLC0415
+
+    for name in ("width", "height"):
+        value = getattr(args, name)
+        if value is not None and not 1 <= value <= 65536:
+            raise ValueError(f"--{name} {value}: must be between 1 and 65536")
+    if args.threads is not None and args.threads < 0:
+        raise ValueError(f"--threads {args.threads}: must be 0 (all cores) or more")
+    mode, samples = args.aa, args.aa_samples
+    if samples is not None:
+        mode = mode or ("MSAA" if samples > 1 else "NONE")
+        allowed = {"MSAA": MSAA_COUNTS, "SSAA": SSAA_COUNTS}.get(mode)
+        if allowed is not None and samples not in allowed:
+            raise ValueError(f"{mode} takes {', '.join(map(str, allowed))} samples, not {samples}")
+        # TAA's count is the add-on's rule (it needs bpy): a worker's render child refuses it,
+        # and the job ends at the first chunk (farm_task.CannotStart)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = render_parser()
     p.prog = "tessera render --frames"
@@ -201,14 +256,14 @@ def main(argv=None) -> int:
             raise ValueError("--frames A-B: the range to render")
         frames = parse_frames(args.frames)
         check_output(args.output, frames, samples=bool(names))
-        if not os.path.isfile(args.file):
-            raise ValueError(f"{args.file!r}: no such file")
+        check_blend(args.file)
         if args.frame is not None:
             raise ValueError("give --frames or --frame, not both")
+        if args.report_file is not None:
+            raise ValueError("--report-file: the farm writes every frame's record to OUT/.tessera-job/<job>/frames.jsonl")
+        check_settings(args)
         where = farm_cluster.choose(args)
-        if args.threads is not None and args.threads < 0:
-            raise ValueError(f"--threads {args.threads}: must be 0 (all cores) or more")
-        threads = args.threads or where.threads_per_worker
+        threads = args.threads if args.threads is not None else where.threads_per_worker
         render_args = []
         for name in PASSED:
             value = getattr(args, name)
@@ -224,6 +279,7 @@ def main(argv=None) -> int:
     if args.slurm_print_script:
         print(farm_cluster.slurm_cluster(args).job_script())
         return 0
+    args.slurm_log_directory = os.path.join(job_folder(job), "slurm")   # not slurm-N.out where this runs
     signal.signal(signal.SIGTERM, signal.default_int_handler)   # a kill is a Ctrl-C: tasks cancelled
     started = time.perf_counter()
     try:

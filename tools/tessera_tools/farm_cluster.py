@@ -16,12 +16,13 @@ from __future__ import annotations
 import concurrent.futures
 import logging
 import os
+import signal
 import sys
 import threading
 from dataclasses import dataclass, field
 
 from .farm_task import cpus
-from .farm_task import close_render_child, render_chunk
+from .farm_task import CannotStart, close_render_children, render_chunk
 
 # One chunk per worker thread on the worker, the rest kept on the scheduler: a chunk queued
 # on a worker that dies would be counted as a failure it never started. A scheduler started
@@ -95,6 +96,7 @@ def slurm_cluster(args):
         cores=1, processes=1, job_cpu=args.slurm_cpus, memory=args.slurm_memory, walltime=args.slurm_walltime,
         queue=args.slurm_queue, account=args.slurm_account, job_extra_directives=list(args.slurm_directive),
         job_script_prologue=list(args.slurm_prologue), python=args.slurm_python, job_name="tessera-worker",
+        log_directory=getattr(args, "slurm_log_directory", None),
         scheduler_options={"dashboard_address": ":0"})
 
 
@@ -117,6 +119,9 @@ class Serial:
                 raise concurrent.futures.CancelledError()
             try:
                 return render_chunk(chunk, job, stop=self.stop)
+            except CannotStart:
+                self.stop.set()         # every chunk would fail the same way: none other starts
+                raise
             except RuntimeError:
                 if attempt == retries or self.stop.is_set():
                     raise
@@ -126,6 +131,9 @@ class Serial:
         done, _ = concurrent.futures.wait(futures, timeout=timeout, return_when=concurrent.futures.FIRST_COMPLETED)
         return list(done)
 
+    def release(self, future) -> None:
+        pass
+
     def cancel(self, futures) -> None:
         self.stop.set()
         for f in futures:
@@ -134,7 +142,7 @@ class Serial:
 
     def close(self) -> None:
         self.pool.shutdown(wait=True)
-        close_render_child()
+        close_render_children()
 
 
 @dataclass
@@ -150,8 +158,14 @@ class DaskExecutor:
         from distributed import Client, LocalCluster  # noqa: PLC0415
 
         dask.config.set(DASK_CONFIG)
-        cluster = LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address=":0",
-                               silence_logs=logging.ERROR)   # not the warnings of tasks cancelled on Ctrl-C
+        # the workers start with SIGINT ignored: a Ctrl-C at the terminal reaches this process,
+        # which cancels the tasks (their renders stop), not the workers' event loops
+        kept = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            cluster = LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address=":0",
+                                   silence_logs=logging.ERROR)   # not the warnings of tasks cancelled on Ctrl-C
+        finally:
+            signal.signal(signal.SIGINT, kept)
         return cls(Client(cluster), cluster, f"{workers} local Dask workers")
 
     @classmethod
@@ -173,10 +187,11 @@ class DaskExecutor:
 
     def submit(self, chunks, job, retries) -> list:
         info = self.client.scheduler_info(n_workers=-1)["workers"].values()
-        hosts: dict = {}
+        hosts: dict = {}            # worker threads per host: each runs a chunk, with a render child
         for w in info:
-            hosts[w["host"]] = hosts.get(w["host"], 0) + 1
-        keys = [f"tessera-{job['id']}-{a:06d}-{b:06d}" for a, b in chunks]
+            hosts[w["host"]] = hosts.get(w["host"], 0) + w.get("nthreads", 1)
+        # the run in the key: a cancelled run's tasks still stopping are never taken for this run's
+        keys = [f"tessera-{job['id']}-{job['run'][:8]}-{a:06d}-{b:06d}" for a, b in chunks]
         return self.client.map(render_chunk, chunks, job=job, workers_by_host=hosts, key=keys, pure=False,
                                retries=retries) if chunks else []
 
@@ -188,10 +203,18 @@ class DaskExecutor:
             return []
         return list(done)
 
+    def release(self, future) -> None:
+        future.release()
+
     def cancel(self, futures) -> None:
         self.client.cancel(futures, force=True)
 
     def close(self) -> None:
+        if self.cluster is None:      # a running cluster's workers keep their processes: end the render children
+            try:
+                self.client.run(close_render_children, wait=True)
+            except (OSError, TimeoutError, ValueError):
+                pass
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()

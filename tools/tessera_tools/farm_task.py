@@ -43,8 +43,13 @@ STOP_GRACE_SECONDS = 20.0
 POLL_SECONDS = 0.25
 
 
-class ChunkCancelled(RuntimeError):
+class ChunkCancelled(Exception):
     """Dask cancelled the chunk's task while its child rendered (the child was stopped)."""
+
+
+class CannotStart(RuntimeError):
+    """The render child could not open the file with the job's settings: every chunk would
+    fail the same way, so the job ends (farm.run_job)."""
 
 
 def job_folder(job: dict) -> str:
@@ -103,11 +108,12 @@ def render_chunk(chunk: tuple, job: dict, workers_by_host=None, stop=None) -> di
     """A Dask task: render the chunk's frames not done yet in a child process. Raises
     RuntimeError when the child fails (Dask's retries run the chunk again) and
     ChunkCancelled when Dask cancels the task (or, outside Dask, ``stop`` is set).
-    ``workers_by_host``: Dask's workers per host address, for the child's threads (the
-    job's own, else this process's CPUs divided by the workers on its host)."""
+    ``workers_by_host``: Dask's worker threads per host address, for the child's threads (the
+    job's own, else this process's CPUs divided by the worker threads on its host)."""
     first, last = chunk
     worker, host, cancelled = _task_context(stop)
-    threads = job["threads"] or max(1, cpus() // max(1, (workers_by_host or {}).get(host, 1)))
+    threads = job["threads"] if job["threads"] is not None else \
+        max(1, cpus() // max(1, (workers_by_host or {}).get(host, 1)))
     attempt = os.path.join(job_folder(job), "attempts", f"{first:06d}-{last:06d}.{uuid.uuid4().hex[:8]}")
     stopped = stop_earlier_attempts(job, chunk)
     removed = [path for n in range(first, last + 1) for path in temporaries(job, n)]
@@ -123,12 +129,12 @@ def render_chunk(chunk: tuple, job: dict, workers_by_host=None, stop=None) -> di
     for a, b in _runs(todo):
         server = RenderServer.for_job(job, threads, cancelled)
         if server is None:
-            return _cancelled(record, attempt, a, b, worker)
+            return _cancelled(record, attempt, a, b, worker, cancelled())
         record["child"], record["child_log"] = server.pid, server.log_path
         write_json(attempt + ".json", record)
         reply = server.request(f"{a}-{b}", attempt + ".frames.jsonl", cancelled)
         if reply is None:
-            return _cancelled(record, attempt, a, b, worker)
+            return _cancelled(record, attempt, a, b, worker, cancelled())
         if "error" in reply:
             record["error"] = reply["error"]
             write_json(attempt + ".json", record)
@@ -138,17 +144,20 @@ def render_chunk(chunk: tuple, job: dict, workers_by_host=None, stop=None) -> di
     return {"chunk": [first, last], "worker": worker, "rendered": todo, "skipped": record["skipped"]}
 
 
-def _cancelled(record, attempt, a, b, worker):
+def _cancelled(record, attempt, a, b, worker, why):
     record["cancelled"] = time.time()
     write_json(attempt + ".json", record)
+    if why == "closing":     # the worker is going away (a SLURM job's time limit): run it elsewhere
+        from distributed import Reschedule  # noqa: PLC0415
+        raise Reschedule()
     raise ChunkCancelled(f"frames {a}-{b} on worker {worker}: the task was cancelled; its render stopped")
 
 
 class RenderServer:
-    """This process's render child (tessera_tools.render_server), kept from chunk to chunk of
-    one job: one at a time, since a worker runs one chunk at a time. A child that fails, is
-    stopped or belongs to another job (or thread count) is replaced."""
-    current = None
+    """A task thread's render child (tessera_tools.render_server), kept from chunk to chunk of
+    one job: one per thread of this process (a Dask worker runs a task a thread). A child that
+    fails, is stopped or belongs to another job (or thread count) is replaced."""
+    by_thread: dict = {}
 
     def __init__(self, job: dict, threads: int):
         self.key = (job["id"], threads)
@@ -160,41 +169,50 @@ class RenderServer:
                 "--threads", str(threads), "--reply-fd", str(write_end), *job["render_args"]]
         env = dict(os.environ, TESSERA_LAUNCHED=repr(time.time()))
         with open(self.log_path, "ab") as log:
+            # a session of its own: a Ctrl-C at the terminal reaches the farm, which stops the
+            # child itself (one signal, so its clean-up is never cut short)
             self.child = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT,
-                                          pass_fds=(write_end,), env=env)
+                                          pass_fds=(write_end,), env=env, start_new_session=True)
         os.close(write_end)
         self.replies, self.pending = read_end, b""
         self.pid = self.child.pid
 
     @classmethod
-    def for_job(cls, job, threads, cancelled):
-        """The running child for this job, or a new one once it has opened the file; None if the
-        task was cancelled meanwhile. RuntimeError if a new child cannot open the file."""
-        server = cls.current
+    def current(cls):
+        return cls.by_thread.get(threading.get_ident())
+
+    @classmethod
+    def for_job(cls, job, threads, stopped):
+        """This thread's running child for the job, or a new one once it has opened the file;
+        None if the task was stopped meanwhile. CannotStart if a new child cannot open the file."""
+        server = cls.current()
         if server is not None and (server.key != (job["id"], threads) or server.child.poll() is not None):
             server.close()
             server = None
         if server is None:
             server = cls(job, threads)
-            ready = server._reply(cancelled)
+            cls.by_thread[threading.get_ident()] = server
+            try:
+                ready = server._reply(stopped)
+            except RuntimeError as e:
+                raise CannotStart(f"the render child cannot start: {e}") from None
             if ready is None:
                 return None
             if "error" in ready:
                 server.close()
-                raise RuntimeError(f"the render child cannot start: {ready['error']}")
-            cls.current = server
+                raise CannotStart(f"the render child cannot start: {ready['error']}")
         return server
 
-    def request(self, frames: str, report_file: str, cancelled):
-        """Render ``frames``; the child's reply, or None after stopping it on a cancel."""
+    def request(self, frames: str, report_file: str, stopped):
+        """Render ``frames``; the child's reply, or None after stopping it because the task stopped."""
         try:
             self.child.stdin.write((json.dumps({"frames": frames, "report_file": report_file}) + "\n").encode())
             self.child.stdin.flush()
         except OSError:
             pass    # it died: _reply says how
-        return self._reply(cancelled)
+        return self._reply(stopped)
 
-    def _reply(self, cancelled):
+    def _reply(self, stopped):
         import select  # noqa: PLC0415
 
         while b"\n" not in self.pending:
@@ -207,16 +225,17 @@ class RenderServer:
                 code = self.child.wait()
                 self.close()
                 raise RuntimeError(f"the render child exited with {code}: {_tail(self.log_path)[-1500:]}")
-            if cancelled():
+            if stopped():
                 self.close(stop=True)
                 return None
         line, self.pending = self.pending.split(b"\n", 1)
         return json.loads(line)
 
     def close(self, stop: bool = False) -> None:
-        """End the child: stopped at once (``stop``), else by closing its input (it exits when idle)."""
-        if RenderServer.current is self:
-            RenderServer.current = None
+        """End the child: stopped at once (``stop``), else by closing its input (it exits)."""
+        for thread, server in list(RenderServer.by_thread.items()):
+            if server is self:
+                del RenderServer.by_thread[thread]
         if stop:
             stop_process(self.child.pid, self.child)
         else:
@@ -231,10 +250,13 @@ class RenderServer:
             pass
 
 
-def close_render_child() -> None:
-    """End this process's render child, if it has one (the farm's one-worker run, at its end)."""
-    if RenderServer.current is not None:
-        RenderServer.current.close()
+def close_render_children() -> int:
+    """End this process's render children (at a job's end: the farm's own, and each Dask
+    worker's through Client.run); how many there were."""
+    servers = list(RenderServer.by_thread.values())
+    for server in servers:
+        server.close()
+    return len(servers)
 
 
 def _runs(frames) -> list:
@@ -248,22 +270,24 @@ def _runs(frames) -> list:
 
 
 def _task_context(stop=None):
-    """(the worker's name, its host address, a function telling whether the task was
-    cancelled); outside a Dask task: (None, None, whether ``stop`` is set)."""
+    """(the worker's name, its host address, a function telling why the task should stop:
+    None, "cancelled" or "closing"); outside a Dask task: (None, None, "cancelled" once
+    ``stop`` is set)."""
     try:
         from distributed import get_worker  # noqa: PLC0415
         w = get_worker()
     except (ImportError, ValueError):
-        return None, None, (stop.is_set if stop is not None else (lambda: False))
+        return None, None, lambda: "cancelled" if stop is not None and stop.is_set() else None
     key = w.get_current_task()
 
-    def cancelled() -> bool:
+    def stopped():
+        if w.status.name in ("closing", "closing_gracefully", "closed", "failed"):
+            return "closing"
         task = w.state.tasks.get(key)
-        return task is None or task.state in ("cancelled", "released", "forgotten") or \
-            w.status.name in ("closing", "closed", "failed")
+        return "cancelled" if task is None or task.state in ("cancelled", "released", "forgotten") else None
 
     host = w.address.split("://", 1)[-1].rsplit(":", 1)[0]
-    return w.name, host, cancelled
+    return w.name, host, stopped
 
 
 def cpus() -> int:
@@ -323,8 +347,8 @@ def stop_earlier_attempts(job: dict, chunk) -> list:
         pid = rec.get("child")
         if any(rec.get(k) for k in ("end", "error", "cancelled")) or rec.get("host") != host or not pid:
             continue
-        if RenderServer.current is not None and pid == RenderServer.current.pid:
-            continue    # this worker's own child: the earlier attempt was this worker's
+        if any(server.pid == pid for server in RenderServer.by_thread.values()):
+            continue    # a child of this worker: the earlier attempt was this worker's
         if _alive(pid) and _renders_job(pid, job):
             stop_process(pid)
             stopped.append(pid)
@@ -386,17 +410,26 @@ def _remove_quietly(path: str) -> None:
         pass
 
 
+STOPPING = threading.Event()
+
+
 def stop_with_parent(poll: float = 0.5) -> None:
-    """In a render child: SIGTERM raises KeyboardInterrupt in the main thread (the write in
-    progress removes its temporary file, the process exits 130), and a watchdog thread sends
-    SIGTERM when the parent process dies (the child is re-parented); if the main thread does
-    not get back to Python within STOP_GRACE_SECONDS (a long C call), the process exits."""
+    """In a render child: the first SIGTERM or SIGINT raises KeyboardInterrupt in the main
+    thread (the write in progress removes its temporary file) and sets STOPPING, which the
+    child checks after a render that the engine ended on it (the engine reports the interrupt
+    as a failed render); later signals are ignored, so a clean-up is never interrupted. A
+    watchdog thread sends SIGTERM when the parent process dies (the child is re-parented); if
+    the main thread is not back in Python within STOP_GRACE_SECONDS (a long C call), it exits."""
     parent = os.getppid()
 
     def interrupt(signum, frame):
+        if STOPPING.is_set():
+            return
+        STOPPING.set()
         raise KeyboardInterrupt(f"signal {signum}")
 
     signal.signal(signal.SIGTERM, interrupt)
+    signal.signal(signal.SIGINT, interrupt)
 
     def watch():
         while os.getppid() == parent:

@@ -24,8 +24,8 @@ from Blender. Every file goes to a temporary name first and is renamed into plac
 Everything is checked before the first render: a bad pass name, frame range or
 output pattern writes nothing. ``--report-file`` gets a JSON line per frame: where its
 time went (frame change, export, core render, Blender's share, file write) and core's
-render report. Run by tessera_tools.farm (``--watch-parent``), the process stops
-cleanly, temporary files removed, when it is sent SIGTERM or its parent dies.
+render report. ``tessera render FILE.blend --frames`` runs FrameRenderer in a farm
+worker's render child (tessera_tools.render_server), kept from chunk to chunk.
 """
 from __future__ import annotations
 
@@ -367,7 +367,6 @@ def build_parser():
     p.add_argument("--exr-compression", choices=("zip", "zips", "piz", "rle", "none"),
                    help="lossless EXR compression (default: zip; none writes about ten times faster)")
     p.add_argument("--report-file", help="append a JSON line per frame: its files, time split and render report")
-    p.add_argument("--watch-parent", action="store_true", help=argparse.SUPPRESS)   # tessera_tools.farm's child
     return p
 
 
@@ -383,9 +382,6 @@ def settings_from_args(args) -> dict:
 def run(args) -> int:
     from .common import InputError  # noqa: PLC0415
 
-    if args.watch_parent:
-        from .farm_task import stop_with_parent  # noqa: PLC0415
-        stop_with_parent()
     try:
         names = parse_passes(args.passes) if args.passes else ()
         if args.passes_only and not names:

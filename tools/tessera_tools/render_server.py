@@ -10,7 +10,8 @@ gets one reply line on file descriptor N (stdout carries Blender's own messages)
 goes on). The first line on N is ``{"ready": true}`` once the file is open, or
 ``{"error": ...}`` if it cannot be (the child then exits 2). End of stdin, SIGTERM, the
 parent's death (farm_task.stop_with_parent) or ``--idle-exit`` seconds without a request
-end it; a frame being written when it stops leaves no file behind.
+end it; a frame being written when it stops leaves no file behind (the temporary file is
+removed; the frame is rendered again by whoever takes the chunk next).
 """
 from __future__ import annotations
 
@@ -37,7 +38,7 @@ def build_parser():
 def serve(args) -> int:
     from tessera_addon.session import InputError  # noqa: PLC0415
 
-    from .farm_task import stop_with_parent  # noqa: PLC0415
+    from .farm_task import STOPPING, stop_with_parent  # noqa: PLC0415
 
     stop_with_parent()
     replies = os.fdopen(args.reply_fd, "w", buffering=1)
@@ -53,22 +54,36 @@ def serve(args) -> int:
         send({"error": str(e)})
         return 2
     send({"ready": True, "pid": os.getpid()})
-    while True:
-        readable, _, _ = select.select([sys.stdin], [], [], args.idle_exit)
-        if not readable:
-            return 0
-        line = sys.stdin.readline()
-        if not line:
-            return 0
+    for line in requests(args.idle_exit):
         request = json.loads(line)
         try:
             done = renderer.render(request["frames"], log=print, report_file=request.get("report_file"))
         except (RenderError, ValueError) as e:
+            if STOPPING.is_set():       # the engine ended the frame on our SIGTERM: stop, not the next request
+                raise KeyboardInterrupt from None
             sys.stdout.flush()
             send({"error": str(e)})
             continue
         sys.stdout.flush()
         send({"done": [f.number for f in done]})
+    return 0
+
+
+def requests(idle_exit: float):
+    """Request lines from stdin, read unbuffered (so select sees every one); ends at end of
+    input or after ``idle_exit`` seconds without a byte."""
+    pending = b""
+    while True:
+        while b"\n" in pending:
+            line, pending = pending.split(b"\n", 1)
+            yield line.decode()
+        readable, _, _ = select.select([0], [], [], idle_exit)
+        if not readable:
+            return
+        block = os.read(0, 65536)
+        if not block:
+            return
+        pending += block
 
 
 def main(argv=None) -> int:

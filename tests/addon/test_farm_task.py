@@ -4,7 +4,6 @@ earlier attempt's render child stopped, a render child that stops itself when it
 parent dies, the chunks, the progress line, and the SLURM job script."""
 import io
 import json
-import os
 import socket
 import subprocess
 import sys
@@ -16,7 +15,7 @@ import pytest
 from child_runs import REPO
 
 from tessera import post
-from tessera_tools import farm, farm_task
+from tessera_tools import farm, farm_child, farm_task
 from tessera_tools.farm_progress import Progress
 
 
@@ -96,7 +95,7 @@ def test_an_earlier_attempts_child_still_rendering_here_is_stopped_first(tmp_pat
 CHILD = r'''
 import os, sys, time
 sys.path.insert(0, sys.argv[1])
-from tessera_tools.farm_task import stop_with_parent
+from tessera_tools.farm_child import stop_with_parent
 stop_with_parent(poll=0.05)
 print(os.getpid(), flush=True)
 try:
@@ -119,7 +118,7 @@ def test_a_render_child_stops_itself_cleanly_when_its_parent_dies(tmp_path):
     while not marker.exists() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert marker.read_text() == "stopped cleanly"
-    assert not farm_task._alive(child)
+    assert not farm_child.alive(child)
 
 
 def test_chunks_are_runs_of_consecutive_frames():

@@ -5,7 +5,8 @@
     render_blend  ``tessera render FILE.blend``: a .blend rendered with Tessera from the command line
     render_frames ``tessera render FILE.blend --passes``: frames as data-set samples or images
     farm          ``tessera render FILE.blend --frames A-B``: a range over worker processes (farm_cluster,
-                  farm_task, farm_progress; the workers' render child is render_server)
+                  farm_task, farm_child, farm_progress; the workers' render child is render_server,
+                  each frame's record frame_records)
 
 The command line of the core (``tessera.cli``) runs them as ``python -m tessera_tools.<module>``
 in a child process, so the core never imports bpy. They drive Blender through the add-on of

@@ -9,8 +9,8 @@ Where the chunks run (tessera_tools.farm_cluster): one local worker, this proces
 children one after another (no scheduler is needed); N local workers, a Dask LocalCluster
 of N one-thread processes; ``--scheduler``, an existing Dask cluster; ``--slurm-jobs``,
 dask-jobqueue's SLURMCluster. A chunk of ``--chunk`` frames is one task
-(tessera_tools.farm_task.render_chunk), whose child process pays Blender's start-up and
-the file's opening once.
+(tessera_tools.farm_task.render_chunk), rendered by the worker's render child
+(tessera_tools.render_server), which opens the file once and is kept from chunk to chunk.
 
 The job: a manifest (the .blend's SHA-256, Tessera's version, the settings, the frames) in
 ``OUT/.tessera-job/<id>/`` before the first task; frames already done are skipped, so the
@@ -32,12 +32,13 @@ import sys
 import time
 import uuid
 
-from . import farm_cluster, farm_task
+from . import farm_cluster
 from .farm_progress import Progress
+from .farm_child import CannotStart
 from .farm_task import attempts, frame_done, job_folder, read_frame_records, write_json
 from .pass_table import parse_passes
 from .render_frames import build_parser as render_parser
-from .render_frames import check_output, parse_frames
+from .render_frames import check_output, frame_files, parse_frames
 
 # render_frames' options passed through to every chunk's child
 PASSED = ("passes", "passes_only", "width", "height", "lighting", "shading", "aa", "aa_samples",
@@ -109,7 +110,7 @@ def run_job(job: dict, cluster, log=print) -> dict:
                 chunk = pending.pop(future)
                 try:
                     future.result()
-                except farm_task.CannotStart as e:   # every chunk would fail so: the job ends
+                except CannotStart as e:   # every chunk would fail so: the job ends
                     failed.append({"chunk": list(chunk), "error": str(e)[-2000:]})
                     progress.note(f"chunk {chunk[0]}-{chunk[1]} failed, the job ends: {str(e)[-600:]}")
                     cluster.release(future)
@@ -150,7 +151,7 @@ def _stop(cluster, futures) -> None:
 
 def _written(job: dict, frame: int) -> bool:
     # the frame's last file to be renamed into place (a sample's JSON) is there
-    return os.path.exists(farm_task.frame_files(job["output"], frame, job["samples"])[-1])
+    return os.path.exists(frame_files(job["output"], frame, job["samples"])[-1])
 
 
 def _report(job, frames, done_before, chunks, failed, t0, interrupted, cluster) -> dict:
@@ -235,7 +236,7 @@ def check_settings(args) -> None:
         if allowed is not None and samples not in allowed:
             raise ValueError(f"{mode} takes {', '.join(map(str, allowed))} samples, not {samples}")
         # TAA's count is the add-on's rule (it needs bpy): a worker's render child refuses it,
-        # and the job ends at the first chunk (farm_task.CannotStart)
+        # and the job ends at the first chunk (farm_child.CannotStart)
 
 
 def build_parser() -> argparse.ArgumentParser:

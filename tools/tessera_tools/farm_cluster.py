@@ -21,8 +21,8 @@ import sys
 import threading
 from dataclasses import dataclass, field
 
-from .farm_task import cpus
-from .farm_task import CannotStart, close_render_children, render_chunk
+from .farm_child import CannotStart, close_render_children
+from .farm_task import cpus, render_chunk
 
 # One chunk per worker thread on the worker, the rest kept on the scheduler: a chunk queued
 # on a worker that dies would be counted as a failure it never started. A scheduler started

@@ -34,11 +34,11 @@ import dataclasses
 import json
 import os
 import re
-import socket
 import sys
 import time
 from dataclasses import dataclass
 
+from . import frame_records
 from .pass_table import PASS_TABLE, flags_off_and_on, parse_passes, sample_passes
 
 _HASHES = re.compile(r"#+")
@@ -197,7 +197,7 @@ class FrameRenderer:
                 r.image_settings.color_depth = "32"
             r.use_file_extension = False
         # the process's start-up, stated with the first frame it renders
-        self.process = {"startup": _since_launch(started), "add-on register": ready - started,
+        self.process = {"startup": frame_records.since_launch(started), "add-on register": ready - started,
                         "file open": opened - ready}
         self.rendered = 0
 
@@ -232,12 +232,12 @@ class FrameRenderer:
                 else:
                     paths, written = _render_image(bpy, r, frame_path(self.pattern, number), caught, number)
                 t_end = time.perf_counter()
-                times = frame_times(t_set - t0, written - t_set, t_end - written)
+                times = frame_records.frame_times(t_set - t0, written - t_set, t_end - written)
                 done.append(FrameDone(number, paths, caught[-1][0].report, t_end - t0, times))
                 self.rendered += 1
                 if records is not None:
-                    records.write(json.dumps(frame_record(done[-1], self.process if self.rendered == 1 else None))
-                                  + "\n")
+                    first = self.process if self.rendered == 1 else None
+                    records.write(json.dumps(frame_records.frame_record(done[-1], first)) + "\n")
                     records.flush()
                 if log is not None:
                     log(f"frame {number}: wrote {', '.join(paths)} in {done[-1].seconds:.2f} s")
@@ -288,39 +288,6 @@ def _render_operator(bpy, number, caught, write_still=False):
         raise RenderError(f"frame {number}: {str(e).strip()}") from None
     if not caught:
         raise RenderError(f"frame {number}: the engine rendered no frame (see the messages above)")
-
-
-def frame_times(frame_change, render, write) -> dict:
-    """Where a frame's wall-clock seconds went: the frame change (scene.frame_set), the render
-    operator split by the engine's own timings (export, core render, result write) and
-    Blender's share around them (depsgraph, set-up), and the file write."""
-    from tessera_addon import timings  # noqa: PLC0415
-
-    engine = {name: sum(t.phases.get(name, 0.0) for t in timings.LAST) for name in timings.PHASES}
-    inside = sum(t.seconds for t in timings.LAST)
-    return {"frame change": frame_change, **engine, "blender": max(0.0, render - inside), "file write": write}
-
-
-def frame_record(done: FrameDone, process=None) -> dict:
-    """A frame's line in the report file (JSON): its files, seconds, time split and core's report;
-    the first line of a process also has the process's start-up (``process``)."""
-    import resource  # noqa: PLC0415 - POSIX only, as the farm is
-
-    record = {"frame": done.number, "files": list(done.paths), "seconds": done.seconds, "times": done.times,
-              "report": dataclasses.asdict(done.report) if dataclasses.is_dataclass(done.report) else str(done.report),
-              "pid": os.getpid(), "host": socket.gethostname(), "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
-    if process:
-        record["process"] = process
-    return record
-
-
-def _since_launch(now: float):
-    """Seconds from the launcher's clock (TESSERA_LAUNCHED, time.time() when it started this
-    process) to ``now`` (a perf_counter reading): the interpreter's start-up; None if unknown."""
-    launched = os.environ.get("TESSERA_LAUNCHED")
-    if not launched:
-        return None
-    return max(0.0, time.time() - (time.perf_counter() - now) - float(launched))
 
 
 class RenderError(RuntimeError):

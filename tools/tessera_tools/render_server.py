@@ -9,7 +9,7 @@ gets one reply line on file descriptor N (stdout carries Blender's own messages)
 ``{"done": [frames]}``, or ``{"error": "..."}`` when a frame did not render (the child
 goes on). The first line on N is ``{"ready": true}`` once the file is open, or
 ``{"error": ...}`` if it cannot be (the child then exits 2). End of stdin, SIGTERM, the
-parent's death (farm_task.stop_with_parent) or ``--idle-exit`` seconds without a request
+parent's death (farm_child.stop_with_parent) or ``--idle-exit`` seconds without a request
 end it; a frame being written when it stops leaves no file behind (the temporary file is
 removed; the frame is rendered again by whoever takes the chunk next).
 """
@@ -38,7 +38,7 @@ def build_parser():
 def serve(args) -> int:
     from tessera_addon.session import InputError  # noqa: PLC0415
 
-    from .farm_task import STOPPING, stop_with_parent  # noqa: PLC0415
+    from .farm_child import STOPPING, stop_with_parent  # noqa: PLC0415
 
     stop_with_parent()
     replies = os.fdopen(args.reply_fd, "w", buffering=1)

@@ -117,6 +117,26 @@ def test_a_range_on_two_local_workers_equals_one_process_renders_and_resumes(tmp
     assert any(str(stale) in r["removed_temporaries"] for r in attempt_records(out))
 
 
+def test_frames_of_other_settings_are_refused_and_overwrite_renders_them_again(tmp_path):
+    out, small = tmp_path / "farm", ["--width", 160, "--height", 120]
+    first = tessera("render", TURNTABLE, "--frames", "1-4", *small, "-o", out / "f_####.png")
+    assert first.returncode == 0, first.stdout[-2000:] + first.stderr[-2000:]
+    before = {n: (out / f"f_{n:04d}.png").stat().st_mtime_ns for n in range(1, 5)}
+    wider = tessera("render", TURNTABLE, "--frames", "1-6", "--width", 200, "--height", 120, "-o", out / "f_####.png")
+    assert wider.returncode == 2 and "4 of these frames (first: 1) were rendered with other settings" in wider.stderr
+    assert "--width 160 --height 120 instead of --width 200 --height 120" in wider.stderr and "--overwrite" in wider.stderr
+    assert {n: (out / f"f_{n:04d}.png").stat().st_mtime_ns for n in range(1, 5)} == before   # nothing touched
+    more = tessera("render", TURNTABLE, "--frames", "3-6", *small, "-o", out / "f_####.png")   # the same settings
+    assert more.returncode == 0 and "(2 skipped, 2 rendered)" in more.stdout, more.stdout[-2000:]
+    again = tessera("render", TURNTABLE, "--frames", "1-6", "--width", 200, "--height", 120, "--overwrite",
+                    "-o", out / "f_####.png")
+    assert again.returncode == 0 and "(0 skipped, 6 rendered)" in again.stdout, again.stdout[-2000:]
+    assert {pixels(out / f"f_{n:04d}.png").shape for n in range(1, 7)} == {(120, 200, 4)}
+    resumed = tessera("render", TURNTABLE, "--frames", "1-6", "--width", 200, "--height", 120, "-o", out / "f_####.png")
+    assert resumed.returncode == 0 and "(6 skipped, 0 rendered)" in resumed.stdout
+    assert not leftovers(out)
+
+
 def dask(*argv, log, env=None):
     """``dask scheduler`` / ``dask worker`` as a process of its own (a session of its own, so the
     test can end what it leaves)."""

@@ -14,7 +14,8 @@ dask-jobqueue's SLURMCluster. A chunk of ``--chunk`` frames is one task
 
 The job: a manifest (the .blend's SHA-256, Tessera's version, the settings, the frames) in
 ``OUT/.tessera-job/<id>/`` before the first task; frames already done are skipped, so the
-same command again resumes; Dask's retries (a chunk whose render failed) and its
+same command again resumes (frames that other settings wrote are an error, or with
+``--overwrite`` rendered again: frame_owners reads every job's records beside the output); Dask's retries (a chunk whose render failed) and its
 rescheduling (a chunk whose worker died) run a chunk again, and each attempt leaves a
 record, from which the report counts retries; at the end ``report.json`` (frames done,
 skipped, rendered, retried, failed, missing, where the time went) and ``frames.jsonl``
@@ -35,7 +36,7 @@ import uuid
 from . import farm_cluster
 from .farm_progress import Progress
 from .farm_child import CannotStart
-from .farm_task import attempts, frame_done, job_folder, read_frame_records, write_json
+from .farm_task import JOB_FOLDER, attempts, frame_done, job_folder, read_frame_records, write_json
 from .pass_table import parse_passes
 from .render_frames import build_parser as render_parser
 from .render_frames import check_output, frame_files, parse_frames
@@ -76,8 +77,75 @@ def make_job(blend: str, frames, pattern: str, render_args: list, threads: int, 
     pattern = os.path.abspath(pattern)
     job = {"blend": blend, "blend_sha256": _file_hash(blend), "tessera": __version__, "frames": list(frames),
            "output": pattern, "samples": samples, "render_args": render_args, "threads": threads, "chunk": chunk}
+    job["frames_key"] = frames_key(job)
     job["id"] = hashlib.sha256(json.dumps(job, sort_keys=True).encode()).hexdigest()[:16]
     return job
+
+
+# What decides a frame's files: jobs that differ only in their range, threads or chunk share frames.
+PIXEL_KEYS = ("blend", "blend_sha256", "tessera", "output", "samples", "render_args")
+
+
+def frames_key(job: dict):
+    """A digest of what decides the job's frames (PIXEL_KEYS); None for a manifest that lacks them."""
+    if any(k not in job for k in PIXEL_KEYS):
+        return None
+    return hashlib.sha256(json.dumps({k: job[k] for k in PIXEL_KEYS}, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def frame_owners(job: dict) -> dict:
+    """frame -> (frames_key, manifest) of the job that last wrote it into this output, from the
+    per-frame records of every job whose manifest is beside it; a frame no job recorded is absent."""
+    root = os.path.join(os.path.dirname(job["output"]), JOB_FOLDER)
+    latest: dict = {}
+    for name in sorted(os.listdir(root)) if os.path.isdir(root) else ():
+        try:
+            with open(os.path.join(root, name, "manifest.json")) as f:
+                manifest = json.load(f)
+        except (OSError, ValueError):
+            continue
+        if manifest.get("output") != job["output"]:
+            continue
+        key = frames_key(manifest)
+        for rec in attempts(manifest).values():
+            for attempt in rec:
+                for frame in read_frame_records(attempt.get("frames", "")):
+                    when = frame.get("time", attempt.get("start", 0.0))
+                    if frame["frame"] not in latest or when >= latest[frame["frame"]][0]:
+                        latest[frame["frame"]] = (when, key, manifest)
+    return {n: (key, manifest) for n, (_, key, manifest) in latest.items()}
+
+
+def _differences(ours: dict, theirs: dict) -> str:
+    said = []
+    if theirs.get("blend_sha256") != ours["blend_sha256"]:
+        said.append("the .blend has changed" if theirs.get("blend") == ours["blend"] else
+                    f"another .blend ({theirs.get('blend')})")
+    if theirs.get("render_args") != ours["render_args"]:
+        said.append(f"options {' '.join(theirs.get('render_args') or []) or '(none)'} instead of "
+                    f"{' '.join(ours['render_args']) or '(none)'}")
+    if theirs.get("tessera") != ours["tessera"]:
+        said.append(f"Tessera {theirs.get('tessera')} instead of {ours['tessera']}")
+    if theirs.get("samples") != ours["samples"]:
+        said.append("data-set samples" if theirs.get("samples") else "images")
+    return "; ".join(said) or "other settings"
+
+
+def frames_to_redo(job: dict, overwrite: bool) -> list:
+    """The range's frames whose files are there but not this job's to keep: written by a job with
+    other settings (or by no recorded job, with ``overwrite``). Without ``overwrite`` a frame
+    of other settings is an error: resuming would keep it."""
+    owners = frame_owners(job)
+    existing = [n for n in job["frames"] if frame_done(job, n)]
+    foreign = [n for n in existing if n in owners and owners[n][0] != job["frames_key"]]
+    if foreign and not overwrite:
+        theirs = owners[foreign[0]][1]
+        raise ValueError(
+            f"-o {job['output']!r}: {len(foreign)} of these frames (first: {foreign[0]}) were rendered with other "
+            f"settings ({_differences(job, theirs)}), and a resumed render would keep them; render to another "
+            f"folder, or give --overwrite to render them again")
+    unknown = [n for n in existing if n not in owners] if overwrite else []
+    return sorted(foreign + unknown)
 
 
 def write_manifest(job: dict, where: str) -> str:
@@ -92,16 +160,19 @@ def run_job(job: dict, cluster, log=print) -> dict:
     """Submit the chunks not done, follow them to the end (a progress line), and return the report."""
     frames = job["frames"]
     t0 = time.time()
-    job = dict(job, run=uuid.uuid4().hex)   # this run's attempts carry it (not part of the job's identity)
-    done_before = [n for n in frames if frame_done(job, n)]
+    redo = set(job.get("redo", ()))           # sent with their chunks, not with every task's job
+    # this run's attempts carry its id (not part of the job's identity)
+    job = dict({k: v for k, v in job.items() if k != "redo"}, run=uuid.uuid4().hex)
+    done_before = [n for n in frames if n not in redo and frame_done(job, n)]
     todo = sorted(set(frames) - set(done_before))
     chunks = plan_chunks(todo, job["chunk"])
+    redos = [tuple(n for n in range(a, b + 1) if n in redo) for a, b in chunks]
     log(f"job {job['id']}: {len(frames)} frames, {len(done_before)} already done, {len(chunks)} chunks of at "
         f"most {job['chunk']} on {cluster.description}")
     if cluster.dashboard:
         log(f"dashboard: {cluster.dashboard}")
     progress = Progress(len(frames), len(done_before), stream=sys.stdout)
-    pending = dict(zip(cluster.submit(chunks, job, RETRIES), chunks))
+    pending = dict(zip(cluster.submit(chunks, redos, job, RETRIES), chunks))
     unseen = set(todo)   # frames of this run not yet seen written
     failed, interrupted = [], False
     try:
@@ -244,6 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.prog = "tessera render --frames"
     farm_cluster.add_arguments(p)
     p.add_argument("--chunk", type=int, default=4, help="frames per task (default: %(default)s)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="render again the range's frames that other settings (or no recorded job) wrote; "
+                        "without it such frames are an error, since a resumed render would keep them")
     return p
 
 
@@ -274,6 +348,7 @@ def main(argv=None) -> int:
             render_args += [flag] if value is True else [flag, str(value)]
         job = make_job(args.file, frames, args.output, render_args, threads, args.chunk, samples=bool(names))
         plan_chunks(frames, args.chunk)
+        job["redo"] = frames_to_redo(job, args.overwrite)     # not part of the job's identity
     except ValueError as e:
         print(f"tessera render: error: {e}", file=sys.stderr)
         return 2

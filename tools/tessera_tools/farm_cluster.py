@@ -110,15 +110,15 @@ class Serial:
         self.pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="tessera-chunk")
         self.stop = threading.Event()
 
-    def submit(self, chunks, job, retries) -> list:
-        return [self.pool.submit(self._attempts, chunk, job, retries) for chunk in chunks]
+    def submit(self, chunks, redos, job, retries) -> list:
+        return [self.pool.submit(self._attempts, chunk, redo, job, retries) for chunk, redo in zip(chunks, redos)]
 
-    def _attempts(self, chunk, job, retries):
+    def _attempts(self, chunk, redo, job, retries):
         for attempt in range(retries + 1):
             if self.stop.is_set():
                 raise concurrent.futures.CancelledError()
             try:
-                return render_chunk(chunk, job, stop=self.stop)
+                return render_chunk(chunk, redo, job, stop=self.stop)
             except CannotStart:
                 self.stop.set()         # every chunk would fail the same way: none other starts
                 raise
@@ -185,14 +185,14 @@ class DaskExecutor:
     def dashboard(self):
         return self.client.dashboard_link
 
-    def submit(self, chunks, job, retries) -> list:
+    def submit(self, chunks, redos, job, retries) -> list:
         info = self.client.scheduler_info(n_workers=-1)["workers"].values()
         hosts: dict = {}            # worker threads per host: each runs a chunk, with a render child
         for w in info:
             hosts[w["host"]] = hosts.get(w["host"], 0) + w.get("nthreads", 1)
         # the run in the key: a cancelled run's tasks still stopping are never taken for this run's
         keys = [f"tessera-{job['id']}-{job['run'][:8]}-{a:06d}-{b:06d}" for a, b in chunks]
-        return self.client.map(render_chunk, chunks, job=job, workers_by_host=hosts, key=keys, pure=False,
+        return self.client.map(render_chunk, chunks, redos, job=job, workers_by_host=hosts, key=keys, pure=False,
                                retries=retries) if chunks else []
 
     def wait(self, futures, timeout) -> list:

@@ -93,12 +93,13 @@ def temporaries(job: dict, frame: int) -> list:
     return found
 
 
-def render_chunk(chunk: tuple, job: dict, workers_by_host=None, stop=None) -> dict:
-    """A Dask task: render the chunk's frames not done yet in a child process. Raises
-    RuntimeError when the child fails (Dask's retries run the chunk again) and
-    ChunkCancelled when Dask cancels the task (or, outside Dask, ``stop`` is set).
-    ``workers_by_host``: Dask's worker threads per host address, for the child's threads (the
-    job's own, else this process's CPUs divided by the worker threads on its host)."""
+def render_chunk(chunk: tuple, redo, job: dict, workers_by_host=None, stop=None) -> dict:
+    """A Dask task: render the chunk's frames not done yet in a child process, and those of
+    ``redo`` (files another job's settings wrote: ``--overwrite``) unless this run has
+    rendered them already. Raises RuntimeError when the child fails (Dask's retries run the
+    chunk again) and ChunkCancelled when Dask cancels the task (or, outside Dask, ``stop`` is
+    set). ``workers_by_host``: Dask's worker threads per host address, for the child's
+    threads (the job's own, else this process's CPUs divided by the worker threads on its host)."""
     first, last = chunk
     worker, host, cancelled = _task_context(stop)
     threads = job["threads"] if job["threads"] is not None else \
@@ -108,7 +109,8 @@ def render_chunk(chunk: tuple, job: dict, workers_by_host=None, stop=None) -> di
     removed = [path for n in range(first, last + 1) for path in temporaries(job, n)]
     for path in removed:
         _remove_quietly(path)
-    todo = [n for n in range(first, last + 1) if not frame_done(job, n)]
+    redo = set(redo) - rendered_in_run(job, chunk)
+    todo = [n for n in range(first, last + 1) if n in redo or not frame_done(job, n)]
     record = {"chunk": [first, last], "worker": worker, "host": socket.gethostname(), "pid": os.getpid(),
               "threads": threads, "run": job.get("run"),
               "start": time.time(), "todo": todo, "skipped": sorted(set(range(first, last + 1)) - set(todo)),
@@ -223,6 +225,12 @@ def attempts(job: dict) -> dict:
     for recs in out.values():
         recs.sort(key=lambda r: r["start"])
     return out
+
+
+def rendered_in_run(job: dict, chunk) -> set:
+    """The frames of ``chunk`` that this run's earlier attempts rendered to the end."""
+    return {r["frame"] for rec in attempts(job).get(tuple(chunk), []) if rec.get("run") == job.get("run")
+            for r in read_frame_records(rec["frames"])}
 
 
 def read_frame_records(path: str) -> list:

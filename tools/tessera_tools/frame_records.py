@@ -30,7 +30,7 @@ def frame_record(done, process=None) -> dict:
 
     report = dataclasses.asdict(done.report) if dataclasses.is_dataclass(done.report) else str(done.report)
     record = {"frame": done.number, "files": list(done.paths), "seconds": done.seconds, "times": done.times,
-              "report": report, "pid": os.getpid(), "host": socket.gethostname(),
+              "report": report, "pid": os.getpid(), "host": socket.gethostname(), "time": time.time(),
               "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
     if process:
         record["process"] = process

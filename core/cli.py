@@ -193,7 +193,9 @@ def run_blender_module(module: str, argv: Sequence[str], replace: bool = False) 
     return subprocess.run([sys.executable, "-m", module, *argv]).returncode
 
 
-def _options(args, names) -> list:
+def option_flags(args, names) -> list:
+    """The command line that gives ``args``' values of ``names`` again (None and False left out,
+    True a bare flag)."""
     out = []
     for name in names:
         value = getattr(args, name, None)
@@ -224,7 +226,7 @@ def _run_blend(args) -> int:
     if args.passes_only:
         raise ValueError("--passes-only: name the passes too (--passes depth,normal,...)")
     _demo_only(args)
-    argv = ["-o", args.output, *_options(
+    argv = ["-o", args.output, *option_flags(
         args, ("frame", "width", "height", "lighting", "shading", "aa", "aa_samples", "texture_filter", "threads")),
         "--", args.scene]
     return run_blender_module("tessera_tools.render_blend", argv)
@@ -240,7 +242,7 @@ def _demo_only(args) -> None:
 def _run_frames(args) -> int:
     """--passes on a .blend's one frame: a data-set sample (tessera_tools.render_frames)."""
     _demo_only(args)
-    argv = ["-o", args.output, "--passes", args.passes, *_options(
+    argv = ["-o", args.output, "--passes", args.passes, *option_flags(
         args, ("frame", "passes_only", "exr_compression", "width", "height", "lighting", "shading", "aa",
                "aa_samples", "texture_filter", "threads")), "--", args.scene]
     return run_blender_module("tessera_tools.render_frames", argv)
@@ -261,7 +263,7 @@ def _run_compare(args) -> int:
         raise ValueError(f"cannot compare {args.scene!r}: not a .blend file")
     names = ("eevee", "mode", "width", "height", "frame", "aa", "aa_samples", "texture_filter", "eevee_samples",
              "verbose")
-    argv = ["-o", args.output, *_options(args, names), "--", args.scene]
+    argv = ["-o", args.output, *option_flags(args, names), "--", args.scene]
     return run_blender_module("tessera_tools.compare", argv)
 
 

@@ -33,10 +33,12 @@ import sys
 import time
 import uuid
 
+from tessera.cli import option_flags
+
 from . import farm_cluster
 from .farm_progress import Progress
 from .farm_child import CannotStart
-from .farm_task import JOB_FOLDER, attempts, frame_done, job_folder, read_frame_records, write_json
+from .farm_task import JOB_FOLDER, attempts, frame_done, job_folder, plan_chunks, read_frame_records, write_json
 from .pass_table import parse_passes
 from .render_frames import build_parser as render_parser
 from .render_frames import check_output, frame_files, parse_frames
@@ -45,19 +47,6 @@ from .render_frames import check_output, frame_files, parse_frames
 PASSED = ("passes", "passes_only", "width", "height", "lighting", "shading", "aa", "aa_samples",
           "texture_filter", "exr_compression")
 RETRIES = 2
-
-
-def plan_chunks(frames, chunk: int) -> list:
-    """Runs of at most ``chunk`` consecutive frames: [(first, last), ...]."""
-    if chunk < 1:
-        raise ValueError(f"--chunk {chunk}: must be at least 1")
-    runs, frames = [], sorted(frames)
-    for n in frames:
-        if runs and n == runs[-1][1] + 1 and n - runs[-1][0] < chunk:
-            runs[-1][1] = n
-        else:
-            runs.append([n, n])
-    return [tuple(r) for r in runs]
 
 
 def _file_hash(path: str) -> str:
@@ -131,12 +120,11 @@ def _differences(ours: dict, theirs: dict) -> str:
     return "; ".join(said) or "other settings"
 
 
-def frames_to_redo(job: dict, overwrite: bool) -> list:
-    """The range's frames whose files are there but not this job's to keep: written by a job with
-    other settings (or by no recorded job, with ``overwrite``). Without ``overwrite`` a frame
-    of other settings is an error: resuming would keep it."""
+def frames_to_redo(job: dict, existing, overwrite: bool) -> list:
+    """Of ``existing`` (the range's frames whose files are there), those not this job's to keep:
+    written by a job with other settings (or by no recorded job, with ``overwrite``). Without
+    ``overwrite`` a frame of other settings is an error: resuming would keep it."""
     owners = frame_owners(job)
-    existing = [n for n in job["frames"] if frame_done(job, n)]
     foreign = [n for n in existing if n in owners and owners[n][0] != job["frames_key"]]
     if foreign and not overwrite:
         theirs = owners[foreign[0]][1]
@@ -156,14 +144,15 @@ def write_manifest(job: dict, where: str) -> str:
     return path
 
 
-def run_job(job: dict, cluster, log=print) -> dict:
-    """Submit the chunks not done, follow them to the end (a progress line), and return the report."""
+def run_job(job: dict, existing, cluster, log=print) -> dict:
+    """Submit the chunks not done (``existing``: the frames whose files are there, less those of
+    ``job["redo"]``), follow them to the end (a progress line), and return the report."""
     frames = job["frames"]
     t0 = time.time()
     redo = set(job.get("redo", ()))           # sent with their chunks, not with every task's job
     # this run's attempts carry its id (not part of the job's identity)
     job = dict({k: v for k, v in job.items() if k != "redo"}, run=uuid.uuid4().hex)
-    done_before = [n for n in frames if n not in redo and frame_done(job, n)]
+    done_before = [n for n in existing if n not in redo]
     todo = sorted(set(frames) - set(done_before))
     chunks = plan_chunks(todo, job["chunk"])
     redos = [tuple(n for n in range(a, b + 1) if n in redo) for a, b in chunks]
@@ -339,16 +328,11 @@ def main(argv=None) -> int:
         check_settings(args)
         where = farm_cluster.choose(args)
         threads = args.threads if args.threads is not None else where.threads_per_worker
-        render_args = []
-        for name in PASSED:
-            value = getattr(args, name)
-            if value is None or value is False:
-                continue
-            flag = "--" + name.replace("_", "-")
-            render_args += [flag] if value is True else [flag, str(value)]
-        job = make_job(args.file, frames, args.output, render_args, threads, args.chunk, samples=bool(names))
+        job = make_job(args.file, frames, args.output, option_flags(args, PASSED), threads, args.chunk,
+                       samples=bool(names))
         plan_chunks(frames, args.chunk)
-        job["redo"] = frames_to_redo(job, args.overwrite)     # not part of the job's identity
+        existing = [n for n in frames if frame_done(job, n)]
+        job["redo"] = frames_to_redo(job, existing, args.overwrite)     # not part of the job's identity
     except ValueError as e:
         print(f"tessera render: error: {e}", file=sys.stderr)
         return 2
@@ -369,7 +353,7 @@ def main(argv=None) -> int:
     try:
         os.makedirs(os.path.dirname(job["output"]), exist_ok=True)
         write_manifest(job, where.description)
-        report = run_job(job, cluster)
+        report = run_job(job, existing, cluster)
     finally:
         cluster.close()
     if report["interrupted"]:

@@ -171,7 +171,6 @@ def _tail(path: str, size: int = 4000) -> str:
         return ""
 
 
-
 STOPPING = threading.Event()
 
 

@@ -19,7 +19,7 @@ import os
 import signal
 import sys
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from .farm_child import CannotStart, close_render_children
 from .farm_task import cpus, render_chunk
@@ -150,7 +150,6 @@ class DaskExecutor:
     client: object
     cluster: object = None        # the cluster this process started (closed with it), or None
     description: str = ""
-    workers_by_host: dict = field(default_factory=dict)
 
     @classmethod
     def local(cls, workers: int):

@@ -31,6 +31,8 @@ import time
 import uuid
 import zipfile
 
+from tessera.post import _remove_quietly
+
 from .farm_child import RenderServer, alive, stop_process
 from .render_frames import frame_files
 
@@ -39,6 +41,19 @@ JOB_FOLDER = ".tessera-job"
 
 class ChunkCancelled(Exception):
     """Dask cancelled the chunk's task while its child rendered (the child was stopped)."""
+
+
+def plan_chunks(frames, chunk: int) -> list:
+    """Runs of at most ``chunk`` consecutive frames: [(first, last), ...]."""
+    if chunk < 1:
+        raise ValueError(f"--chunk {chunk}: must be at least 1")
+    runs, frames = [], sorted(frames)
+    for n in frames:
+        if runs and n == runs[-1][1] + 1 and n - runs[-1][0] < chunk:
+            runs[-1][1] = n
+        else:
+            runs.append([n, n])
+    return [tuple(r) for r in runs]
 
 
 def job_folder(job: dict) -> str:
@@ -117,7 +132,7 @@ def render_chunk(chunk: tuple, redo, job: dict, workers_by_host=None, stop=None)
               "stopped_earlier": stopped, "removed_temporaries": removed, "child": None,
               "frames": attempt + ".frames.jsonl"}
     write_json(attempt + ".json", record)
-    for a, b in _runs(todo):
+    for a, b in plan_chunks(todo, max(1, len(todo))):
         server = RenderServer.for_job(job, threads, cancelled, os.path.join(job_folder(job), "children"))
         if server is None:
             return _cancelled(record, attempt, a, b, worker, cancelled())
@@ -142,16 +157,6 @@ def _cancelled(record, attempt, a, b, worker, why):
         from distributed import Reschedule  # noqa: PLC0415
         raise Reschedule()
     raise ChunkCancelled(f"frames {a}-{b} on worker {worker}: the task was cancelled; its render stopped")
-
-
-def _runs(frames) -> list:
-    runs = []
-    for n in frames:
-        if runs and n == runs[-1][1] + 1:
-            runs[-1][1] = n
-        else:
-            runs.append([n, n])
-    return runs
 
 
 def _task_context(stop=None):
@@ -253,10 +258,3 @@ def write_json(path: str, value) -> None:
     with open(tmp, "w") as f:
         json.dump(value, f)
     os.replace(tmp, path)
-
-
-def _remove_quietly(path: str) -> None:
-    try:
-        os.remove(path)
-    except OSError:
-        pass

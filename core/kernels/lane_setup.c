@@ -173,13 +173,14 @@ static void lane_triangle_setup(const KernelFrame *f, int32_t t, LaneTriangle *r
         for (int k = 0; k < 9; k++) (&r->normal[0][0])[k] *= facing;
     }
     if (f->ip[P_HAS_COLORS]) per_screen_vertex(weights, c->color + 9 * orig, 3, 3, &r->color[0][0]);
-    if (f->ip[P_LIGHTING] == LIGHTING_BLINN_PHONG && f->ip[P_N_LIGHTS] > 0) {
-        if (f->ip[P_SHADING] == SHADING_GOURAUD) {
-            per_screen_vertex(weights, c->light + 18 * orig, 6, 6, &r->light[0][0]);
-        } else {
-            for (int k = 0; k < 3; k++)
-                for (int m = 0; m < 6; m++) r->light[k][m] = c->face_light[6 * orig + m];
-        }
+    /* Each light buffer is read only under the condition render_buffers.c sized it for:
+     * Phong lights per pixel and is handed a one-row stand-in, far short of orig. */
+    const int lit = f->ip[P_LIGHTING] == LIGHTING_BLINN_PHONG && f->ip[P_N_LIGHTS] > 0;
+    if (lit && f->ip[P_SHADING] == SHADING_GOURAUD) {
+        per_screen_vertex(weights, c->light + 18 * orig, 6, 6, &r->light[0][0]);
+    } else if (lit && f->ip[P_SHADING] == SHADING_FLAT) {
+        for (int k = 0; k < 3; k++)
+            for (int m = 0; m < 6; m++) r->light[k][m] = c->face_light[6 * orig + m];
     } else {
         for (int k = 0; k < 18; k++) (&r->light[0][0])[k] = 0;
     }

@@ -27,7 +27,9 @@ Holdout) is drawn with a holdout material: it hides what is behind it and is
 written as transparent black, as in Cycles and Eevee.
 
 Not rendered, each with one warning naming the objects or the setting: point
-clouds, volumes, hair curves and grease pencil objects; motion blur (the
+clouds, volumes, hair curves and grease pencil objects; the faces of
+volume-only materials (a Volume shader, no Surface: left out, never drawn
+as a black box); motion blur (the
 frame is one instant); depth of field (camera.py). A vertex that is not a
 finite number drops the triangles that use it (one warning with the count and
 the object), where the rest of the mesh still renders, as Blender's engines do.
@@ -49,25 +51,16 @@ import numpy as np
 import tessera
 
 from . import camera as _camera
-from . import light as _light
 from . import material as _material
 from . import mesh as _mesh
 from . import texture_cache as _texture_cache
 from . import uv_unwrap as _uv
 from . import world as _world
+from .instances import EVALUATION_STEP, VOLUME_ONLY, MaterialTable, Geometry, walk_instances
 from .triangulation_cache import TRIANGULATIONS
 from .uv_unwrap import TESSERA_OT_unwrap_xatlas, unwrap_mesh_with_xatlas
 
 __all__ = ["Export", "export_scene", "unwrap_mesh_with_xatlas", "TESSERA_OT_unwrap_xatlas", "clear_caches"]
-
-# Object types that evaluate to geometry Tessera does not draw (Blender's type -> what to call it).
-UNSUPPORTED_TYPES = {"POINTCLOUD": "point clouds", "VOLUME": "volumes", "CURVES": "hair curves",
-                     "GPENCIL": "grease pencil objects", "GREASEPENCIL": "grease pencil objects"}
-
-
-# The export step that is Blender's own work (deferred modifier evaluation), not Tessera's.
-EVALUATION_STEP = "evaluated meshes (Blender)"
-
 
 class Log:
     """Warnings and notes, each message once, in order."""
@@ -107,20 +100,6 @@ class Export:
     timings: dict = field(default_factory=dict)    # seconds per step (see bench/export.py)
 
 
-class _Geometry:
-    __slots__ = ("mesh", "name", "rest", "need_uv", "uv_maps", "uses", "owners", "pass_index", "object_names")
-
-    def __init__(self, mesh, name, rest=None):
-        self.mesh, self.name = mesh, name
-        self.rest = rest              # the original Mesh datablock, for a UV unwrap's key
-        self.need_uv = False
-        self.uv_maps: set = set()
-        self.uses: list = []
-        self.owners: set = set()      # original objects (and instancers) whose change changes it
-        self.pass_index: dict = {}    # each use's Mesh.key -> its object's pass_index (the IndexOB pass)
-        self.object_names: dict = {}  # each use's Mesh.key -> its object's name (Cryptomatte)
-
-
 def clear_caches():
     """Forget cached textures, xatlas unwraps and triangulations."""
     _texture_cache.TEXTURES.clear()
@@ -131,129 +110,6 @@ def clear_caches():
 def _uv_pass_requested(depsgraph) -> bool:
     layer = getattr(depsgraph, "view_layer_eval", None) or getattr(depsgraph, "view_layer", None)
     return bool(getattr(layer, "use_pass_uv", False))
-
-
-def _is_holdout(inst, obj, view_layer) -> bool:
-    """Holdout in this view layer: asked of the original object (or instancer), as Cycles does."""
-    holder = inst.parent if inst.is_instance and inst.parent is not None else obj
-    try:
-        return bool(holder.original.holdout_get(view_layer=view_layer) or obj.original.is_holdout)
-    except (AttributeError, TypeError, RuntimeError):
-        return False
-
-
-def _instance_name(inst, obj) -> str:
-    if inst.is_instance and inst.parent is not None and inst.parent.name != obj.name:
-        return f"{inst.parent.name}/{obj.name}"
-    return obj.name
-
-
-def _instance_key(inst, obj) -> tuple:
-    """The instance's identity from one frame to the next (tessera.Mesh.key, which
-    TAA's history follows): instancer, object and persistent id, as Cycles
-    matches instances for motion blur."""
-    parent = inst.parent.name_full if inst.is_instance and inst.parent is not None else ""
-    return (parent, obj.name_full, tuple(inst.persistent_id))
-
-
-class MaterialTable:
-    """The scene's materials in the order meshes index them, each converted once
-    (``cache``: name -> MaterialInfo kept from an earlier export, reused as is)."""
-
-    def __init__(self, converter, cache: Optional[dict] = None):
-        self.converter = converter
-        self.cache = cache
-        self.materials: list = []
-        self.infos: list = []
-        self.pass_indices: list = []   # each material's pass_index (the IndexMA pass), 0 for the default
-        self.names: list = []          # each material's Blender name, None for the default (Cryptomatte)
-        self._index: dict = {}
-        self._holdout = None
-
-    def index(self, bl_material) -> int:
-        key = None if bl_material is None else bl_material.name_full
-        i = self._index.get(key)
-        if i is None:
-            info = None if self.cache is None else self.cache.get(key)
-            if info is None:
-                info = self.converter.default() if bl_material is None else self.converter.convert(bl_material)
-                if self.cache is not None:
-                    self.cache[key] = info
-            i = self._index[key] = len(self.materials)
-            self.materials.append(info.material)
-            self.infos.append(info)
-            self.pass_indices.append(0 if bl_material is None else int(getattr(bl_material, "pass_index", 0)))
-            self.names.append(None if bl_material is None else bl_material.name)
-        return i
-
-    def holdout(self) -> int:
-        if self._holdout is None:
-            self._holdout = len(self.materials)
-            self.materials.append(tessera.Material("holdout", kd=(0, 0, 0), holdout=True))
-            self.infos.append(_material.MaterialInfo(self.materials[-1]))
-            self.pass_indices.append(0)
-            self.names.append(None)
-        return self._holdout
-
-
-def walk_instances(depsgraph, table: MaterialTable, log, tm=None):
-    """One pass over ``depsgraph.object_instances``: ({evaluated mesh pointer:
-    _Geometry with its uses}, [tessera lights]); materials land in ``table``."""
-    view_layer = depsgraph.view_layer
-    geometries: dict = {}
-    lights: list = []
-    unsupported: dict = {}
-    for inst in depsgraph.object_instances:
-        obj = inst.object
-        kind = obj.type
-        if kind in UNSUPPORTED_TYPES and inst.show_self:
-            unsupported.setdefault(UNSUPPORTED_TYPES[kind], set()).add(_instance_name(inst, obj))
-            continue
-        if kind == "LIGHT":
-            light = _light.convert_light(obj, np.array(inst.matrix_world, np.float64), log)
-            if light is not None:
-                lights.append(light)
-            continue
-        # Curves, surfaces, text and metaballs evaluate to a geometry set whose mesh
-        # arrives as its own MESH instance: exporting their objects too would double them.
-        if kind != "MESH" or not inst.show_self:
-            continue
-        if not getattr(obj, "visible_camera", True):
-            log.note(f"object '{obj.name}' is invisible to the camera (Visibility > Ray Visibility): skipped")
-            continue
-        # Blender defers a last Subdivision Surface modifier (GPU subdivision) until
-        # the mesh is first asked for: its evaluation is Blender's, timed apart.
-        t_mesh = time.perf_counter()
-        me = obj.data
-        if tm is not None:
-            tm.lap(EVALUATION_STEP, t_mesh)
-        if me is None:
-            continue
-        matrix = np.array(inst.matrix_world, np.float64)
-        name = _instance_name(inst, obj)
-        lut = tuple(table.index(m) for m in _mesh.slot_materials(obj, me))
-        if _is_holdout(inst, obj, view_layer):
-            lut = (table.holdout(),) * len(lut)
-        key = me.as_pointer()
-        g = geometries.get(key)
-        if g is None:
-            g = geometries[key] = _Geometry(me, name, _uv.rest_mesh(obj))
-        g.owners.add((obj.original or obj).name_full)
-        if inst.is_instance and inst.parent is not None:
-            g.owners.add((inst.parent.original or inst.parent).name_full)
-        for i in set(lut):
-            if table.infos[i].textured:
-                g.need_uv = True
-                g.uv_maps.add(table.infos[i].uv_map)
-        key_of_use = _instance_key(inst, obj)
-        g.uses.append((matrix, lut, name, key_of_use))
-        g.pass_index[key_of_use] = int(getattr(obj, "pass_index", 0))
-        g.object_names[key_of_use] = obj.name
-
-    for what, names in sorted(unsupported.items()):
-        shown = ", ".join(f"'{n}'" for n in sorted(names)[:5]) + (" ..." if len(names) > 5 else "")
-        log.warn(f"{what} are not rendered: {len(names)} object{'s' if len(names) > 1 else ''} skipped ({shown})")
-    return geometries, lights
 
 
 def build_meshes(geometries: dict, all_uvs: bool, log, tm, unwrap: Optional[dict] = None,
@@ -339,7 +195,7 @@ def export_scene(depsgraph, *, uvs: Optional[bool] = None, cancel: Optional[Call
                   warnings=log.warnings, notes=log.notes, seconds=time.perf_counter() - t0, timings=dict(tm))
 
 
-def _extract(g: _Geometry, all_uvs: bool, log, tm=None, unwrap: Optional[dict] = None):
+def _extract(g: Geometry, all_uvs: bool, log, tm=None, unwrap: Optional[dict] = None):
     names = {n for n in g.uv_maps if n}
     uv_name = None
     if len(names) == 1:
@@ -366,7 +222,7 @@ def _extract(g: _Geometry, all_uvs: bool, log, tm=None, unwrap: Optional[dict] =
     return arrays
 
 
-def _instances(g: _Geometry, arrays, log, base=None) -> tuple:
+def _instances(g: Geometry, arrays, log, base=None) -> tuple:
     """(one tessera.Mesh per use, the validated base mesh): the base is
     validated by core once (or given, from a cache), the others share its arrays."""
     out = []
@@ -383,15 +239,27 @@ def _instances(g: _Geometry, arrays, log, base=None) -> tuple:
             else:
                 mi = np.asarray(lut, np.int32)[arrays.slots]  # slots are clamped to the slot count
             by_lut[lut] = mi
+        if VOLUME_ONLY in lut:
+            # faces of a volume-only slot left out: a mesh of its own, never the shared base
+            kept = mi != VOLUME_ONLY
+            if kept.any():
+                out.append(_mesh_of(arrays, name, matrix, key, mi, kept))
+            continue
         if base is None:
-            try:
-                base = tessera.Mesh(arrays.positions, arrays.triangles, name=name, normals=arrays.normals,
-                                    uvs=arrays.uvs, material_indices=mi, matrix=matrix, key=key)
-            except ValueError as e:
-                raise ValueError(f"object '{name}': {e}") from None
+            base = _mesh_of(arrays, name, matrix, key, mi)
             out.append(base)
             continue
         m = copy.copy(base)   # no second validation of the shared arrays
         m.name, m.matrix, m.material_indices, m.key = name, matrix, mi, key
         out.append(m)
     return out, base
+
+
+def _mesh_of(arrays, name, matrix, key, material_indices, faces=slice(None)):
+    """A validated tessera.Mesh of ``arrays``' ``faces``."""
+    try:
+        return tessera.Mesh(arrays.positions, arrays.triangles[faces], name=name, normals=arrays.normals[faces],
+                            uvs=None if arrays.uvs is None else arrays.uvs[faces],
+                            material_indices=material_indices[faces], matrix=matrix, key=key)
+    except ValueError as e:
+        raise ValueError(f"object '{name}': {e}") from None

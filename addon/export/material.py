@@ -14,8 +14,14 @@ reroutes, to one shader node:
 * **Emission** - Color x Strength as emission, black diffuse.
 * **Holdout** - a holdout material: hides what is behind it, written as
   transparent black (as a holdout collection is).
-* anything else, or a material without nodes - the Viewport Display colour
-  (``material.diffuse_color``), with a note.
+* anything else (a Mix Shader, Glass, Transparent, a node group ...) - the
+  Viewport Display colour (``material.diffuse_color``), with a warning naming
+  the material and the node, since the image then differs from Blender's;
+  a material without nodes uses that colour too, as Workbench does (a note).
+* nothing in Surface but something in Volume - a volume-only material
+  (``MaterialInfo.volume_only``): Tessera draws no volumes, so the faces
+  using it are left out (one warning naming the objects, in the export)
+  rather than drawn as an opaque black surface.
 
 Diffuse
 -------
@@ -106,6 +112,7 @@ class MaterialInfo:
     material: tessera.Material
     textured: bool = False
     uv_map: Optional[str] = None      # a UV Map node's layer name, None = active render layer
+    volume_only: bool = False         # a Volume shader and no Surface: nothing Tessera can draw
 
 
 def specular_from_principled(roughness: float, f0) -> tuple:
@@ -172,6 +179,9 @@ class MaterialConverter:
             return self._viewport(mat)
         shader, _ = linked_source(out.inputs["Surface"])
         if shader is None:
+            volume = out.inputs.get("Volume")
+            if volume is not None and linked_source(volume)[0] is not None:
+                return MaterialInfo(tessera.Material(name, kd=(0, 0, 0)), volume_only=True)
             self.log.note(f"material '{name}': nothing connected to the Material Output's Surface; black")
             return MaterialInfo(tessera.Material(name, kd=(0, 0, 0)))
         kind = shader.bl_idname
@@ -187,8 +197,9 @@ class MaterialConverter:
                                                  emission=np.clip(np.array(color[:3]) * strength, 0, None)))
         if kind == "ShaderNodeHoldout":
             return MaterialInfo(tessera.Material(name, kd=(0, 0, 0), holdout=True))
-        self.log.note(f"material '{name}': shader '{shader.name}' ({kind}) is not supported, "
-                      "Viewport Display colour used")
+        label = shader.bl_label if shader.bl_label != shader.name else None
+        self.log.warn(f"material '{name}': shader node '{shader.name}'" + (f" ({label})" if label else "")
+                      + " is not rendered; drawn in the material's Viewport Display colour")
         return self._viewport(mat)
 
     def _viewport(self, mat) -> MaterialInfo:

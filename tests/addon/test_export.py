@@ -576,7 +576,7 @@ def test_non_principled_materials(scene):
     mats = {m.name: m for m in ex.scene.materials}
     assert np.allclose(mats["Diffuse"].kd_value, (0.1, 0.2, 0.3)) and np.allclose(mats["Diffuse"].ks, 0)
     assert np.allclose(mats["Glass"].kd_value, (0.7, 0.6, 0.5))
-    assert any("Glass" in n and "Viewport Display" in n for n in ex.notes)
+    assert any("Glass" in w and "Viewport Display" in w for w in ex.warnings)
     assert np.allclose(mats["Emit"].emission, (4, 2, 1)) and np.allclose(mats["Emit"].kd_value, 0)
 
 

@@ -218,7 +218,22 @@ def _goes_to_farm(args) -> bool:
         args.frames is not None or any(getattr(args, name) is not None for name in FARM_OPTIONS))
 
 
+# Blender's bounds of scene.render.resolution_x / _y: it clamps anything outside them silently.
+BLENDER_MIN_SIZE, BLENDER_MAX_SIZE = 4, 65536
+
+
+def _check_blend_size(args) -> None:
+    """--width/--height of a .blend within what Blender renders, refused before Blender starts
+    (it would clamp 1 to 4 and write a 4 x 4 image without a word)."""
+    for flag in ("width", "height"):
+        value = getattr(args, flag, None)
+        if value is not None and not BLENDER_MIN_SIZE <= value <= BLENDER_MAX_SIZE:
+            raise ValueError(f"--{flag} {value}: Blender renders {BLENDER_MIN_SIZE} to {BLENDER_MAX_SIZE} "
+                             "pixels a side")
+
+
 def _run_blend(args) -> int:
+    _check_blend_size(args)
     if _goes_to_farm(args):
         return _run_farm(args)
     if args.passes is not None:
@@ -261,6 +276,7 @@ def _run_farm(args) -> int:
 def _run_compare(args) -> int:
     if not _is_blend(args.scene):
         raise ValueError(f"cannot compare {args.scene!r}: not a .blend file")
+    _check_blend_size(args)
     names = ("eevee", "mode", "width", "height", "frame", "aa", "aa_samples", "texture_filter", "eevee_samples",
              "verbose")
     argv = ["-o", args.output, *option_flags(args, names), "--", args.scene]

@@ -63,6 +63,17 @@ def set_tessera_aa(props, mode=None, samples=None):
         props.aa_samples = samples
 
 
+def set_image_output(render, file_format: str, color_mode: str, color_depth=None) -> None:
+    """Write still images of ``file_format`` whatever the file's output was: from Blender 5.0
+    a video (or multilayer) output must first be switched to the image media type, and
+    setting an image format on a video output raises there."""
+    fmt = render.image_settings
+    if hasattr(fmt, "media_type") and fmt.media_type != "IMAGE":
+        fmt.media_type = "IMAGE"
+    fmt.file_format = file_format
+    fmt.color_mode = color_mode
+    if color_depth is not None:
+        fmt.color_depth = color_depth
 
 
 def exit_process(code: int) -> None:

@@ -67,7 +67,7 @@ from tessera_addon.export._compat import uses_nodes
 from tessera_addon.export.nodes import linked_source, output_node
 from tessera_addon.session import InputError
 
-from .common import RenderFailed
+from .common import RenderFailed, set_image_output
 
 # render_aa sample counts used; '32' is left out: it darkens flat colour by 1 % (see docs/compare.md)
 WORKBENCH_COUNTS = (5, 8, 11, 16)
@@ -88,12 +88,9 @@ def common_settings(scene):
     vs.exposure = 0.0
     vs.gamma = 1.0
     vs.use_curve_mapping = False
-    fmt = r.image_settings
-    fmt.file_format = "OPEN_EXR"
-    fmt.color_depth = "32"
-    fmt.color_mode = "RGBA"
-    if hasattr(fmt, "exr_codec"):
-        fmt.exr_codec = "ZIP"
+    set_image_output(r, "OPEN_EXR", "RGBA", "32")
+    if hasattr(r.image_settings, "exr_codec"):
+        r.image_settings.exr_codec = "ZIP"
     r.use_file_extension = False
 
 

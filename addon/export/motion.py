@@ -19,7 +19,7 @@ import numpy as np
 
 import tessera
 
-from . import _instance_key
+from .instances import _instance_key
 from .camera import view_camera
 from .mesh import read_positions
 

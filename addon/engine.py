@@ -21,8 +21,9 @@ import tessera
 
 from . import cryptomatte, taa_history, timings
 from .export.texture_cache import TEXTURES
+from .passes import core_passes, planes as pass_planes, register_passes, unsupported_warning
 from .properties import samples_for
-from .result import core_passes, index_planes, register_passes, stamp_fields, write_frame
+from .result import stamp_fields, write_frame
 from .settings import render_settings
 
 # Callables told of each frame rendered, (core frame, core scene, export, view
@@ -141,7 +142,9 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
             self._result_bytes = _budget.check_before_export(depsgraph, probe, budget, len(views))
         self.update_stats("", f"Tessera | {view_layer.name} | exporting scene")
         with timed.phase("export"):
-            exported = export_scene(depsgraph, cancel=self.test_break, textures=not props.passes_only,
+            # Diffuse Color shows the textures, even in a passes-only render
+            textures = not props.passes_only or "diffuse_color" in passes
+            exported = export_scene(depsgraph, cancel=self.test_break, textures=textures,
                                     status=lambda text: self.update_stats("", text))
             if "vector" in passes:
                 from .export.motion import timed_attach  # noqa: PLC0415
@@ -150,7 +153,8 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
         if self.test_break():
             return
         tscene, settings, note = render_settings(props, exported, passes, budget - self._result_bytes)
-        warnings = exported.warnings + ([note] if note else [])
+        not_made = unsupported_warning(view_layer)
+        warnings = exported.warnings + [w for w in (note, not_made) if w]
         reports = []
         for i, view in enumerate(views):
             scene_for_view = tscene
@@ -175,7 +179,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
                 if not any(taken):
                     crypto, header = cryptomatte.planes(frame, scene_for_view, exported, view_layer)
                     write_frame(self, frame, exported.region, layer=view_layer.name, view=view,
-                                extra={**index_planes(frame, scene_for_view, exported), **crypto})
+                                extra={**pass_planes(frame, scene_for_view, exported), **crypto})
                     cryptomatte.stamp(self, header)
                 if i == 0 and not any(taken):   # Blender writes the whole result's stamp data into the header
                     result = self.get_result()

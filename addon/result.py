@@ -1,68 +1,22 @@
-"""Core's frame into Blender's render result: Combined, Depth, Normal, UV,
-Vector, Object Index and Material Index, and Tessera's own passes.
+"""Core's frame into Blender's render result, in bands of rows, and the tables the id
+passes are looked up in; which passes there are and how each is copied: passes.py.
 
-Blender's pass rectangles run bottom row first; the core's frames top row
-first. Background depth is written as 1e10, Cycles' value, rather than inf,
-so compositor setups made for Cycles and Eevee keep working.
+Blender's pass rectangles run bottom row first; the core's frames top row first.
 
 Object Index and Material Index are Cycles' passes: the ``pass_index`` of the
 object, and of the material, that the pixel shows, 0 for background. They come
 from the pixel's one triangle (core's mesh and triangle passes), never a blend
-of two. Their names are Cycles' in the running Blender: "IndexOB" and "IndexMA"
-up to 4.x, "Object Index" and "Material Index" from 5.0 (Blender renamed its
-passes), so that scripts and compositor setups made for Cycles find them.
+of two.
 """
-import bpy
 import numpy as np
 
-from . import cryptomatte
-
-OBJECT_INDEX, MATERIAL_INDEX = (("Object Index", "Material Index") if bpy.app.version >= (5, 0, 0)
-                                else ("IndexOB", "IndexMA"))
-
+# Background depth and distance: Cycles' value rather than inf
 BACKGROUND_DEPTH = 1e10
 # Floats of the widest pass written at once: 2 MiB, so that the band, flipped into
 # a buffer reused for every band, is still in cache when Blender copies it into
 # its result (end_result). Whole-frame bands cost a fresh 33 MB copy per pass at
 # 1080p and the merge read it back from memory: about 4x the time.
 BAND_FLOATS = 2**19
-
-
-def register_passes(engine, scene, view_layer):
-    engine.register_pass(scene, view_layer, "Combined", 4, "RGBA", 'COLOR')
-    if view_layer.use_pass_z:
-        engine.register_pass(scene, view_layer, "Depth", 1, "Z", 'VALUE')
-    if view_layer.use_pass_normal:
-        engine.register_pass(scene, view_layer, "Normal", 3, "XYZ", 'VECTOR')
-    if view_layer.use_pass_uv:
-        engine.register_pass(scene, view_layer, "UV", 3, "UVA", 'VECTOR')
-    if view_layer.use_pass_vector:
-        engine.register_pass(scene, view_layer, "Vector", 4, "XYZW", 'VECTOR')
-    if view_layer.use_pass_object_index:
-        engine.register_pass(scene, view_layer, OBJECT_INDEX, 1, "X", 'VALUE')
-    if view_layer.use_pass_material_index:
-        engine.register_pass(scene, view_layer, MATERIAL_INDEX, 1, "X", 'VALUE')
-    own = getattr(view_layer, "tessera", None)
-    if own is not None and own.use_pass_distance:
-        engine.register_pass(scene, view_layer, "Distance", 1, "Z", 'VALUE')
-    if own is not None and own.use_pass_instance:
-        engine.register_pass(scene, view_layer, "InstanceID", 1, "X", 'VALUE')
-    if own is not None and own.use_pass_normal_camera:
-        engine.register_pass(scene, view_layer, "NormalCamera", 3, "XYZ", 'VECTOR')
-    cryptomatte.register_passes(engine, scene, view_layer)
-
-
-def core_passes(view_layer) -> tuple:
-    """The core passes the view layer's switched-on Blender passes are made from."""
-    own = getattr(view_layer, "tessera", None)
-    instance = own is not None and own.use_pass_instance
-    normal = view_layer.use_pass_normal or (own is not None and own.use_pass_normal_camera)
-    wanted = (("depth", view_layer.use_pass_z), ("normal", normal),
-              ("uv", view_layer.use_pass_uv), ("mesh", view_layer.use_pass_object_index or instance),
-              ("triangle", view_layer.use_pass_material_index),
-              ("distance", own is not None and own.use_pass_distance),
-              ("vector", view_layer.use_pass_vector))
-    return tuple(name for name, on in wanted if on) + cryptomatte.core_passes(view_layer)
 
 
 def instance_ids(scene) -> np.ndarray:
@@ -91,36 +45,6 @@ def material_index_table(scene, exported) -> np.ndarray:
     return by_material[np.append(materials, len(by_material) - 1)]
 
 
-def index_planes(frame, scene, exported) -> dict:
-    """Copiers for Object Index, InstanceID, Material Index and NormalCamera, as write_frame's ``extra``:
-    Blender name -> (channels, copy(out, rows, cols)) filling one band, bottom row first.
-    Each look-up table is made at its pass's first band, so a pass the result lacks costs nothing."""
-    def band(values, rows, cols):
-        return values[rows][::-1, cols]
-
-    def from_table(values, make_table):
-        table = []
-
-        def copy(out, rows, cols):
-            if not table:
-                table.append(make_table())
-            np.take(table[0], band(values, rows, cols), out=out)   # -1 (background) takes the trailing 0
-        return copy
-
-    planes = {}
-    if frame.mesh is not None:
-        planes[OBJECT_INDEX] = (1, from_table(frame.mesh, lambda: object_index_table(scene, exported)))
-        planes["InstanceID"] = (1, from_table(frame.mesh, lambda: instance_ids(scene)))
-    if frame.triangle is not None:
-        planes[MATERIAL_INDEX] = (1, from_table(frame.triangle, lambda: material_index_table(scene, exported)))
-    if frame.normal is not None:
-        # row vectors: n_camera = R n_world, R the view's rotation (orthonormal: no renormalizing)
-        rotation = scene.camera.view[:3, :3].T.astype(np.float32)
-        planes["NormalCamera"] = (3, lambda out, rows, cols: np.matmul(band(frame.normal, rows, cols), rotation,
-                                                                       out=out))
-    return planes
-
-
 def stamp_fields(frame, scene) -> dict:
     """The conventions of tessera.dataset's sidecar as metadata text fields of Blender's own
     image (F12, the multilayer EXR's header): the passes by core name as the result holds them,
@@ -142,21 +66,9 @@ def _band_rows(width: int) -> int:
     return max(1, BAND_FLOATS // (4 * width))
 
 
-def _copy_depth(out, band):
-    np.copyto(out, band)
-    np.copyto(out, BACKGROUND_DEPTH, where=~np.isfinite(out))
-
-
-def _copy_uv(frame):
-    def copy(out, rows, cols):
-        np.copyto(out[..., :2], frame.uv[rows][::-1, cols])
-        np.copyto(out[..., 2], frame.color[rows][::-1, cols, 3])
-    return copy
-
-
 def write_frame(engine, frame, region=None, layer="", view="", extra=None):
-    """Copy the frame into the result of ``layer`` and ``view``, in bands of rows;
-    ``extra``: more passes, Blender name -> (channels, copy(out, rows, cols)) (index_planes)."""
+    """Copy the frame into the result of ``layer`` and ``view``, in bands of rows: Combined, and
+    ``extra``'s passes, Blender name -> (channels, copy(out, rows, cols)) (passes.planes)."""
     H, W = frame.color.shape[:2]
     x0, y0, x1, y1 = region if region is not None else (0, 0, W, H)
     w, h = x1 - x0, y1 - y0
@@ -164,16 +76,6 @@ def write_frame(engine, frame, region=None, layer="", view="", extra=None):
     # Each pass: its channel count and how to copy a band of frame rows (a slice)
     # into Blender's order, bottom row first, in one pass over the band.
     planes = {"Combined": (4, lambda out, rows, cols: np.copyto(out, frame.color[rows][::-1, cols]))}
-    if frame.depth is not None:
-        planes["Depth"] = (1, lambda out, rows, cols: _copy_depth(out, frame.depth[rows][::-1, cols]))
-    if frame.normal is not None:
-        planes["Normal"] = (3, lambda out, rows, cols: np.copyto(out, frame.normal[rows][::-1, cols]))
-    if frame.uv is not None:
-        planes["UV"] = (3, _copy_uv(frame))
-    if frame.distance is not None:   # 1e10 for background, as Depth
-        planes["Distance"] = (1, lambda out, rows, cols: _copy_depth(out, frame.distance[rows][::-1, cols]))
-    if frame.vector is not None:     # y up already, as Cycles' raster
-        planes["Vector"] = (4, lambda out, rows, cols: np.copyto(out, frame.vector[rows][::-1, cols]))
     planes.update(extra or {})
     step = _band_rows(w)
     buffers = {}   # one per pass and band height, reused by every band

@@ -13,6 +13,7 @@ This package never imports bpy; the Blender add-on lives in addon/.
 from . import _kernels  # noqa: F401 - the compiled kernels, loaded first
 from .camera import look_at, orthographic, perspective, viewport_matrix
 from .frame import Frame, RenderCancelled
+from .passes import Mist
 from .progressive import ProgressiveRenderer, ViewFrame
 from .pipeline import MemoryBudgetError, check_budget, estimate_memory, frame_memory
 from .renderer import render
@@ -25,7 +26,7 @@ from . import aa, post  # noqa: F401  (tessera.aa.TemporalHistory, tessera.post.
 __version__ = "0.1.0"
 
 __all__ = [
-    "Camera", "Frame", "Material", "MemoryBudgetError", "Mesh", "MeshPose", "PointLight", "ProgressiveRenderer", "RenderCancelled", "RenderReport",
+    "Camera", "Frame", "Material", "MemoryBudgetError", "Mesh", "MeshPose", "Mist", "PointLight", "ProgressiveRenderer", "RenderCancelled", "RenderReport",
     "RenderSettings", "Scene", "SpotLight", "SunLight", "Texture", "ViewFrame", "check_budget", "default_memory_budget",
     "estimate_memory", "frame_memory", "look_at", "orthographic", "perspective", "render", "viewport_matrix",
 ]

@@ -58,7 +58,10 @@ def render_supersampled(scene, settings, *, progress=None, cancel=None):
                                vector=None if frame.vector is None else pick(frame.vector) / np.float32(k),
                                coverage=None if frame.coverage is None else
                                frame.coverage.reshape(settings.height, k, settings.width, k).sum(axis=(1, 3))[..., None],
-                               cryptomatte=_sub_samples(frame.cryptomatte, k, settings))
+                               cryptomatte=_sub_samples(frame.cryptomatte, k, settings),
+                               position=pick(frame.position),
+                               # a pass resolved by coverage: the sub-samples are the pixel's samples
+                               mist=None if frame.mist is None else _box_down(frame.mist, k))
     return frame
 
 

@@ -26,7 +26,10 @@ from typing import Optional, Sequence
 import numpy as np
 
 # core pass name -> the Cryptomatte type name (Blender's pass names)
-TYPES = {"cryptomatte_object": "CryptoObject", "cryptomatte_material": "CryptoMaterial"}
+TYPES = {"cryptomatte_object": "CryptoObject", "cryptomatte_material": "CryptoMaterial",
+         "cryptomatte_asset": "CryptoAsset"}
+# the types keyed by the pixel's mesh (its object, or the object's asset); the rest by its material
+_BY_MESH = ("cryptomatte_object", "cryptomatte_asset")
 HASH = "MurmurHash3_32"
 CONVERSION = "uint32_to_float32"
 
@@ -164,7 +167,9 @@ def _ranked_first(first: np.ndarray, samples: int, levels: int) -> tuple:
 class CryptomatteSamples:
     """What a frame keeps for Cryptomatte: each sample's visible triangle (H, W, S) int32
     (numbered as the triangle pass, -1 for background), each triangle's mesh and material,
-    the names the scene gives them, the types asked for and the ranks to keep."""
+    the names the scene gives them, the types asked for and the ranks to keep. ``asset_names``:
+    each mesh's asset (Cycles' Crypto Asset: the object's top-level parent); a core scene has
+    no hierarchy, so by default each mesh is its own asset."""
     triangles: np.ndarray
     mesh_of_triangle: np.ndarray
     material_of_triangle: np.ndarray
@@ -172,17 +177,21 @@ class CryptomatteSamples:
     material_names: tuple
     types: tuple = tuple(TYPES)
     levels: int = 6
+    asset_names: Optional[tuple] = None
 
     def layer(self, kind: str, names: Optional[Sequence[Optional[str]]] = None,
               levels: Optional[int] = None, type_name: Optional[str] = None) -> CryptomatteLayer:
-        """The ``kind`` ("cryptomatte_object" or "cryptomatte_material") layer. ``names``: one per
-        mesh (object) or material, None for one no matte holds (its samples count as background);
-        by default the scene's Mesh.name / Material.name. Samples whose names are equal count
+        """The ``kind`` (a key of TYPES) layer. ``names``: one per mesh (object, asset) or material,
+        None for one no matte holds (its samples count as background); by default the scene's
+        Mesh.name / asset_names / Material.name. Samples whose names are equal count
         together, as the specification wants (instances of one object share its matte)."""
         if kind not in TYPES:
             raise ValueError(f"cryptomatte: unknown layer {kind!r}; known: {tuple(TYPES)}")
-        by_mesh = kind == "cryptomatte_object"
-        names = tuple(self.mesh_names if by_mesh else self.material_names) if names is None else tuple(names)
+        by_mesh = kind in _BY_MESH
+        if names is None:
+            assets = self.mesh_names if self.asset_names is None else self.asset_names
+            names = {"cryptomatte_object": self.mesh_names, "cryptomatte_asset": assets}.get(kind, self.material_names)
+        names = tuple(names)
         entity = self.mesh_of_triangle if by_mesh else self.material_of_triangle
         unique = sorted({n for n in names if n is not None})
         index = {n: i for i, n in enumerate(unique)}

@@ -4,10 +4,21 @@ The rasterizer keeps, per sample, the largest key seen so far (nearest wins;
 on equal keys the triangle submitted first keeps the sample, a tie-break that
 does not depend on threads because a tile is always walked in submission
 order). See kernels/raster.c.
+
+The passes made from the depth buffer are here too (their definitions: passes.py):
+Distance and Position from the depth of each pixel centre's surface, Mist from the
+triangle each sample sees, its own ray meeting that triangle's plane.
 """
 from __future__ import annotations
 
 import numpy as np
+
+from .limits import SUBPIXEL_ONE
+from .passes import MIST_FALLOFFS, Mist
+from .samples import sample_offsets
+
+# Samples evaluated at once by mist_pass: bounds its float64 temporaries to some tens of MB
+_MIST_BAND_SAMPLES = 1 << 20
 
 
 def reversed_depth(clip: np.ndarray) -> np.ndarray:
@@ -67,3 +78,82 @@ def distance_from_depth(depth: np.ndarray, camera, region=None) -> np.ndarray:
         keep[H - y1:H - y0, x0:x1] = True
         out[~keep] = np.inf
     return out
+
+
+def position_from_depth(depth: np.ndarray, camera) -> np.ndarray:
+    """(H, W, 3) float32: each pixel centre's point of axial depth ``depth`` in world space,
+    0 where depth is +inf (background, and pixels outside a render border)."""
+    H, W = depth.shape
+    x, y, orthographic = pixel_rays(camera.projection, W, H)
+    d = depth.astype(np.float64)
+    covered = np.isfinite(d)
+    d = np.where(covered, d, 0.0)
+    x, y = np.broadcast_to(x, (H, W)), np.broadcast_to(y, (H, W))
+    # camera-space points: perspective d (x, y, -1); orthographic (x, y, -d)
+    camera_space = np.stack((x * d, y * d, -d) if not orthographic else (x, y, -d), axis=-1)
+    to_world = np.linalg.inv(camera.view)
+    out = camera_space @ to_world[:3, :3].T + to_world[:3, 3]
+    out[~covered] = 0.0
+    return out.astype(np.float32)
+
+
+def _camera_planes(corner_position: np.ndarray, camera, origin: np.ndarray) -> np.ndarray:
+    """(T, 4) float64: each triangle's plane n . p = c in camera space, as (n, c). The corners
+    are relative to ``origin`` (the camera centre: pipeline.prepare's frame)."""
+    rotation = np.asarray(camera.view, np.float64)[:3, :3]
+    offset = np.asarray(camera.view, np.float64)[:3, 3] + rotation @ np.asarray(origin, np.float64)
+    corners = corner_position.reshape(-1, 3, 3).astype(np.float64) @ rotation.T + offset
+    n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    return np.concatenate([n, np.einsum("ij,ij->i", n, corners[:, 0])[:, None]], axis=1)
+
+
+def mist_pass(sample_triangle: np.ndarray, corner_position: np.ndarray, camera, origin,
+              mist: Mist) -> np.ndarray:
+    """(H, W) float32: Mist (module doc) from every sample's visible triangle (H, W, S), -1 for
+    none, each sample's ray meeting its triangle's plane at the sample's own position."""
+    H, W, S = sample_triangle.shape
+    out = np.ones((H, W), np.float32)
+    if not len(corner_position):
+        return out
+    planes = _camera_planes(corner_position, camera, origin)
+    P = np.asarray(camera.projection, np.float64)
+    orthographic = bool(np.allclose(P[3], (0, 0, 0, 1)))
+    offsets = sample_offsets(S).astype(np.float64) / SUBPIXEL_ONE
+    # camera-space x (per column and sample) and y (per row and sample) of each sample's ray
+    # at z = -1 (w = 1 either way), solved from the projection as depth.pixel_rays does for the centres
+    ndc_x = (np.arange(W)[:, None] + offsets[None, :, 0]) / W * 2 - 1
+    ndc_y = (np.arange(H)[::-1, None] + offsets[None, :, 1]) / H * 2 - 1
+    xs = (ndc_x + P[0, 2] - P[0, 3]) / P[0, 0]
+    ys = (ndc_y + P[1, 2] - P[1, 3]) / P[1, 1]
+    rows = max(1, _MIST_BAND_SAMPLES // (W * S))
+    for r0 in range(0, H, rows):
+        tri = sample_triangle[r0:r0 + rows]
+        hit = tri >= 0
+        n = planes[np.where(hit, tri, 0)]
+        x, y = xs[None, :, :], ys[r0:r0 + rows, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if orthographic:   # the ray (x, y, 0) + t (0, 0, -1): Cycles' mist distance is t
+                d = (n[..., 3] - n[..., 0] * x - n[..., 1] * y) / -n[..., 2]
+            else:              # t (x, y, -1): t is the axial depth, t |(x, y, -1)| the distance
+                d = n[..., 3] / (n[..., 0] * x + n[..., 1] * y - n[..., 2]) * np.sqrt(x * x + y * y + 1)
+        clear = np.where(hit, 1.0 - mist.of_distance(d), 0.0)
+        out[r0:r0 + rows] = np.clip(1.0 - clear.sum(axis=2) / S, 0.0, 1.0)
+    return out
+
+
+def surface_passes(report, passes, depth, sample_triangle, corner_position, camera, origin, region, mist):
+    """(distance, position, mist) of one rasterization, each None unless ``passes`` ask for it:
+    ``camera`` is the pass's own (jittered) camera, ``corner_position`` pipeline.prepare's corners."""
+    distance = position = mist_values = None
+    if "distance" in passes:
+        with report.stage("distance pass", "from depth along each pixel centre's ray (camera space)"):
+            distance = distance_from_depth(depth, camera, region)
+    if "position" in passes:
+        with report.stage("position pass", "world space, from depth along each pixel centre's ray"):
+            position = position_from_depth(depth, camera)
+    if "mist" in passes:
+        falloff = MIST_FALLOFFS[mist.falloff]
+        with report.stage("mist pass", f"start {mist.start:g}, depth {mist.depth:g}, falloff {falloff:g}, at each "
+                                       f"of the {sample_triangle.shape[2]} samples' own ray"):
+            mist_values = mist_pass(sample_triangle, corner_position, camera, origin, mist)
+    return distance, position, mist_values

@@ -33,3 +33,9 @@ class Frame:
     vector: Optional[np.ndarray] = None
     # the Cryptomatte passes' samples (tessera.cryptomatte.CryptomatteSamples): .layers() ranks them
     cryptomatte: Optional[object] = None
+    # (H, W, 3) / (H, W) / (H, W, 3) / (H, W, 3) float32: Cycles' Position, Mist, Emission and
+    # Diffuse Color (their definitions: passes.py)
+    position: Optional[np.ndarray] = None
+    mist: Optional[np.ndarray] = None
+    emission: Optional[np.ndarray] = None
+    diffuse_color: Optional[np.ndarray] = None

@@ -15,14 +15,16 @@ import numpy as np
 
 from . import _kernels
 from . import limits as L
-from .cryptomatte import TYPES as CRYPTOMATTE_TYPES, CryptomatteSamples
-from .depth import distance_from_depth
+from .cryptomatte import CryptomatteSamples
 from .motion import describe as describe_motion, motion_vectors
 from .frame import Frame, RenderCancelled  # noqa: F401  (tessera.pipeline.Frame)
 from .transform import assemble_corners
 from .raster import bin_triangles, setup_screen_triangles, tile_grid
 from .report import RenderReport
 from .samples import sample_offsets
+from .depth import surface_passes
+from .passes import (CRYPTOMATTE_PASSES, DEPTH_PASSES, ID_PASSES, MATERIAL_PASSES, SAMPLE_TRIANGLE_PASSES,
+                     TRIANGLE_ID_PASSES, asked, wants)
 from .scene import PASSES, Camera, RenderSettings, Scene
 from .shade import light_points, pack_lights, pack_materials
 from .texture import pack_textures
@@ -66,35 +68,19 @@ def _triangle_meshes(scene) -> np.ndarray:
     return np.repeat(np.arange(len(scene.meshes), dtype=np.int32), [len(m.triangles) for m in scene.meshes])
 
 
-def _wants_ids(passes) -> bool:
-    """The kernel writes one id per pixel: the triangle's or its mesh's."""
-    return bool({"triangle", "mesh", "mesh_index", "vector"} & set(passes))
-
-
-def _wants_triangles(passes) -> bool:
-    """The id the kernel writes is the triangle (the vector pass starts from it)."""
-    return bool({"triangle", "vector"} & set(passes))
-
-
-def _wants_cryptomatte(passes) -> tuple:
-    """The Cryptomatte types asked for: the kernel then writes every sample's visible triangle."""
-    return tuple(p for p in CRYPTOMATTE_TYPES if p in passes)
-
-
-def _wants_depth(passes) -> bool:
-    return "depth" in passes or "distance" in passes
-
-
 def frame_memory(settings: RenderSettings) -> int:
     """Bytes of the frame's outputs and the tile workers' buffers: known from the
     settings alone, before a scene is built."""
     # SSAA renders a frame k x k times the size (aa_samples = k^2) before its resolve
     pixels = settings.width * settings.height * (settings.aa_samples if settings.aa == "SSAA" else 1)
     passes = settings.passes
-    per_pixel = (16 + 4 * bool({"depth", "distance"} & set(passes)) + 4 * ("distance" in passes)
+    # each material pass's RGB, and the second rasterization's colour while it runs beside this frame
+    material = 12 * len(asked(MATERIAL_PASSES, passes)) + 16 * wants(MATERIAL_PASSES, passes)
+    per_pixel = (16 + 4 * wants(DEPTH_PASSES, passes) + 4 * ("distance" in passes) + 12 * ("position" in passes)
                  + 12 * ("normal" in passes) + 8 * ("uv" in passes) + 4 * settings.samples * ("coverage" in passes)
-                 + 4 * _wants_ids(passes) + 4 * (_wants_triangles(passes) and "mesh" in passes)
-                 + 16 * ("vector" in passes) + 4 * settings.samples * bool(_wants_cryptomatte(passes)))
+                 + 4 * wants(ID_PASSES, passes) + 4 * (wants(TRIANGLE_ID_PASSES, passes) and "mesh" in passes)
+                 + 16 * ("vector" in passes) + 4 * settings.samples * wants(SAMPLE_TRIANGLE_PASSES, passes)
+                 + 4 * ("mist" in passes) + material)
     threads = settings.threads or available_threads()
     return pixels * per_pixel + threads * L.TILE_SIZE ** 2 * settings.samples * 8
 
@@ -138,12 +124,12 @@ def _frame_params(scene, settings, origin, n_lights, has_textures, has_colors, t
     ip[L.P_HAS_TEXTURES], ip[L.P_HAS_COLORS] = has_textures, has_colors
     ip[L.P_TWO_SIDED] = settings.two_sided
     ip[L.P_ORTHOGRAPHIC] = scene.camera.orthographic
-    ip[L.P_PASS_DEPTH] = _wants_depth(settings.passes)
+    ip[L.P_PASS_DEPTH] = wants(DEPTH_PASSES, settings.passes)
     ip[L.P_PASS_NORMAL] = "normal" in settings.passes
     ip[L.P_PASS_UV] = "uv" in settings.passes
     ip[L.P_PASS_COVERAGE] = "coverage" in settings.passes
-    ip[L.P_PASS_MESH_INDEX] = _wants_ids(settings.passes)
-    ip[L.P_PASS_SAMPLE_TRIANGLE] = bool(_wants_cryptomatte(settings.passes))
+    ip[L.P_PASS_MESH_INDEX] = wants(ID_PASSES, settings.passes)
+    ip[L.P_PASS_SAMPLE_TRIANGLE] = wants(SAMPLE_TRIANGLE_PASSES, settings.passes)
     ip[L.P_SKIP_UNUSED] = settings.skip_unused
     ip[L.P_REGION_X0:L.P_REGION_Y1 + 1] = settings.region or (0, 0, settings.width, settings.height)
     fp[L.F_AMBIENT:L.F_AMBIENT + 3] = scene.ambient
@@ -383,9 +369,9 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     whole = settings.region is None or tuple(settings.region) == (0, 0, W, H)
     passes = settings.passes
 
-    wanted = set(passes) | ({"depth"} if _wants_depth(passes) else set()) | (
-        {"mesh_index"} if _wants_ids(passes) else set()) | (
-        {"sample_triangle"} if _wants_cryptomatte(passes) else set())
+    wanted = set(passes) | ({"depth"} if wants(DEPTH_PASSES, passes) else set()) | (
+        {"mesh_index"} if wants(ID_PASSES, passes) else set()) | (
+        {"sample_triangle"} if wants(SAMPLE_TRIANGLE_PASSES, passes) else set())
 
     def output(name, shape, dtype, clear):
         if name != "color" and name not in wanted:
@@ -404,9 +390,9 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     sample_triangle = output("sample_triangle", (H, W, settings.samples), np.int32, L.TRIANGLE_NONE)
     # the kernel's id lut: each triangle's mesh, or for the triangle pass the triangle
     # itself (the map is the identity)
-    ids_by_mesh = _wants_ids(passes) and len(corners) > 0
+    ids_by_mesh = wants(ID_PASSES, passes) and len(corners) > 0
     mesh_of_triangle = _triangle_meshes(scene) if ids_by_mesh else np.zeros(1, np.int32)
-    kernel_ids = (np.arange(len(corners), dtype=np.int32) if _wants_triangles(passes) and len(corners)
+    kernel_ids = (np.arange(len(corners), dtype=np.int32) if wants(TRIANGLE_ID_PASSES, passes) and len(corners)
                   else mesh_of_triangle)
     stats = np.zeros(L.STATS_COUNT, np.int64)
     buffers = kernel_buffers(p, sample_offsets(settings.samples), kernel_ids,
@@ -443,28 +429,27 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     for name in PASSES:
         if name not in settings.passes:
             report.skip(f"{name} pass", "not requested")
-    triangle = mesh = distance = vector = None
-    if _wants_triangles(passes):
+    triangle = mesh = vector = None
+    if wants(TRIANGLE_ID_PASSES, passes):
         triangle = mesh_index
         if {"mesh", "mesh_index"} & set(passes):
             mesh = np.where(triangle >= 0, mesh_of_triangle[np.maximum(triangle, 0)], L.MESH_NONE).astype(np.int32)
     elif {"mesh", "mesh_index"} & set(passes):
         mesh = mesh_index
-    if "distance" in passes:
-        with report.stage("distance pass", "from depth along each pixel centre's ray (camera space)"):
-            camera = scene.camera if tuple(jitter) == (0.0, 0.0) else jittered(scene.camera, *jitter, W, H)
-            distance = distance_from_depth(depth, camera, settings.region)
+    camera = scene.camera if tuple(jitter) == (0.0, 0.0) else jittered(scene.camera, *jitter, W, H)
+    distance, position, mist = surface_passes(report, passes, depth, sample_triangle, corners.position, camera,
+                                              p.origin, settings.region, scene.mist)
     if "vector" in passes:
         with report.stage("vector pass", describe_motion(scene)):
             vector = motion_vectors(scene, triangle, jitter)
-    cryptomatte = None
-    if _wants_cryptomatte(passes):
+    cryptomatte, crypto_types = None, asked(CRYPTOMATTE_PASSES, passes)
+    if crypto_types:
         cryptomatte = CryptomatteSamples(
             sample_triangle, mesh_of_triangle if ids_by_mesh else _triangle_meshes(scene),
             corners.material if len(corners) else np.zeros(0, np.int32),
             tuple(m.name for m in scene.meshes), tuple(m.name for m in scene.materials),
-            _wants_cryptomatte(passes), settings.cryptomatte_levels)
-        report.mark("cryptomatte", f"{', '.join(_wants_cryptomatte(passes))}: each sample's visible triangle "
+            crypto_types, settings.cryptomatte_levels)
+        report.mark("cryptomatte", f"{', '.join(crypto_types)}: each sample's visible triangle "
                                    f"({settings.samples} per pixel), ranked into {settings.cryptomatte_levels} "
                                    "levels when the layers are read")
     report.counters.update(
@@ -480,4 +465,5 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
                  coverage=coverage if "coverage" in settings.passes else None,
                  mesh_index=mesh if "mesh_index" in settings.passes else None,
                  distance=distance, triangle=triangle if "triangle" in passes else None,
-                 mesh=mesh if "mesh" in settings.passes else None, vector=vector, cryptomatte=cryptomatte)
+                 mesh=mesh if "mesh" in settings.passes else None, vector=vector, cryptomatte=cryptomatte,
+                 position=position, mist=mist)

@@ -7,6 +7,7 @@ from typing import Callable, Optional
 
 from .aa import render_anti_aliased
 from .frame import Frame
+from .material_passes import add_material_passes
 from .pipeline import render_pass
 from .scene import RenderSettings, Scene
 
@@ -24,6 +25,12 @@ def render(scene: Scene, settings: Optional[RenderSettings] = None, *,
     settings = settings or RenderSettings()
     if not isinstance(settings, RenderSettings):
         raise ValueError(f"render: expected RenderSettings, got {type(settings).__name__}")
+    frame = _render_one(scene, settings, progress, cancel, history)
+    # Emission and Diffuse Color: rasterized again, with the same anti-aliasing and no TAA history
+    return add_material_passes(frame, scene, settings, lambda s, st, c: _render_one(s, st, None, c, None), cancel)
+
+
+def _render_one(scene, settings, progress, cancel, history) -> Frame:
     if settings.aa in ("NONE", "MSAA"):
         return render_pass(scene, settings, progress=progress, cancel=cancel)
     return render_anti_aliased(scene, settings, progress=progress, cancel=cancel, history=history)

@@ -15,6 +15,7 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from .limits import LIGHTING_CODES, SHADING_CODES
+from .passes import INTERNAL_PASSES, PASSES, Mist  # noqa: F401  (tessera.scene.PASSES; their definitions)
 from .texture import FILTERS, WRAP_MODES, Texture
 
 LIGHTING_MODES = tuple(LIGHTING_CODES)   # in code order (kernels/records.h)
@@ -23,28 +24,6 @@ AA_MODES = ("NONE", "SSAA", "MSAA", "FXAA", "TAA")
 MSAA_COUNTS = (1, 2, 4, 8, 16)
 # SSAA k x k: aa_samples counts the samples per pixel, k^2
 SSAA_COUNTS = (4, 9, 16)
-# Every pass but coverage and Cryptomatte comes from one surface of each pixel, never
-# a blend of two: the surface seen through the pixel centre ("the pixel's triangle";
-# under MSAA the nearest of the pixel's triangles holding the centre, evaluated there,
-# or where none holds it the one covering most samples, at its point nearest the centre).
-#   depth     axial camera depth (z in camera space), +inf for background
-#   distance  Euclidean distance from the camera centre to the surface along the
-#             pixel centre's ray, +inf for background (depth is not distance)
-#   normal    world-space shading normal; uv: its texture coordinates
-#   coverage  triangles covering each sample before the depth test
-#   triangle  the pixel's triangle, numbered over Scene.meshes' triangles in order
-#             (mesh 0's first, then mesh 1's...), -1 for background
-#   mesh      the index in Scene.meshes of the pixel's triangle's mesh, -1 for background
-#   vector    Cycles' Vector pass (motion.py): the pixel's surface point's motion in pixels,
-#             (previous - now, now - next) as (x, y, x, y), y up; 0 for background
-#   cryptomatte_object, cryptomatte_material: Cryptomatte (core/cryptomatte.py), the one
-#             coverage-weighted pass: each pixel's ids ranked by the share of its samples
-#             (MSAA's, or SSAA's sub-samples) whose visible triangle they name
-PASSES = ("depth", "distance", "normal", "uv", "coverage", "triangle", "mesh", "vector",
-          "cryptomatte_object", "cryptomatte_material")
-# Per-pixel data the core computes for itself (TAA's reprojection), never
-# written to files: "mesh_index" is the "mesh" pass under its internal name.
-INTERNAL_PASSES = ("mesh_index",)
 # Everything reaches the kernels as float32: a larger finite value would arrive as inf.
 _F32_MAX = float(np.finfo(np.float32).max)
 
@@ -545,6 +524,8 @@ class Scene:
     # The camera at the previous and next frame, for the vector pass; None: it does not move.
     previous_camera: Optional[Camera] = None
     next_camera: Optional[Camera] = None
+    # The world's mist settings, for the mist pass; None: Blender's defaults
+    mist: Optional[Mist] = None
 
     def __post_init__(self):
         where = f"scene '{self.name}'"
@@ -566,6 +547,10 @@ class Scene:
             if not isinstance(value, Camera) and not (value is None and attr != "camera"):
                 raise ValueError(f"{where}: {attr} must be a Camera, got {type(value).__name__}")
         self.ambient = _rgb(f"{where}: ambient", self.ambient)
+        if self.mist is None:
+            self.mist = Mist()
+        elif not isinstance(self.mist, Mist):
+            raise ValueError(f"{where}: mist must be a tessera.Mist, got {type(self.mist).__name__}")
         for m in self.meshes:
             if len(m.material_indices):
                 hi, lo = int(m.material_indices.max()), int(m.material_indices.min())

@@ -300,10 +300,13 @@ def render_temporal(scene, settings, *, progress=None, cancel=None, history: Tem
             if frame is None:
                 frame, first_jitter = frame_n, (jx, jy)   # its report and passes stand for all
                 total = frame_n.color.astype(np.float64)
+                mist = None if frame_n.mist is None else frame_n.mist.astype(np.float64)
                 if history is not None:
                     other = np.full(frame_n.mesh_index.shape, SINGLE, np.int32)
                 continue
             total += frame_n.color
+            if mist is not None:   # resolved by coverage: each sub-frame is one sample of the pixel
+                mist += frame_n.mist
             if history is not None:
                 other = other_meshes(frame.mesh_index, other, frame_n.mesh_index)
         color = (total / count).astype(np.float32)
@@ -318,6 +321,8 @@ def render_temporal(scene, settings, *, progress=None, cancel=None, history: Tem
     taa_stage.detail = f"{count} Halton(2,3)-jittered sub-frames{detail}; time is all sub-frames"
     frame.report.stages.append(taa_stage)
     frame.color = color
+    if mist is not None:
+        frame.mist = (mist / count).astype(np.float32)
     if history is not None:
         if not reprojected:
             history.reset()

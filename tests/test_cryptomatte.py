@@ -1,4 +1,4 @@
-"""Cryptomatte (issue 14): MurmurHash3 and the float conversion against published values,
+"""Cryptomatte: MurmurHash3 and the float conversion against published values,
 coverage exactly the share of each pixel's samples on an analytic edge, ranks and levels,
 the EXR's channels and header, and bit-identity across threads and raster paths."""
 import json
@@ -144,6 +144,19 @@ def test_material_names_and_no_buffer_unless_asked():
             - tessera.frame_memory(settings(aa="MSAA", aa_samples=4, passes=())) == W * H * 4 * 4)
     only = tessera.render(edge_scene(), settings(aa="MSAA", aa_samples=4, passes=("cryptomatte_material",)))
     assert tuple(only.cryptomatte.layers()) == ("CryptoMaterial",)
+
+
+def test_the_asset_layer_keys_each_mesh_by_its_asset():
+    """Without a hierarchy each mesh is its own asset; named assets count their meshes together."""
+    scene = edge_scene()
+    frame = tessera.render(scene, settings(aa="MSAA", aa_samples=8, passes=("cryptomatte_asset",)))
+    own = frame.cryptomatte.layers()["CryptoAsset"]
+    assert own.names == ("left", "right") and tuple(frame.cryptomatte.layers()) == ("CryptoAsset",)
+    assert np.all(own.matte(["left"])[:, :8] == 1) and np.all(own.matte(["right"])[:, 9:] == 1)
+    frame.cryptomatte.asset_names = ("robot", "robot")
+    shared = frame.cryptomatte.layer("cryptomatte_asset")
+    assert shared.names == ("robot",) and np.all(shared.matte(["robot"]) == 1)
+    assert np.array_equal(shared.matte(["robot"]), own.matte(["left", "right"]))
 
 
 def shift(x):

@@ -1,6 +1,5 @@
-"""The data passes from one rasterization (issue 14, first part): distance,
-triangle and mesh, each from the pixel's one triangle (never a blend), checked
-against analytic scenes."""
+"""The data passes from one rasterization: distance, triangle and mesh, each
+from the pixel's one triangle (never a blend), checked against analytic scenes."""
 import numpy as np
 import pytest
 

@@ -1,5 +1,5 @@
-"""A passes-only render (RenderSettings.color = False) and a data-set sample's EXR header
-(issue 14, items 4 and 5): the same data passes as a full render, no light, texture or
+"""A passes-only render (RenderSettings.color = False) and a data-set sample's EXR header:
+the same data passes as a full render, no light, texture or
 vertex colour evaluated, the report naming what ran and what was left out; the
 conventions of the sidecar in the EXR's header."""
 import json

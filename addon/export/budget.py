@@ -24,8 +24,9 @@ TEXEL_BYTES = 16 * 4 / 3       # float32 RGBA level 0 and its pyramid
 # Blender result channels a core pass becomes (mesh: Object Index and InstanceID; triangle: Material Index;
 # NormalCamera's 3 more beside Normal are not counted)
 PASS_CHANNELS = {"depth": 1, "normal": 3, "uv": 3, "mesh": 2, "triangle": 1, "distance": 1, "vector": 4,
+                 "position": 3, "mist": 1, "emission": 3, "diffuse_color": 3,
                  # three RGBA passes at Blender's default pass_cryptomatte_depth (6)
-                 "cryptomatte_object": 12, "cryptomatte_material": 12}
+                 "cryptomatte_object": 12, "cryptomatte_material": 12, "cryptomatte_asset": 12}
 RESULT_PART = "Blender's render result"
 
 

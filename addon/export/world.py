@@ -15,10 +15,15 @@ Film > Transparent the background is (0, 0, 0, 0) but the world still lights.
 Without nodes, ``world.color``. A linked Color or Strength (sky, HDRI,
 light-path tricks) falls back to the socket's value with a warning; no world
 is black.
+
+The world's Mist Pass settings become ``Scene.mist`` (world_mist), as Cycles
+reads them for its Mist pass.
 """
 from __future__ import annotations
 
 import numpy as np
+
+import tessera
 
 from ._compat import uses_nodes
 from .nodes import linked_source, output_node
@@ -49,3 +54,11 @@ def world_radiance(world, log) -> np.ndarray:
                      "supported (uniform colour only); using the input's value")
     c = np.array(color_in.default_value[:3], np.float64) * float(strength_in.default_value)
     return np.clip(c, 0, None)
+
+
+def world_mist(world) -> tessera.Mist:
+    """The world's Mist Pass settings (Blender's defaults without a world)."""
+    if world is None:
+        return tessera.Mist()
+    mist = world.mist_settings
+    return tessera.Mist(max(float(mist.start), 0.0), max(float(mist.depth), 0.0), mist.falloff)

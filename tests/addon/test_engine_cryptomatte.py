@@ -1,9 +1,11 @@
-"""Cryptomatte (issue 14): Tessera's multilayer EXR keyed by Blender's own Cryptomatte node.
+"""Cryptomatte: Tessera's multilayer EXR keyed by Blender's own Cryptomatte node.
 
 A script switches on view_layer.use_pass_cryptomatte_object / _material, renders with Tessera to a
 multilayer EXR, and a second scene's compositor loads it in an Image-mode Cryptomatte node that picks
 one object (or material) by name: the matte is 1 inside it, 0 on the other object and the background,
 and on its edges the share of the pixel's MSAA samples it covers."""
+import json
+
 import bpy
 import numpy as np
 import OpenImageIO as oiio
@@ -48,11 +50,11 @@ def coverage_of(channels, type_name, name):
     want = cm.name_id(name)
     total = np.zeros((H, W), np.float32)
     for i in range(8):
-        ids = [v for n, v in channels.items() if n.endswith(f"{type_name}{i:02d}.R")]
+        ids = [v for n, v in channels.items() if n.endswith(f"{type_name}{i:02d}.r")]
         if not ids:
             break
         cov = lambda c: next(v for n, v in channels.items() if n.endswith(f"{type_name}{i:02d}.{c}"))  # noqa: E731
-        total += np.where(ids[0] == want, cov("G"), 0) + np.where(cov("B") == want, cov("A"), 0)
+        total += np.where(ids[0] == want, cov("g"), 0) + np.where(cov("b") == want, cov("a"), 0)
     return total
 
 
@@ -111,9 +113,9 @@ def test_the_exr_has_cycles_passes_and_metadata(rendered):
     layer = scene.view_layers[0].name
     for type_name in ("CryptoObject", "CryptoMaterial"):
         for i in range(3):
-            for c in "RGBA":
+            for c in "rgba":     # Cycles' lower-case channels
                 assert f"{layer}.{type_name}{i:02d}.{c}" in channels
-        assert f"{layer}.{type_name}03.R" not in channels
+        assert f"{layer}.{type_name}03.r" not in channels
         meta = cm.metadata(f"{layer}.{type_name}", ["Left", "Right"] if type_name == "CryptoObject" else ["Blue", "Red"])
         for key, value in meta.items():
             assert header.get(key) == value, (key, sorted(header))
@@ -170,3 +172,36 @@ def test_instances_share_their_object_s_matte_as_in_cycles(clean_scene, tmp_path
     assert (left == 1).sum() > 100 and (right == 1).sum() > 100
     manifest = next(v for k, v in header.items() if k.startswith("cryptomatte/") and k.endswith("/manifest"))
     assert manifest == '{"Tree":"%s"}' % cm.manifest(["Tree"])["Tree"]
+
+
+def test_crypto_asset_keys_the_top_level_parent_as_in_cycles(clean_scene, tmp_path):
+    """Cycles' asset is the object's top-level parent (itself without one): "Arm", child of "Robot", and
+    "Hand", child of Arm, are Robot's matte, the sum of the three objects' mattes; "Crate" is its own."""
+    scene = clean_scene
+    layer = scene.view_layers[0]
+    layer.use_pass_cryptomatte_asset = layer.use_pass_cryptomatte_object = True
+    made = {}
+    for name, location in (("Robot", (-1.7, 0, 0.6)), ("Arm", (-0.5, 0, 0.6)), ("Hand", (-0.5, 0, 1.7)),
+                           ("Crate", (1.6, 0, 0.6))):
+        bpy.ops.mesh.primitive_cube_add(size=0.9, location=location)
+        made[name] = bpy.context.object
+        made[name].name = name
+    for child, parent in (("Arm", "Robot"), ("Hand", "Arm")):
+        world = made[child].matrix_world.copy()
+        made[child].parent = made[parent]
+        made[child].matrix_world = world                          # stays where it was
+    scene.tessera.aa = "MSAA"
+    multilayer_exr(scene, tmp_path / "assets.exr")
+    assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
+    channels, header = exr_channels(tmp_path / "assets.exr")
+    assert all(f"{layer.name}.CryptoAsset00.{c}" in channels for c in "rgba")
+    objects = {name: coverage_of(channels, "CryptoObject", name) for name in made}
+    assert all((matte == 1).sum() > 30 for matte in objects.values())
+    robot = coverage_of(channels, "CryptoAsset", "Robot")
+    assert np.array_equal(robot, objects["Robot"] + objects["Arm"] + objects["Hand"])
+    assert np.array_equal(coverage_of(channels, "CryptoAsset", "Crate"), objects["Crate"])
+    for name in ("Arm", "Hand"):
+        assert coverage_of(channels, "CryptoAsset", name).max() == 0
+    manifest = next(v for k, v in header.items() if k.startswith("cryptomatte/") and k.endswith("/manifest")
+                    and header[k.replace("manifest", "name")].endswith("CryptoAsset"))
+    assert manifest == json.dumps(cm.manifest(["Crate", "Robot"]), separators=(",", ":"))

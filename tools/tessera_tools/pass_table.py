@@ -58,6 +58,22 @@ def _alpha(frame, scene, exported):
                         "AA, 0 for background and holdouts)", "background": 0.0})
 
 
+def _cycles_pass(attribute, conventions):
+    """A pass Cycles defines (tessera.passes), written with the conventions the sidecar states."""
+    return lambda frame, scene, exported: (getattr(frame, attribute), dict(conventions))
+
+
+_POSITION = {"meaning": "Cycles' Position: the world-space point of the surface seen through the pixel centre",
+             "units": "scene units", "space": "world", "background": [0.0, 0.0, 0.0]}
+_MIST = {"meaning": "Cycles' Mist: 1 - the mean over the pixel's samples of 1 - clamp((d - start) / depth, 0, 1) "
+                    "** falloff, d each sample's distance to its surface (orthographic: its axial depth), with the "
+                    "world's mist settings", "background": 1.0}
+_EMISSION = {"meaning": "Cycles' Emission: each sample's material emission (colour x strength), averaged over the "
+                        "pixel's samples", "background": [0.0, 0.0, 0.0]}
+_DIFFUSE = {"meaning": "Cycles' Diffuse Color: each sample's diffuse albedo (base colour x (1 - metallic), times its "
+                       "texture), averaged over the pixel's samples", "background": [0.0, 0.0, 0.0]}
+
+
 PASS_TABLE = {row.name: row for row in (
     PassRow("depth", "use_pass_z", "Depth", ("depth",)),
     PassRow("distance", "tessera.use_pass_distance", "Distance", ("distance",)),
@@ -69,11 +85,18 @@ PASS_TABLE = {row.name: row for row in (
     PassRow("instance", "tessera.use_pass_instance", "InstanceID", ("mesh",), _instance),
     PassRow("alpha", "", "Combined", (), _alpha),
     PassRow("vector", "use_pass_vector", "Vector", ("vector",)),
+    PassRow("position", "use_pass_position", "Position", ("position",), _cycles_pass("position", _POSITION)),
+    PassRow("mist", "use_pass_mist", "Mist", ("mist",), _cycles_pass("mist", _MIST)),
+    PassRow("emission", "use_pass_emit", "Emission (Emit before 5.0)", ("emission",),
+            _cycles_pass("emission", _EMISSION)),
+    PassRow("diffuse_color", "use_pass_diffuse_color", "Diffuse Color (DiffCol before 5.0)", ("diffuse_color",),
+            _cycles_pass("diffuse_color", _DIFFUSE)),
     PassRow("cryptomatte", "use_pass_cryptomatte_object,use_pass_cryptomatte_material",
             "CryptoObject00.., CryptoMaterial00..", ("cryptomatte_object", "cryptomatte_material")),
     PassRow("cryptomatte_object", "use_pass_cryptomatte_object", "CryptoObject00..", ("cryptomatte_object",)),
     PassRow("cryptomatte_material", "use_pass_cryptomatte_material", "CryptoMaterial00..",
             ("cryptomatte_material",)),
+    PassRow("cryptomatte_asset", "use_pass_cryptomatte_asset", "CryptoAsset00..", ("cryptomatte_asset",)),
 )}
 
 

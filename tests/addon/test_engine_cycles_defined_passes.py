@@ -102,11 +102,11 @@ def test_mist_and_position_equal_cycles(both):
     assert set(np.unique(index)) == set(np.unique(cycles[f"ViewLayer.{OBJECT_INDEX}.X"]))
     mist_c, mist_t = cycles["ViewLayer.Mist.Z"], tessera["ViewLayer.Mist.Z"]
     assert np.ptp(mist_c[hit]) > 0.5                                # the ramp crosses the scene
-    assert np.abs(mist_t[hit] - mist_c[hit]).max() < 2e-4
+    assert np.abs(mist_t[hit] - mist_c[hit]).max() < 1e-5
     assert (mist_t[background] == 1).all() and (mist_c[background] == 1).all()
     position_c, position_t = stacked(cycles, "Position", "XYZ"), stacked(tessera, "Position", "XYZ")
     error = np.linalg.norm(position_t[hit] - position_c[hit], axis=-1)
-    assert np.median(error) < 1e-5 and error.max() < 1e-3
+    assert np.median(error) < 5e-6 and error.max() < 5e-5
     assert (position_t[background] == 0).all() and (position_c[background] == 0).all()
 
 
@@ -151,7 +151,7 @@ def test_orthographic_mist_equals_cycles(clean_scene, tmp_path):
     hit = one_surface(index, stacked(tessera, "Normal", "XYZ")) & (index > 0)
     mist_c, mist_t = cycles["ViewLayer.Mist.Z"], tessera["ViewLayer.Mist.Z"]
     assert hit.sum() > 5000 and np.ptp(mist_c[hit]) > 0.5
-    assert np.abs(mist_t[hit] - mist_c[hit]).max() < 2e-4
+    assert np.abs(mist_t[hit] - mist_c[hit]).max() < 1e-5
 
 
 def test_crypto_asset_of_collection_instances_is_cycles(clean_scene, tmp_path):

@@ -1,7 +1,7 @@
 """What Tessera cannot draw as Blender would is said, once, where the user looks: an
-unsupported shader (a Mix Shader, Glass, Refraction, Transparent, a node group)
-is one WARNING report per material naming the material and the node, and a
-volume-only material (a Volume shader, nothing in Surface) is left out with one
+unsupported shader (a Mix Shader, Glass, Refraction, Transparent, Glossy /
+Anisotropic, a node group) is one WARNING report per material naming the
+material and the node, and a volume-only material (a Volume shader, nothing in Surface) is left out with one
 warning naming the objects, never drawn as an opaque black box."""
 import bpy
 import numpy as np
@@ -92,7 +92,7 @@ def test_a_fog_box_around_the_camera_view_does_not_black_out_the_frame(scene, tm
 
 
 KINDS = ["ShaderNodeMixShader", "ShaderNodeBsdfGlass", "ShaderNodeBsdfRefraction", "ShaderNodeBsdfTransparent",
-         "ShaderNodeGroup"]
+         "ShaderNodeBsdfAnisotropic", "ShaderNodeGroup"]
 
 
 def test_each_unsupported_shader_is_one_warning_naming_material_and_node(scene):

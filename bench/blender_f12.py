@@ -21,7 +21,7 @@ Tessera's xatlas unwrap of a mesh without UVs, caches), then ``--runs`` times,
 the two engines interleaved so that both see the same machine load; times are
 medians (perf_counter, wall clock: Blender's render is what users wait for).
 
-The target (issue 12): Tessera / Workbench <= 1/3 for every row, on
+The target: Tessera / Workbench <= 1/3 for every row, on
 ``render()`` with no file written. Blender's own image write, the same for every
 engine, is measured apart, as ``Image.save_render`` of the Render Result to a
 PNG right after a render (what ``render(write_still=True)`` adds), and shown

@@ -1,4 +1,4 @@
-"""Tessera against Mesa's llvmpipe (through moderngl), on the same work, in one run, with issue 12's targets.
+"""Tessera against Mesa's llvmpipe (through moderngl), on the same work, in one run, with the speed targets.
 
     .venv/bin/python bench/llvmpipe.py [--quick] [--out docs/perf] [--runs N] [--only KEY[,KEY]]
 
@@ -62,8 +62,9 @@ moved out of this benchmark to bench/blender_f12.py.
 e, ea, s, g1, g4): no scaling, thread, memory or floor sections, no --out.
 
 ``--out DIR`` writes DIR/results.md and DIR/scaling.png, and rewrites the
-README's performance section (between its perf:begin / perf:end markers) from
-the same results; llvmpipe_bench/readme.py redoes that alone.
+llvmpipe section of docs/perf/README.md, the current figures (between its
+perf:begin / perf:end markers), from the same results; llvmpipe_bench/readme.py
+redoes that alone.
 
 The parts: llvmpipe_bench/scenes.py (the cases), gl.py and gl_child.py (the
 llvmpipe side), measure.py, memory.py, floor.py, targets.py, report.py.
@@ -193,9 +194,9 @@ def busy_note(measured: list, threads: list) -> str:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer sizes and runs: a check in a few minutes")
-    parser.add_argument("--out", help="write OUT/results.md and OUT/scaling.png and update the README's section")
-    parser.add_argument("--readme", default=os.path.join(REPO, "README.md"),
-                        help="the README whose performance section --out rewrites (default: the checkout's)")
+    parser.add_argument("--out", help="write OUT/results.md and OUT/scaling.png and update the figures' llvmpipe section")
+    parser.add_argument("--readme", default=os.path.join(REPO, "docs", "perf", "README.md"),
+                        help="the page whose llvmpipe section --out rewrites (default: the checkout's docs/perf/README.md)")
     parser.add_argument("--runs", type=int, help="timed runs per measurement (default 5, --quick 3)")
     parser.add_argument("--only", metavar="KEY[,KEY]",
                         help="measure only these target rows (keys: " + ", ".join(targets.ROW_ORDER) + "); "
@@ -255,7 +256,7 @@ def main(argv=None):
     if only is not None:
         gl.release()
         rows = [r for r in targets.target_rows(by_key, {}, [], aniso_note) if r.ok is not None]
-        print("\ntargets (issue 12), the rows of --only")
+        print("\ntargets, the rows of --only")
         print(targets.format_text(rows))
         print(f"  {targets.summary(rows)}; whole run {time.perf_counter() - t_start:.0f} s")
         return None
@@ -283,7 +284,7 @@ def main(argv=None):
     for f in floors:
         print(f"  {f.line()}  target >= 30 % {targets.verdict(f.ok)}")
     rows = targets.target_rows(by_key, {th.case.key: th for th in threads}, floors, aniso_note)
-    print("\ntargets (issue 12)")
+    print("\ntargets")
     print(targets.format_text(rows))
     print(f"  {targets.summary(rows)}")
     info["busy_note"] = busy_note(results + [r for r in tri_series + px_series if r not in results], threads)

@@ -1,4 +1,4 @@
-"""bench/llvmpipe.py's logic that is not timing: the target verdicts, the README splice, the (g) scene
+"""bench/llvmpipe.py's logic that is not timing: the target verdicts, the figures page's splice, the (g) scene
 as stated, and the floor model's arithmetic. No timing is asserted."""
 import sys
 from pathlib import Path
@@ -73,7 +73,7 @@ def test_tables_have_one_line_a_row(fill):
     assert "FAIL" in text.splitlines()[1] and "≤ 0.5" in md and "20.0 FAIL" in md
 
 
-# ---- README splice ----------------------------------------------------------------------------------
+# ---- the figures' splice -------------------------------------------------------------------------------
 
 def section(body):
     return f"{readme.BEGIN}\n{body}\n{readme.END}"
@@ -106,10 +106,10 @@ def test_update_readme_takes_the_section_from_results_md(tmp_path):
     assert doc.read_text() == "top\n" + section("table") + "\nbottom\n"
 
 
-def test_the_readme_has_one_generated_section():
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    b, e = readme._bounds(text, "README.md")
-    assert "What helped, and what did not" in text[e:]
+def test_the_figures_page_has_one_generated_section():
+    text = (Path(__file__).resolve().parent.parent / "docs" / "perf" / "README.md").read_text()
+    b, e = readme._bounds(text, "docs/perf/README.md")
+    assert "## The 3D view against Workbench's viewport" in text[e:]   # the splice ends where it should
 
 
 # ---- the (g) scene ------------------------------------------------------------------------------------

@@ -1,11 +1,12 @@
-"""The README's performance section, regenerated from the benchmark's results.
+"""The llvmpipe section of the current figures (docs/perf/README.md), regenerated
+from the benchmark's results.
 
-bench/llvmpipe.py --out DIR writes DIR/results.md with the section to show in
-the README between BEGIN and END; splice() puts it between the same markers in
-README.md and leaves every other line as it was. To redo it from an existing
-run:
+bench/llvmpipe.py --out DIR writes DIR/results.md with the section to show
+between BEGIN and END; splice() puts it between the same markers in
+docs/perf/README.md and leaves every other line as it was. To redo it from an
+existing run:
 
-    .venv/bin/python bench/llvmpipe_bench/readme.py [docs/perf/results.md] [README.md]
+    .venv/bin/python bench/llvmpipe_bench/readme.py [docs/perf/results.md] [docs/perf/README.md]
 """
 from __future__ import annotations
 
@@ -59,7 +60,7 @@ def main(argv) -> int:
     args = list(argv) + [None, None]
     results = args[0] or os.path.join(repo, "docs", "perf", "results.md")
     try:
-        update_readme(results, args[1] or os.path.join(repo, "README.md"))
+        update_readme(results, args[1] or os.path.join(repo, "docs", "perf", "README.md"))
     except (OSError, ValueError) as e:
         print(f"readme.py: {e}", file=sys.stderr)
         return 1

@@ -1,4 +1,4 @@
-"""Issue 12's targets: one row each, with its target, what was measured and PASS/FAIL.
+"""The speed targets against llvmpipe: one row each, with its target, what was measured and PASS/FAIL.
 
 A ratio row passes when Tessera's time over llvmpipe's is at most its target;
 every ratio row also carries the PSNR check (>= PSNR_MIN dB between the two

@@ -61,7 +61,7 @@ For each sample scene (``sample_blends/<name>.blend``, or a path to any .blend):
    display images.
 
 Outputs in ``--out`` (created if missing): ``results.csv``, ``results.md``
-(tables, the issue-4 checks, temporal stability), ``<scene>_error_vs_time.png``
+(tables, the AA study's checks, temporal stability), ``<scene>_error_vs_time.png``
 (mean FLIP against median time, log-log, Pareto front as a step line),
 ``<scene>_crops.png`` (the 64 x 64 window where no-AA errs most: ground truth,
 then each family at the setting whose time is nearest SSAA 2x2's, and on

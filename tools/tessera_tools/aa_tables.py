@@ -53,7 +53,7 @@ def markdown_table(reports):
 
 
 def checks(reports):
-    """The issue-4 'done when' checks that the report can decide: [(text, passed or None)]."""
+    """The AA study's claims that the report can check: [(text, passed or None)]."""
     out = []
     for rep in reports:
         by = {r.method.key: r for r in rep.results}

@@ -17,7 +17,6 @@ then ``viewport_samples`` jittered sub-frames accumulate (TAA).
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 import time
 from typing import Optional
@@ -25,6 +24,7 @@ from typing import Optional
 import tessera
 
 from ..export.budget import budget_bytes
+from ..settings import core_settings, scaled_scene
 from .camera import ViewState, view_state
 from .sync import ViewportSync
 
@@ -150,15 +150,11 @@ class ViewportSession:
             rv.requested, rv.last_change = want, now
             return False        # a border that covers no pixel: nothing to render
         s = self.settings
-        scene = copy.copy(self.sync.scene)
+        scene = scaled_scene(self.sync.scene, s.ambient)
         scene.camera = view.camera()      # raises ValueError for a view core cannot take
-        scene.ambient = self.sync.scene.ambient * s.ambient
         width, height = view.size
-        settings = tessera.RenderSettings(
-            width=width, height=height, lighting=s.lighting, shading=s.shading, aa="NONE",
-            texture_filter=s.texture_filter, backface_culling=s.backface_culling, two_sided=s.two_sided,
-            background=self.sync.background, threads=s.threads, region=view.render_region(),
-            memory_budget=self._memory_budget)
+        settings = core_settings(s, width, height, self.sync.background, view.render_region(),
+                                 self._memory_budget, aa="NONE")
         rv.requested, rv.last_change = want, now
         rv.worker.request(scene, settings, samples=s.samples,
                           preview_divisor=s.navigation_divisor if moving else 1)

@@ -4,20 +4,22 @@ arrays in an ``.npz`` beside it, and a JSON sidecar that states the conventions
 camera's intrinsics and pose in OpenCV's and Blender's axes).
 
 Every file is written to a temporary name in its folder and renamed into
-place, so no half-written file ever has a final name.
+place once its size on disk is what was written, so no half-written file ever
+has a final name; a disk without room is tessera.post.DiskFull, naming the file.
 """
 from __future__ import annotations
 
 import dataclasses
 import json
 import os
+import zipfile
 
 import numpy as np
 
 from . import __version__
 from .camera import camera_conventions
 from .cryptomatte import HASH, CONVERSION, manifest
-from .post import _remove_quietly, _reserve_temp, write_image
+from .post import _remove_quietly, _reserve_temp, no_room, write_image
 
 # What each pass holds, as the sidecar states it.
 PASS_CONVENTIONS = {
@@ -127,16 +129,26 @@ def _atomic(path: str, write) -> None:
     try:
         with open(tmp, "wb") as f:
             write(f)
+            written = f.tell()
+        on_disk = os.path.getsize(tmp)
+        if on_disk != written:
+            raise no_room(path) or ValueError(f"cannot write {path!r}: {on_disk} of its {written} bytes "
+                                              "reached the disk")
         os.replace(tmp, path)
+    except OSError as e:
+        _remove_quietly(tmp)
+        raise no_room(path, e) or e from None
     except BaseException:
         _remove_quietly(tmp)
         raise
 
 
-def write_npz(path, frame, camera, extra=None, only=None, compressed=False) -> None:
+def write_npz(path, frame, camera, extra=None, only=None, compressed=True) -> None:
     """The colour, the frame's passes (``only`` those, if given) and ``extra``'s, K (NaN for an
-    orthographic camera) and the poses. Stored, not deflated, unless ``compressed``: zlib
-    takes seconds on a 1080p frame's passes, ten times the write (the EXR beside it is compressed)."""
+    orthographic camera) and the poses; each array a member of the zip, as numpy.savez writes
+    it (numpy.load reads it). Deflated at NPZ_LEVEL unless ``compressed`` is False: a 1080p
+    frame's passes are hundreds of MB stored, and zlib's fastest level takes most of that
+    off in a fraction of the time of its default one."""
     H, W = frame.color.shape[:2]
     c = camera_conventions(camera, W, H)
     arrays = {"color": frame.color, **_passes(frame, only),
@@ -147,7 +159,21 @@ def write_npz(path, frame, camera, extra=None, only=None, compressed=False) -> N
     for name, layer in _cryptomatte(frame).items():
         arrays[f"{name}_ids"], arrays[f"{name}_coverage"] = layer.ids, layer.coverage
 
-    _atomic(path, lambda f: (np.savez_compressed if compressed else np.savez)(f, **arrays))
+    _atomic(path, lambda f: _savez(f, arrays, NPZ_LEVEL if compressed else None))
+
+
+# zlib's level for the .npz: 1, its fastest (numpy.savez_compressed uses the default, 6)
+NPZ_LEVEL = 1
+
+
+def _savez(f, arrays: dict, level) -> None:
+    """numpy.savez's layout (a member ``name.npy`` an array) deflated at ``level``, or stored
+    when ``level`` is None."""
+    method = zipfile.ZIP_STORED if level is None else zipfile.ZIP_DEFLATED
+    with zipfile.ZipFile(f, mode="w", compression=method, compresslevel=level, allowZip64=True) as zf:
+        for name, array in arrays.items():
+            with zf.open(name + ".npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
 
 
 def write_sidecar(path, frame, camera, extra=None, only=None) -> None:
@@ -163,12 +189,13 @@ def _exr_channels(name, array) -> tuple:
 EXR_COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")
 
 
-def write_sample(stem, frame, camera, extra=None, only=None, exr_compression="zip", npz_compressed=False) -> tuple:
+def write_sample(stem, frame, camera, extra=None, only=None, exr_compression="zip", npz_compressed=True) -> tuple:
     """``stem``.exr (colour and passes, the conventions in its header), ``stem``.npz and
     ``stem``.json; their paths. ``extra``: more passes, name -> ((H, W[, k]) array,
     conventions dict as in PASS_CONVENTIONS); ``only``: the core passes to write
     (default: every one the frame has). ``exr_compression``: one of EXR_COMPRESSIONS, all
-    lossless ("none" writes a 1080p frame's passes about ten times faster than "zip")."""
+    lossless ("none" writes a 1080p frame's passes about ten times faster than "zip");
+    ``npz_compressed``: False stores the .npz's arrays undeflated (write_npz)."""
     if exr_compression not in EXR_COMPRESSIONS:
         raise ValueError(f"EXR compression {exr_compression!r}: expected one of {', '.join(EXR_COMPRESSIONS)}")
     stem = os.fspath(stem)

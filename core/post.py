@@ -13,10 +13,12 @@ Colour convention per format:
   display formats read back alike, and is tagged as unassociated alpha.
 * ``.jpg`` has no alpha: it holds the image composited over black, sRGB-encoded.
 
-Writes are atomic: the file appears complete under its name or not at all.
+Writes are atomic: the file appears complete under its name or not at all. A write
+that runs out of room is a DiskFull error naming the file, whatever the writer said.
 """
 from __future__ import annotations
 
+import errno
 import os
 import secrets
 from typing import Optional
@@ -134,6 +136,58 @@ def write_image(path, frame_or_array, *, passes: bool = False, bits: Optional[in
     except BaseException:
         _remove_quietly(tmp)
         raise
+
+
+class DiskFull(OSError):
+    """A file did not fit: its folder's file system has no room left."""
+
+
+# Below this many free bytes a failed write is taken for a full disk: the partial file has
+# used what room there was (OpenImageIO's and Blender's writers do not report ENOSPC).
+NO_ROOM_BYTES = 1 << 20
+
+
+def no_room(path, error: Optional[BaseException] = None) -> Optional[DiskFull]:
+    """The DiskFull error for a failed write of ``path`` when ``error`` is ENOSPC (or EDQUOT)
+    or the file system is (nearly) full; None when the failure was something else."""
+    if isinstance(error, DiskFull):
+        return error
+    folder = os.path.dirname(os.path.abspath(os.fspath(path)))
+    code = getattr(error, "errno", None)
+    if code in (errno.ENOSPC, errno.EDQUOT):
+        return DiskFull(f"cannot write {os.fspath(path)!r}: the disk is full ({os.strerror(code)} in {folder!r})")
+    if code is not None:
+        return None
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return None
+    free = st.f_bavail * st.f_frsize
+    if free >= NO_ROOM_BYTES:
+        return None
+    return DiskFull(f"cannot write {os.fspath(path)!r}: the disk is full (no space left on the file system "
+                    f"of {folder!r}: {free // 1024} KiB free)")
+
+
+def check_complete(tmp: str, path) -> None:
+    """Every pixel of every part of the image file ``tmp`` (to become ``path``) decodes: a
+    writer that did not notice a short write is caught here. DiskFull or ValueError."""
+    inp = oiio.ImageInput.open(tmp)
+    problem = None if inp is not None else (oiio.geterror() or "it does not open")
+    part = 0
+    while problem is None and inp.seek_subimage(part, 0):
+        if inp.read_image(format=oiio.FLOAT) is None or inp.has_error:
+            problem = inp.geterror() or "its pixels do not decode"
+        part += 1
+    if inp is not None:
+        inp.close()
+    if problem is not None:
+        raise no_room(path) or ValueError(f"cannot write {os.fspath(path)!r}: the file written does not read "
+                                          f"back whole ({_first_line(problem)})")
+
+
+def _first_line(text: str) -> str:
+    return (text.strip().splitlines() or ["no message"])[0]
 
 
 def read_image(path) -> np.ndarray:
@@ -291,7 +345,7 @@ def _reserve_temp(path, ext) -> str:
         except FileExistsError:
             continue
         except OSError as e:
-            raise type(e)(f"cannot write {path!r}: {e.strerror or e}") from e
+            raise no_room(path, e) or type(e)(f"cannot write {path!r}: {e.strerror or e}") from e
     raise FileExistsError(f"cannot write {path!r}: no free temporary name in {directory!r}")
 
 
@@ -301,12 +355,16 @@ def _write_with_oiio(tmp: str, pixels: np.ndarray, spec, path: str) -> None:
         raise ValueError(f"cannot write {path!r}: {oiio.geterror()}")
     if not out.open(tmp, spec):
         raise ValueError(f"cannot write {path!r}: {out.geterror() or oiio.geterror()}")
-    ok = out.write_image(pixels)
+    # a short write can leave write_image True with the error only in geterror (PNG)
+    ok = out.write_image(pixels) and not out.has_error
     error = "" if ok else out.geterror()
     if not out.close() and ok:
         ok, error = False, out.geterror()
+    if ok and os.path.getsize(tmp) == 0:
+        ok, error = False, "nothing was written"
     if not ok:
-        raise ValueError(f"cannot write {path!r}: {error or oiio.geterror() or 'OpenImageIO failed'}")
+        error = _first_line(error or oiio.geterror() or "OpenImageIO failed")
+        raise no_room(path) or ValueError(f"cannot write {path!r}: {error}")
 
 
 def _remove_quietly(path: str) -> None:

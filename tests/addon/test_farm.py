@@ -1,4 +1,4 @@
-"""``tessera render FILE.blend --frames A-B`` over worker processes (tessera_tools.farm, issue 15):
+"""``tessera render FILE.blend --frames A-B`` over worker processes (tessera_tools.farm):
 local workers (a Dask LocalCluster), a real ``dask scheduler`` with two ``dask worker``
 processes, one of them killed mid-job, and a client killed mid-job. Every frame is
 bit-identical to a one-process render, nothing half-written stays, nothing is rendered
@@ -268,24 +268,32 @@ def render_children(output) -> list:
     return found
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_a_kill_of_the_command_stops_its_renders_at_once_and_leaves_nothing(tmp_path, workers):
+def interrupted_job(tmp_path, workers, interrupt, **popen):
+    """A 48-frame job, ``interrupt(command)`` once three frames are written and a render child is
+    at work: (its exit code, seconds from the interrupt to the exit, its output, the output folder)."""
     out = tmp_path / "farm"
     argv = [sys.executable, "-m", "tessera", "render", TURNTABLE, "--frames", "1-48", "--workers", workers,
             "--aa-samples", 16, "--width", 960, "--height", 720, "-o", out / "f_####.png"]
     with open(tmp_path / "log", "w+") as log:
-        command = subprocess.Popen(list(map(str, argv)), cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
+        command = subprocess.Popen(list(map(str, argv)), cwd=REPO, stdout=log, stderr=subprocess.STDOUT, **popen)
         try:
             wait_until(lambda: len(list(out.glob("f_*.png"))) >= 3, 300, "three frames")
             wait_until(lambda: render_children(out / "f_####.png"), 60, "a render child at work")
-            os.kill(command.pid, signal.SIGTERM)        # the command itself: it is the farm (exec)
             started = time.monotonic()
-            assert command.wait(timeout=60) == 130
-            assert time.monotonic() - started < 10      # the renders stop at once, not after a grace
+            interrupt(command)
+            code = command.wait(timeout=60)
+            seconds = time.monotonic() - started
         finally:
             command.kill()
         log.seek(0)
-        text = log.read()
+        return code, seconds, log.read(), out
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_kill_of_the_command_stops_its_renders_at_once_and_leaves_nothing(tmp_path, workers):
+    # the command itself: it is the farm (exec)
+    code, seconds, text, out = interrupted_job(tmp_path, workers, lambda c: os.kill(c.pid, signal.SIGTERM))
+    assert code == 130 and seconds < 10, text[-3000:]       # the renders stop at once, not after a grace
     assert "interrupted" in text and "Traceback" not in text, text[-3000:]
     wait_until(lambda: not render_children(out / "f_####.png"), 30, "the render children to stop")
     assert not leftovers(out)
@@ -295,7 +303,7 @@ def test_a_kill_of_the_command_stops_its_renders_at_once_and_leaves_nothing(tmp_
 
 def test_bad_farm_options_are_clear_errors(tmp_path):
     for argv, message in ((["--workers", 2, "--scheduler", "tcp://127.0.0.1:1"], "not both"),
-                          (["--width", 0], "--width 0: must be between 1 and 65536"),
+                          (["--width", 0], "--width 0: Blender renders 4 to 65536 pixels a side"),
                           (["--aa", "MSAA", "--aa-samples", 3], "MSAA takes 1, 2, 4, 8, 16 samples, not 3"),
                           (["--report-file", tmp_path / "r.jsonl"], "frames.jsonl"),
                           (["--workers", 0], "at least 1"), (["--chunk", 0], "at least 1"),
@@ -319,3 +327,21 @@ def test_bad_farm_options_are_clear_errors(tmp_path):
     assert done.returncode == 1 and "the job ends" in done.stdout and "TAA takes 1 ... 256" in done.stdout
     assert "Traceback" not in done.stdout + done.stderr
     assert len(attempt_records(tmp_path / "out")) == 1 and not list((tmp_path / "out").glob("f_*"))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_second_ctrl_c_is_ignored_and_the_report_counts_the_frames_on_disk(tmp_path, workers):
+    def ctrl_c_twice(command):
+        os.killpg(command.pid, signal.SIGINT)
+        time.sleep(0.3)
+        os.killpg(command.pid, signal.SIGINT)       # while the renders stop: ignored
+
+    # a session of its own: the signals go to its process group, as a terminal sends them
+    code, _, text, out = interrupted_job(tmp_path, workers, ctrl_c_twice, start_new_session=True)
+    assert code == 130, text[-3000:]                # not killed by the signal (-2)
+    assert "interrupted" in text and "Traceback" not in text, text[-3000:]
+    assert not render_children(out / "f_####.png") and not leftovers(out)
+    report = json.loads((job_folder(out) / "report.json").read_text())
+    on_disk = sorted(int(p.stem[2:]) for p in out.glob("f_*.png"))
+    assert report["interrupted"] and report["done"] == len(on_disk) >= 3
+    assert sorted(set(range(1, 49)) - set(report["missing"])) == on_disk

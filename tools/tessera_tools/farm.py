@@ -7,23 +7,29 @@
 
 Where the chunks run (tessera_tools.farm_cluster): one local worker, this process's own
 children one after another (no scheduler is needed); N local workers, a Dask LocalCluster
-of N one-thread processes; ``--scheduler``, an existing Dask cluster; ``--slurm-jobs``,
+of N one-thread processes (at most one a core and as many as the memory holds:
+tessera_tools.farm_capacity); ``--scheduler``, an existing Dask cluster; ``--slurm-jobs``,
 dask-jobqueue's SLURMCluster. A chunk of ``--chunk`` frames is one task
 (tessera_tools.farm_task.render_chunk), rendered by the worker's render child
 (tessera_tools.render_server), which opens the file once and is kept from chunk to chunk.
 
 The job: a manifest (the .blend's SHA-256, Tessera's version, the settings, the frames) in
 ``OUT/.tessera-job/<id>/`` before the first task; frames already done are skipped, so the
-same command again resumes (frames that other settings wrote are an error, or with
-``--overwrite`` rendered again: frame_owners reads every job's records beside the output); Dask's retries (a chunk whose render failed) and its
-rescheduling (a chunk whose worker died) run a chunk again, and each attempt leaves a
-record, from which the report counts retries; at the end ``report.json`` (frames done,
-skipped, rendered, retried, failed, missing, where the time went) and ``frames.jsonl``
-(each frame's render report). This module never imports bpy.
+same command again resumes (tessera_tools.farm_resume: a frame whose files no longer match
+its record, or whose textures, libraries or caches changed, is rendered again; frames that
+other settings wrote are an error, or with ``--overwrite`` rendered again); Dask's retries
+(a chunk whose render failed) and its rescheduling (a chunk whose worker died) run a chunk
+again, and each attempt leaves a record, from which the report counts retries; at the end
+``report.json`` (frames done, skipped, rendered, retried, failed, missing, where the time
+went) and ``frames.jsonl`` (each frame's render report). A full disk ends the job with an
+error naming the file. The first Ctrl-C (or SIGTERM) stops every render child at once and
+waits for them, so the report counts the frames on disk; any later one is ignored. This
+module never imports bpy.
 """
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import hashlib
 import json
 import os
@@ -35,10 +41,14 @@ import uuid
 
 from tessera.cli import option_flags
 
-from . import farm_cluster
+from tessera.post import DiskFull, no_room
+
+from . import farm_capacity, farm_cluster
 from .farm_progress import Progress
 from .farm_child import CannotStart
-from .farm_task import JOB_FOLDER, attempts, frame_done, job_folder, plan_chunks, read_frame_records, write_json
+from .farm_resume import check_frames, frames_key
+from .farm_task import ChunkCancelled, attempts, frame_done, job_folder, plan_chunks, read_frame_records, write_json
+from .frame_records import sha256_file
 from .pass_table import parse_passes
 from .render_frames import build_parser as render_parser
 from .render_frames import check_output, frame_files, parse_frames
@@ -49,14 +59,6 @@ PASSED = ("passes", "passes_only", "width", "height", "lighting", "shading", "aa
 RETRIES = 2
 
 
-def _file_hash(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def make_job(blend: str, frames, pattern: str, render_args: list, threads: int, chunk: int,
              samples: bool) -> dict:
     """The job's description, written as its manifest: what a re-run must match to share it."""
@@ -64,76 +66,11 @@ def make_job(blend: str, frames, pattern: str, render_args: list, threads: int, 
 
     blend = os.path.abspath(blend)
     pattern = os.path.abspath(pattern)
-    job = {"blend": blend, "blend_sha256": _file_hash(blend), "tessera": __version__, "frames": list(frames),
+    job = {"blend": blend, "blend_sha256": sha256_file(blend), "tessera": __version__, "frames": list(frames),
            "output": pattern, "samples": samples, "render_args": render_args, "threads": threads, "chunk": chunk}
     job["frames_key"] = frames_key(job)
     job["id"] = hashlib.sha256(json.dumps(job, sort_keys=True).encode()).hexdigest()[:16]
     return job
-
-
-# What decides a frame's files: jobs that differ only in their range, threads or chunk share frames.
-PIXEL_KEYS = ("blend", "blend_sha256", "tessera", "output", "samples", "render_args")
-
-
-def frames_key(job: dict):
-    """A digest of what decides the job's frames (PIXEL_KEYS); None for a manifest that lacks them."""
-    if any(k not in job for k in PIXEL_KEYS):
-        return None
-    return hashlib.sha256(json.dumps({k: job[k] for k in PIXEL_KEYS}, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def frame_owners(job: dict) -> dict:
-    """frame -> (frames_key, manifest) of the job that last wrote it into this output, from the
-    per-frame records of every job whose manifest is beside it; a frame no job recorded is absent."""
-    root = os.path.join(os.path.dirname(job["output"]), JOB_FOLDER)
-    latest: dict = {}
-    for name in sorted(os.listdir(root)) if os.path.isdir(root) else ():
-        try:
-            with open(os.path.join(root, name, "manifest.json")) as f:
-                manifest = json.load(f)
-        except (OSError, ValueError):
-            continue
-        if manifest.get("output") != job["output"]:
-            continue
-        key = frames_key(manifest)
-        for rec in attempts(manifest).values():
-            for attempt in rec:
-                for frame in read_frame_records(attempt.get("frames", "")):
-                    when = frame.get("time", attempt.get("start", 0.0))
-                    if frame["frame"] not in latest or when >= latest[frame["frame"]][0]:
-                        latest[frame["frame"]] = (when, key, manifest)
-    return {n: (key, manifest) for n, (_, key, manifest) in latest.items()}
-
-
-def _differences(ours: dict, theirs: dict) -> str:
-    said = []
-    if theirs.get("blend_sha256") != ours["blend_sha256"]:
-        said.append("the .blend has changed" if theirs.get("blend") == ours["blend"] else
-                    f"another .blend ({theirs.get('blend')})")
-    if theirs.get("render_args") != ours["render_args"]:
-        said.append(f"options {' '.join(theirs.get('render_args') or []) or '(none)'} instead of "
-                    f"{' '.join(ours['render_args']) or '(none)'}")
-    if theirs.get("tessera") != ours["tessera"]:
-        said.append(f"Tessera {theirs.get('tessera')} instead of {ours['tessera']}")
-    if theirs.get("samples") != ours["samples"]:
-        said.append("data-set samples" if theirs.get("samples") else "images")
-    return "; ".join(said) or "other settings"
-
-
-def frames_to_redo(job: dict, existing, overwrite: bool) -> list:
-    """Of ``existing`` (the range's frames whose files are there), those not this job's to keep:
-    written by a job with other settings (or by no recorded job, with ``overwrite``). Without
-    ``overwrite`` a frame of other settings is an error: resuming would keep it."""
-    owners = frame_owners(job)
-    foreign = [n for n in existing if n in owners and owners[n][0] != job["frames_key"]]
-    if foreign and not overwrite:
-        theirs = owners[foreign[0]][1]
-        raise ValueError(
-            f"-o {job['output']!r}: {len(foreign)} of these frames (first: {foreign[0]}) were rendered with other "
-            f"settings ({_differences(job, theirs)}), and a resumed render would keep them; render to another "
-            f"folder, or give --overwrite to render them again")
-    unknown = [n for n in existing if n not in owners] if overwrite else []
-    return sorted(foreign + unknown)
 
 
 def write_manifest(job: dict, where: str) -> str:
@@ -144,14 +81,41 @@ def write_manifest(job: dict, where: str) -> str:
     return path
 
 
-def run_job(job: dict, existing, cluster, log=print) -> dict:
+class Interrupts:
+    """The signal handler of SIGINT and SIGTERM: the first raises KeyboardInterrupt (the job
+    stops its renders and writes its report), any later one is ignored, so that the clean-up
+    is never cut short. ``seen`` is checked in the job's loop too."""
+
+    def __init__(self):
+        self.seen = False
+        self.kept: dict = {}
+
+    def __call__(self, signum, frame):
+        if not self.seen:
+            self.seen = True
+            raise KeyboardInterrupt(f"signal {signum}")
+
+    def install(self):
+        # SIGTERM too: a kill is a Ctrl-C, the renders stop
+        self.kept = {signum: signal.signal(signum, self) for signum in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def finish(self) -> None:
+        """The job is over: after an interrupt, later signals stay ignored to the end of the
+        process (Python puts the default handlers back while it shuts down, and a Ctrl-C then
+        would kill it by SIGINT); else the handlers from before are back."""
+        for signum, kept in self.kept.items():
+            signal.signal(signum, signal.SIG_IGN if self.seen else kept)
+
+
+def run_job(job: dict, existing, cluster, log=print, interrupts=None) -> dict:
     """Submit the chunks not done (``existing``: the frames whose files are there, less those of
     ``job["redo"]``), follow them to the end (a progress line), and return the report."""
     frames = job["frames"]
     t0 = time.time()
     redo = set(job.get("redo", ()))           # sent with their chunks, not with every task's job
     # this run's attempts carry its id (not part of the job's identity)
-    job = dict({k: v for k, v in job.items() if k != "redo"}, run=uuid.uuid4().hex)
+    job = dict({k: v for k, v in job.items() if k != "redo"}, run=job.get("run") or uuid.uuid4().hex)
     done_before = [n for n in existing if n not in redo]
     todo = sorted(set(frames) - set(done_before))
     chunks = plan_chunks(todo, job["chunk"])
@@ -161,21 +125,26 @@ def run_job(job: dict, existing, cluster, log=print) -> dict:
     if cluster.dashboard:
         log(f"dashboard: {cluster.dashboard}")
     progress = Progress(len(frames), len(done_before), stream=sys.stdout)
-    pending = dict(zip(cluster.submit(chunks, redos, job, RETRIES), chunks))
+    pending: dict = {}
     unseen = set(todo)   # frames of this run not yet seen written
     failed, interrupted = [], False
     try:
+        pending = dict(zip(cluster.submit(chunks, redos, job, RETRIES), chunks))
         while pending:
+            if interrupts is not None and interrupts.seen:
+                raise KeyboardInterrupt     # the signal's exception was swallowed in a library's wait
             for future in cluster.wait(list(pending), timeout=1.0):
                 chunk = pending.pop(future)
                 try:
                     future.result()
-                except CannotStart as e:   # every chunk would fail so: the job ends
+                except (concurrent.futures.CancelledError, ChunkCancelled):
+                    pass     # stopped because the job ends: its frames are counted as missing, not failed
+                except (CannotStart, DiskFull) as e:   # every chunk would fail so: the job ends
                     failed.append({"chunk": list(chunk), "error": str(e)[-2000:]})
                     progress.note(f"chunk {chunk[0]}-{chunk[1]} failed, the job ends: {str(e)[-600:]}")
                     cluster.release(future)
-                    _stop(cluster, list(pending))
-                    pending.clear()
+                    ending, pending = list(pending), {}
+                    _stop(cluster, ending, job)
                     break
                 except Exception as e:   # noqa: BLE001 - a chunk's failure is reported, the others go on
                     failed.append({"chunk": list(chunk), "error": f"{type(e).__name__}: {e}"[-2000:]})
@@ -187,26 +156,27 @@ def run_job(job: dict, existing, cluster, log=print) -> dict:
             progress.update(len(frames) - len(unseen))
     except KeyboardInterrupt:
         interrupted = True
-        progress.note("interrupted: cancelling the chunks still running (their renders stop, nothing "
-                      "half-written stays); the same command resumes")
-        _stop(cluster, list(pending))
+        progress.note("interrupted: stopping the renders (a frame being written is removed); the same "
+                      "command resumes")
+        _stop(cluster, list(pending), job)
     progress.close()
     report = _report(job, frames, done_before, chunks, failed, t0, interrupted, cluster)
     log(f"job {job['id']}: {report['done']} of {len(frames)} frames done ({len(done_before)} skipped, "
         f"{report['rendered']} rendered), {len(report['retried_chunks'])} chunks retried, {len(failed)} failed"
         + (f", {len(report['missing'])} missing" if report["missing"] else "")
         + f", {report['seconds']} s, {report['frames_per_second']} frames/s")
-    log(f"report: {os.path.join(job_folder(job), 'report.json')}")
+    if "not_written" in report:
+        log(f"report not written: {report['not_written']}")
+    else:
+        log(f"report: {os.path.join(job_folder(job), 'report.json')}")
     return report
 
 
-def _stop(cluster, futures) -> None:
-    """Cancel ``futures`` and wait for their renders to stop; a second Ctrl-C meanwhile is ignored."""
-    kept = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        cluster.cancel(futures)
-    finally:
-        signal.signal(signal.SIGINT, kept)
+def _stop(cluster, futures, job) -> None:
+    """Cancel ``futures`` and stop the job's render children, waiting until they have: the
+    frames on disk are then final for the report."""
+    cluster.cancel(futures)
+    cluster.stop_renders(job)
 
 
 def _written(job: dict, frame: int) -> bool:
@@ -232,10 +202,14 @@ def _report(job, frames, done_before, chunks, failed, t0, interrupted, cluster) 
               "cluster_start_seconds": getattr(cluster, "seconds", None),
               "median_seconds": _medians(records),
               "peak_rss_mib_per_render_process": max((r.get("peak_rss_mib", 0) for r in records), default=None)}
-    write_json(os.path.join(job_folder(job), "report.json"), report)
-    with open(os.path.join(job_folder(job), "frames.jsonl"), "a") as f:
-        for rec in sorted(records, key=lambda r: r["frame"]):
-            f.write(json.dumps(rec) + "\n")
+    jsonl = os.path.join(job_folder(job), "frames.jsonl")
+    try:
+        write_json(os.path.join(job_folder(job), "report.json"), report)
+        with open(jsonl, "a") as f:
+            for rec in sorted(records, key=lambda r: r["frame"]):
+                f.write(json.dumps(rec) + "\n")
+    except OSError as e:     # a full disk: the summary is still printed
+        report["not_written"] = str(no_room(jsonl, e) or e)
     return report
 
 
@@ -312,6 +286,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    interrupts = Interrupts().install()    # from here on: a Ctrl-C at any point is exit 130, once
+    try:
+        return _main(args, interrupts)
+    except KeyboardInterrupt:
+        print("tessera render: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        interrupts.finish()
+
+
+def _main(args, interrupts) -> int:
     try:
         names = parse_passes(args.passes) if args.passes else ()
         if args.passes_only and not names:
@@ -327,36 +312,62 @@ def main(argv=None) -> int:
             raise ValueError("--report-file: the farm writes every frame's record to OUT/.tessera-job/<job>/frames.jsonl")
         check_settings(args)
         where = farm_cluster.choose(args)
-        threads = args.threads if args.threads is not None else where.threads_per_worker
-        job = make_job(args.file, frames, args.output, option_flags(args, PASSED), threads, args.chunk,
-                       samples=bool(names))
         plan_chunks(frames, args.chunk)
-        existing = [n for n in frames if frame_done(job, n)]
-        job["redo"] = frames_to_redo(job, existing, args.overwrite)     # not part of the job's identity
+
+        def job_on(where):
+            threads = args.threads if args.threads is not None else where.threads_per_worker
+            return make_job(args.file, frames, args.output, option_flags(args, PASSED), threads, args.chunk,
+                            samples=bool(names))
+
+        job = job_on(where)
+        existing, redo = check_frames(job, frames, args.overwrite)
     except ValueError as e:
         print(f"tessera render: error: {e}", file=sys.stderr)
         return 2
     if args.slurm_print_script:
         print(farm_cluster.slurm_cluster(args).job_script())
         return 0
-    args.slurm_log_directory = os.path.join(job_folder(job), "slurm")   # not slurm-N.out where this runs
-    signal.signal(signal.SIGTERM, signal.default_int_handler)   # a kill is a Ctrl-C: tasks cancelled
+    try:
+        if where.local_workers > 1:
+            fitted = farm_capacity.fit(where.local_workers, job,
+                                       lambda text: print(f"tessera render: warning: {text}", file=sys.stderr))
+            if fitted != where.local_workers:
+                where = farm_cluster.local(fitted)
+                job = job_on(where)
+        job["redo"], job["run"] = redo, uuid.uuid4().hex     # neither is part of the job's identity
+        args.slurm_log_directory = os.path.join(job_folder(job), "slurm")   # not slurm-N.out where this runs
+        return _run(job, existing, where, interrupts)
+    except CannotStart as e:
+        print(f"tessera render: {e}", file=sys.stderr)
+        return 1
+    except DiskFull as e:
+        print(f"tessera render: error: {e}", file=sys.stderr)
+        return 1
+
+
+def _run(job, existing, where, interrupts) -> int:
     started = time.perf_counter()
     try:
         cluster = where.start()
         cluster.seconds = round(time.perf_counter() - started, 3)   # the report states the cluster's start-up
-    except KeyboardInterrupt:
-        return 130
     except (OSError, TimeoutError, ValueError) as e:
-        print(f"tessera render: cannot reach the cluster ({where.description}): {e}", file=sys.stderr)
+        what = "cannot start the cluster" if where.starts else "cannot reach the cluster"
+        print(f"tessera render: {what} ({where.description}): {e}", file=sys.stderr)
         return 1
+    report = None
     try:
         os.makedirs(os.path.dirname(job["output"]), exist_ok=True)
         write_manifest(job, where.description)
-        report = run_job(job, existing, cluster)
+        report = run_job(job, existing, cluster, interrupts=interrupts)
+    except KeyboardInterrupt:   # outside run_job's loop (its report is written after the loop)
+        print("tessera render: interrupted", file=sys.stderr)
+        _stop(cluster, [], dict(job))
     finally:
-        cluster.close()
-    if report["interrupted"]:
+        try:
+            cluster.close()
+        except KeyboardInterrupt:   # the first signal came during the close: later ones are ignored
+            cluster.close()
+    if report is None or report["interrupted"] or interrupts.seen:
         return 130
     return 0 if not report["missing"] and not report["failed"] else 1
 

@@ -58,6 +58,8 @@ class RenderServer:
         """This thread's running child for the job, or a new one once it has opened the file (its
         output goes to a log in ``folder``); None if the task was stopped meanwhile. CannotStart
         if a new child cannot open the file."""
+        if job.get("run") in STOPPED_RUNS:
+            return None
         server = cls.current()
         if server is not None and (server.key != (job["id"], threads) or server.child.poll() is not None):
             server.close()
@@ -121,6 +123,31 @@ class RenderServer:
             os.close(self.replies)
         except OSError:
             pass
+
+
+# Runs whose renders were stopped (an interrupted job): no task of theirs starts a child again.
+STOPPED_RUNS: set = set()
+
+
+def stop_render_children(job_id: str, run: str) -> int:
+    """Stop this process's render children of job ``job_id`` at once (SIGTERM to all of them,
+    then waiting for all: each removes the file it was writing) and start none for ``run``
+    again; how many there were. Called in each worker (Client.run) when the job is interrupted,
+    so that the frames on disk are final before the job's report counts them."""
+    STOPPED_RUNS.add(run)
+    servers = [server for server in list(RenderServer.by_thread.values()) if server.key[0] == job_id]
+    for server in servers:
+        try:
+            os.kill(server.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+    deadline = time.monotonic() + STOP_GRACE_SECONDS
+    for server in servers:
+        try:
+            server.child.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            stop_process(server.pid, server.child)
+    return len(servers)
 
 
 def close_render_children() -> int:

@@ -21,7 +21,9 @@ import sys
 import threading
 from dataclasses import dataclass
 
-from .farm_child import CannotStart, close_render_children
+from tessera.post import DiskFull
+
+from .farm_child import CannotStart, close_render_children, stop_render_children
 from .farm_task import cpus, render_chunk
 
 # One chunk per worker thread on the worker, the rest kept on the scheduler: a chunk queued
@@ -60,6 +62,8 @@ class Where:
     description: str
     start: object                        # () -> an executor (Serial or DaskExecutor)
     threads_per_worker: object = None    # Tessera's threads when known here; None: each worker's own
+    local_workers: int = 0               # local Dask workers asked for (farm_capacity caps them)
+    starts: bool = True                  # whether start() starts the cluster (else it connects to one)
 
 
 def choose(args) -> Where:
@@ -73,16 +77,21 @@ def choose(args) -> Where:
     if args.scheduler is not None:
         if not args.scheduler.startswith(("tcp://", "tls://", "ws://", "wss://", "inproc://", "ucx://")):
             raise ValueError(f"--scheduler {args.scheduler!r}: expected an address like tcp://HOST:8786")
-        return Where(f"the Dask cluster at {args.scheduler}", lambda: DaskExecutor.connect(args.scheduler))
+        return Where(f"the Dask cluster at {args.scheduler}", lambda: DaskExecutor.connect(args.scheduler),
+                     starts=False)
     if args.slurm_jobs is not None:
         if args.slurm_jobs < 1 or args.slurm_cpus < 1:
             raise ValueError("--slurm-jobs and --slurm-cpus: must be at least 1")
         return Where(f"{args.slurm_jobs} SLURM jobs of {args.slurm_cpus} CPUs",
                      lambda: DaskExecutor.slurm(args), args.slurm_cpus)
-    workers = args.workers or default_workers()
+    return local(args.workers or default_workers())
+
+
+def local(workers: int) -> Where:
     if workers == 1:
         return Where("1 local worker (this process's children, no scheduler)", Serial, cpus())
-    return Where(f"{workers} local Dask workers", lambda: DaskExecutor.local(workers), max(1, cpus() // workers))
+    return Where(f"{workers} local Dask workers", lambda: DaskExecutor.local(workers), max(1, cpus() // workers),
+                 local_workers=workers)
 
 
 def slurm_cluster(args):
@@ -119,7 +128,7 @@ class Serial:
                 raise concurrent.futures.CancelledError()
             try:
                 return render_chunk(chunk, redo, job, stop=self.stop)
-            except CannotStart:
+            except (CannotStart, DiskFull):
                 self.stop.set()         # every chunk would fail the same way: none other starts
                 raise
             except RuntimeError:
@@ -138,6 +147,10 @@ class Serial:
         self.stop.set()
         for f in futures:
             f.cancel()
+
+    def stop_renders(self, job) -> None:
+        """Stop the running chunk's render child now (it removes the file it was writing)."""
+        stop_render_children(job["id"], job["run"])
         self.pool.shutdown(wait=True)
 
     def close(self) -> None:
@@ -207,6 +220,15 @@ class DaskExecutor:
 
     def cancel(self, futures) -> None:
         self.client.cancel(futures, force=True)
+
+    def stop_renders(self, job) -> None:
+        """Stop every worker's render children of the job now, and wait until they have (each
+        removes the file it was writing); a worker that does not answer is left to the task's
+        cancellation, which stops its child within a poll."""
+        try:
+            self.client.run(stop_render_children, job["id"], job["run"], wait=True)
+        except (OSError, TimeoutError, ValueError):
+            pass
 
     def close(self) -> None:
         if self.cluster is None:      # a running cluster's workers keep their processes: end the render children

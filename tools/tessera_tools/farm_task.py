@@ -31,9 +31,10 @@ import time
 import uuid
 import zipfile
 
-from tessera.post import _remove_quietly
+from tessera.post import DiskFull, _remove_quietly, no_room
 
 from .farm_child import RenderServer, alive, stop_process
+from .frame_records import same_state
 from .render_frames import frame_files
 
 JOB_FOLDER = ".tessera-job"
@@ -60,12 +61,18 @@ def job_folder(job: dict) -> str:
     return os.path.join(os.path.dirname(job["output"]), JOB_FOLDER, job["id"])
 
 
-def frame_done(job: dict, frame: int) -> bool:
-    """Every file of the frame exists and reads back (a sample's JSON parses, its .npz's index
-    and EXR's header open; an image's header opens): a frame a killed render left is never
-    taken for done. Files reach their names complete (renamed from a temporary name), so a
-    header is enough; the check is against files that something else cut short."""
+def frame_done(job: dict, frame: int, record=None, hashed=None) -> bool:
+    """Every file of the frame exists and is as the frame's record (``record``, its
+    ``digests``) says: the size and modification time it was written with, or the same
+    SHA-256 (``hashed``: frame_records.same_state's digests of this run). Without a record,
+    every file reads back (a sample's JSON parses, its .npz's index and EXR's header open; an
+    image's header opens). Files reach their names checked and whole, so a frame a killed
+    render left is never taken for done; the checks are against files changed since."""
     files = frame_files(job["output"], frame, job["samples"])
+    digests = (record or {}).get("digests") or {}
+    if all(path in digests for path in files):
+        return all(digests[path] is not None and same_state(path, digests[path], {} if hashed is None else hashed)
+                   for path in files)
     try:
         for path in files:
             if path.endswith(".json"):
@@ -143,6 +150,8 @@ def render_chunk(chunk: tuple, redo, job: dict, workers_by_host=None, stop=None)
             return _cancelled(record, attempt, a, b, worker, cancelled())
         if "error" in reply:
             record["error"] = reply["error"]
+            if reply.get("disk_full"):      # the record would not fit either; every chunk would fail so
+                raise DiskFull(reply["error"])
             write_json(attempt + ".json", record)
             raise RuntimeError(f"frames {a}-{b} on worker {worker}: {reply['error'][-800:]}")
     record["end"] = time.time()
@@ -254,7 +263,12 @@ def read_frame_records(path: str) -> list:
 
 
 def write_json(path: str, value) -> None:
+    """``value`` as ``path``, renamed into place whole; DiskFull when it does not fit."""
     tmp = f"{path}.{uuid.uuid4().hex[:8]}.part"
-    with open(tmp, "w") as f:
-        json.dump(value, f)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as f:
+            json.dump(value, f)
+        os.replace(tmp, path)
+    except OSError as e:
+        _remove_quietly(tmp)
+        raise no_room(path, e) or e from None

@@ -10,8 +10,10 @@ first when it is not, as when this runs as a plain module), and rendered with
 ``bpy.ops.render.render(write_still=True)``: the scene's own settings
 (``scene.tessera``, colour management, compositor) apply, with the options
 given here on top. The file format comes from the output's extension (.png,
-.exr, .tif/.tiff, .jpg/.jpeg). The file is never saved. The Tessera render
-report is printed. Exit codes: 0 written, 1 the render failed, 2 bad input.
+.exr, .tif/.tiff, .jpg/.jpeg); it is written to a temporary name, decoded in
+full and renamed into place, so a failed or short write (a full disk) leaves
+no file and exits 1. The .blend is never saved. The Tessera render report is
+printed. Exit codes: 0 written, 1 the render failed, 2 bad input.
 """
 from __future__ import annotations
 
@@ -23,7 +25,8 @@ import bpy
 
 from tessera_addon.session import InputError, ensure_registered, open_blend
 
-from .common import AA_MODES, exit_process, run_command, set_tessera_aa
+from .common import AA_MODES, exit_process, run_command, set_image_output, set_tessera_aa
+from .frame_output import blender_image
 from .render_frames import IMAGE_FORMATS as FORMATS   # extension -> (Blender file format, colour mode)
 OVERRIDES = ("lighting", "shading", "texture_filter", "threads")
 
@@ -57,6 +60,8 @@ def run(args):
         raise InputError(f"cannot write {args.output!r}: directory {os.path.dirname(out)!r} does not exist")
     if os.path.isdir(out):
         raise InputError(f"cannot write {args.output!r}: it is a directory")
+    if not os.access(os.path.dirname(out), os.W_OK):     # before the render, not after it
+        raise InputError(f"cannot write {args.output!r}: folder {os.path.dirname(out)!r} is not writable")
     for name in ("width", "height"):
         v = getattr(args, name)
         if v is not None and not 1 <= v <= 65536:
@@ -78,21 +83,12 @@ def run(args):
     set_tessera_aa(props, args.aa, args.aa_samples)
     r.engine = "TESSERA"
     fmt, mode = FORMATS[ext]
-    r.image_settings.file_format = fmt
-    r.image_settings.color_mode = mode
-    if fmt == "OPEN_EXR":
-        r.image_settings.color_depth = "32"
+    set_image_output(r, fmt, mode, "32" if fmt == "OPEN_EXR" else None)
     r.use_file_extension = False
-    r.filepath = out
-    before = os.stat(out).st_mtime_ns if os.path.exists(out) else None
     try:
-        bpy.ops.render.render(write_still=True)
-    except RuntimeError as e:
+        blender_image(r, out, lambda: bpy.ops.render.render(write_still=True), f"frame {scene.frame_current}")
+    except (RuntimeError, OSError) as e:      # OSError: the temporary file (tessera.post.DiskFull too)
         print(f"tessera render: render failed: {str(e).strip()}", file=sys.stderr)
-        return 1
-    if not os.path.isfile(out) or (before is not None and os.stat(out).st_mtime_ns == before):
-        print(f"tessera render: render failed: no image was written to {args.output!r} "
-              "(see the messages above)", file=sys.stderr)
         return 1
     w = r.resolution_x * r.resolution_percentage // 100
     h = r.resolution_y * r.resolution_percentage // 100

@@ -20,7 +20,8 @@ that has ``bpy``.) From a script, in a process of its own (bpy wants the main th
 Each frame is rendered by Blender's F12 path with the engine TESSERA (so the file's
 own settings, visibility and modifiers apply), with only the asked-for passes'
 view-layer flags on; a sample's files are written from core's arrays, not read back
-from Blender. Every file goes to a temporary name first and is renamed into place.
+from Blender. Every file goes to a temporary name first and is renamed into place once
+it is checked (frame_output); a full disk is an error naming the file.
 Everything is checked before the first render: a bad pass name, frame range or
 output pattern writes nothing. ``--report-file`` gets a JSON line per frame: where its
 time went (frame change, export, core render, Blender's share, file write) and core's
@@ -38,7 +39,10 @@ import sys
 import time
 from dataclasses import dataclass
 
-from . import frame_records
+from tessera.post import DiskFull, no_room
+
+from . import frame_inputs, frame_records
+from .frame_output import RenderError, digests, render_image, render_sample
 from .pass_table import PASS_TABLE, flags_off_and_on, parse_passes, sample_passes
 
 _HASHES = re.compile(r"#+")
@@ -65,6 +69,8 @@ class FrameDone:
     report: object      # tessera's RenderReport of the frame
     seconds: float      # the render and the writes, wall clock
     times: dict = dataclasses.field(default_factory=dict)   # seconds by step (frame_times)
+    digests: dict = dataclasses.field(default_factory=dict)   # path -> size and SHA-256 as written
+    inputs: dict = dataclasses.field(default_factory=dict)    # external file read -> SHA-256 (None: missing)
 
 
 def parse_frames(text) -> tuple:
@@ -190,16 +196,15 @@ class FrameRenderer:
             r.use_compositing = False      # the files come from core's arrays: Blender's post is wasted
             r.use_sequencer = False
         else:
+            from .common import set_image_output  # noqa: PLC0415 - as set_tessera_aa above
             fmt, mode = IMAGE_FORMATS[os.path.splitext(self.pattern)[1].lower()]
-            r.image_settings.file_format = fmt
-            r.image_settings.color_mode = mode
-            if fmt == "OPEN_EXR":
-                r.image_settings.color_depth = "32"
+            set_image_output(r, fmt, mode, "32" if fmt == "OPEN_EXR" else None)
             r.use_file_extension = False
         # the process's start-up, stated with the first frame it renders
         self.process = {"startup": frame_records.since_launch(started), "add-on register": ready - started,
                         "file open": opened - ready}
         self.rendered = 0
+        self.inputs = frame_inputs.InputDigests()
 
     def render(self, frames, log=None, report_file=None) -> list:
         import bpy  # noqa: PLC0415
@@ -228,70 +233,32 @@ class FrameRenderer:
                 scene.frame_set(number)
                 t_set = time.perf_counter()
                 if names:
-                    paths, written = _render_sample(bpy, dataset, names, stem, caught, self.writing, number)
+                    paths, written = render_sample(bpy, dataset, names, stem, caught, self.writing, number,
+                                                   sample_passes)
                 else:
-                    paths, written = _render_image(bpy, r, frame_path(self.pattern, number), caught, number)
+                    paths, written = render_image(bpy, r, frame_path(self.pattern, number), caught, number)
                 t_end = time.perf_counter()
                 times = frame_records.frame_times(t_set - t0, written - t_set, t_end - written)
-                done.append(FrameDone(number, paths, caught[-1][0].report, t_end - t0, times))
+                done.append(FrameDone(number, paths, caught[-1][0].report, t_end - t0, times, digests(paths),
+                                      self.inputs.digests(bpy, number)))
                 self.rendered += 1
                 if records is not None:
                     first = self.process if self.rendered == 1 else None
-                    records.write(json.dumps(frame_records.frame_record(done[-1], first)) + "\n")
-                    records.flush()
+                    try:
+                        records.write(json.dumps(frame_records.frame_record(done[-1], first)) + "\n")
+                        records.flush()
+                    except OSError as e:
+                        raise no_room(report_file, e) or RenderError(f"cannot write {report_file!r}: {e}") from None
                 if log is not None:
                     log(f"frame {number}: wrote {', '.join(paths)} in {done[-1].seconds:.2f} s")
         finally:
             engine.FRAME_LISTENERS.remove(listen)
             if records is not None:
-                records.close()
+                try:
+                    records.close()
+                except OSError:
+                    pass    # every line was flushed as it was written: a failure there has been raised
         return done
-
-
-def _render_sample(bpy, dataset, names, stem, caught, writing, number):
-    _render_operator(bpy, number, caught)
-    frame, core_scene, exported = caught[-1]
-    from tessera_addon.cryptomatte import name_as_blender  # noqa: PLC0415 - needs bpy
-    name_as_blender(frame, core_scene, exported)
-    rendered = time.perf_counter()
-    core, extra = sample_passes(names, frame, core_scene, exported)
-    os.makedirs(os.path.dirname(os.path.abspath(stem)), exist_ok=True)
-    return dataset.write_sample(stem, frame, core_scene.camera, extra=extra, only=core, **writing), rendered
-
-
-def _render_image(bpy, render, path, caught, number):
-    """Blender renders and writes the image (its colour management and file settings) to a
-    temporary name beside ``path``; renamed into place only once it is there."""
-    from tessera.post import _remove_quietly, _reserve_temp  # noqa: PLC0415
-
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = _reserve_temp(path, os.path.splitext(path)[1])
-    try:
-        os.truncate(tmp, 0)
-        render.filepath = tmp
-        _render_operator(bpy, number, caught, write_still=True)
-        rendered = time.perf_counter()
-        if os.path.getsize(tmp) == 0:
-            raise RenderError(f"frame {number}: Blender wrote no image (see the messages above)")
-        os.replace(tmp, path)
-    except BaseException:
-        _remove_quietly(tmp)
-        raise
-    # Blender writes the file after the engine returns: in frame_times it is Blender's share
-    return (path,), rendered
-
-
-def _render_operator(bpy, number, caught, write_still=False):
-    try:
-        bpy.ops.render.render(write_still=write_still)
-    except RuntimeError as e:
-        raise RenderError(f"frame {number}: {str(e).strip()}") from None
-    if not caught:
-        raise RenderError(f"frame {number}: the engine rendered no frame (see the messages above)")
-
-
-class RenderError(RuntimeError):
-    """A frame did not render (exit 1)."""
 
 
 def _apply(scene, settings, set_tessera_aa) -> None:
@@ -362,18 +329,14 @@ def run(args) -> int:
             check_output(args.output, frames, samples=bool(names))
         if not os.path.isfile(args.file):
             raise ValueError(f"{args.file!r}: no such file")
-        settings = settings_from_args(args)
-        if frames is None:
-            import bpy  # noqa: PLC0415 - the file's current frame, known once it is open
-            from tessera_addon.session import open_blend  # noqa: PLC0415
-            frames = (open_blend(args.file).frame_current,)
+        renderer = FrameRenderer(args.file, args.output, names, settings_from_args(args))
+        if frames is None:      # the file's current frame, known once it is open
+            frames = (renderer.scene.frame_current,)
             check_output(args.output, frames, samples=bool(names))
-            del bpy
-        done = render_frames(args.file, frames, args.output, names, settings, log=print,
-                             report_file=args.report_file)
+        done = renderer.render(frames, log=print, report_file=args.report_file)
     except ValueError as e:
         raise InputError(str(e)) from None
-    except RenderError as e:
+    except (RenderError, DiskFull) as e:
         print(f"tessera render: render failed: {e}", file=sys.stderr)
         return 1
     seconds = [f.seconds for f in done]

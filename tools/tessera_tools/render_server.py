@@ -6,8 +6,8 @@ so that a worker pays Blender's start-up and the file's opening once, not once a
 
 Requests come on stdin, a JSON line each: ``{"frames": "A-B", "report_file": PATH}``. Each
 gets one reply line on file descriptor N (stdout carries Blender's own messages):
-``{"done": [frames]}``, or ``{"error": "..."}`` when a frame did not render (the child
-goes on). The first line on N is ``{"ready": true}`` once the file is open, or
+``{"done": [frames]}``, or ``{"error": "...", "disk_full": bool}`` when a frame did not
+render or its files did not fit (the child goes on). The first line on N is ``{"ready": true}`` once the file is open, or
 ``{"error": ...}`` if it cannot be (the child then exits 2). End of stdin, SIGTERM, the
 parent's death (farm_child.stop_with_parent) or ``--idle-exit`` seconds without a request
 end it; a frame being written when it stops leaves no file behind (the temporary file is
@@ -19,6 +19,8 @@ import json
 import os
 import select
 import sys
+
+from tessera.post import DiskFull
 
 from .pass_table import parse_passes
 from .render_frames import FrameRenderer, RenderError, build_parser as render_parser, settings_from_args
@@ -41,6 +43,7 @@ def serve(args) -> int:
     from .farm_child import STOPPING, stop_with_parent  # noqa: PLC0415
 
     stop_with_parent()
+    sys.stdout = Unfailing(sys.stdout)    # the log sits beside the frames: a full disk must not end the child
     replies = os.fdopen(args.reply_fd, "w", buffering=1)
 
     def send(message: dict) -> None:
@@ -58,15 +61,39 @@ def serve(args) -> int:
         request = json.loads(line)
         try:
             done = renderer.render(request["frames"], log=print, report_file=request.get("report_file"))
-        except (RenderError, ValueError) as e:
+        except (RenderError, ValueError, DiskFull) as e:
             if STOPPING.is_set():       # the engine ended the frame on our SIGTERM: stop, not the next request
                 raise KeyboardInterrupt from None
             sys.stdout.flush()
-            send({"error": str(e)})
+            send({"error": str(e), "disk_full": isinstance(e, DiskFull)})
             continue
         sys.stdout.flush()
         send({"done": [f.number for f in done]})
     return 0
+
+
+class Unfailing:
+    """A text stream whose writes never raise: the child's log (its stdout) is written on
+    the output's disk, and a log line that does not fit is lost, while the frame's own
+    files, checked as they are written, say that the disk is full."""
+
+    def __init__(self, stream):
+        self.stream = stream
+
+    def write(self, text):
+        try:
+            return self.stream.write(text)
+        except OSError:
+            return len(text)
+
+    def flush(self):
+        try:
+            self.stream.flush()
+        except OSError:
+            pass
+
+    def __getattr__(self, name):
+        return getattr(self.stream, name)
 
 
 def requests(idle_exit: float):

@@ -77,6 +77,12 @@ cam.location, cam.rotation_euler = (3, -4, 2.5), (1.1, 0, 0.64)
 bpy.ops.mesh.primitive_cube_add(size=2)
 bpy.context.active_object.data.materials.append(material("Orange", (0.9, 0.4, 0.1))[0])
 bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "cube.blend"))
+# the same with a video output, as a user's file set up for an animation has
+fmt = s.render.image_settings
+if hasattr(fmt, "media_type"):
+    fmt.media_type = "VIDEO"        # Blender 5: an image format cannot be set on a video output
+fmt.file_format = "FFMPEG"
+bpy.ops.wm.save_as_mainfile(filepath=os.path.join(out, "video.blend"))
 
 # a lit diffuse plane under a point light
 s, cam = base((0.05, 0.05, 0.05))
@@ -225,7 +231,41 @@ def test_render_blend_options_and_exr(blends, tmp_path):
 def test_render_blend_errors(blends, tmp_path):
     done = tessera("render", tmp_path / "nowhere.blend", "-o", tmp_path / "out.png")
     assert done.returncode == 2 and "no such file" in done.stderr and "Traceback" not in done.stderr
-    done = tessera("render", blends / "cube.blend", "-o", tmp_path / "missing" / "out.png")
-    assert done.returncode == 2 and "does not exist" in done.stderr
+    (tmp_path / "a_file").write_text("")
+    done = tessera("render", blends / "cube.blend", "-o", tmp_path / "a_file" / "out.png")
+    assert done.returncode == 2 and "is a file, not a folder" in done.stderr and "Traceback" not in done.stderr
     done = tessera("render", blends / "cube.blend", "-o", tmp_path / "out.exr", "--backface-culling")
     assert done.returncode == 2 and "not available for a .blend" in done.stderr
+
+
+def test_a_single_image_into_a_missing_folder_makes_it_as_frames_do(blends, tmp_path):
+    out = tmp_path / "new folder" / "deeper" / "out.png"
+    done = tessera("render", blends / "cube.blend", "-o", out, "--width", 16, "--height", 12)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert image(out).shape[:2] == (12, 16)
+
+
+def test_a_file_with_a_video_output_is_compared_and_rendered_to_images(blends, tmp_path):
+    """The tools switch the output to still images in memory; the file keeps its video output."""
+    src = blends / "video.blend"
+    before = digest(src)
+    done = tessera("compare", src, "-o", tmp_path / "cmp.png")
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stdout[-2000:] + done.stderr[-2000:]
+    assert image(tmp_path / "cmp.png").shape[1] > 2 * W
+    for name in ("out.png", "out.exr"):
+        done = tessera("render", src, "-o", tmp_path / name)
+        assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+        assert image(tmp_path / name).shape[:2] == (H, W)
+    assert digest(src) == before
+
+
+@pytest.mark.parametrize("flags", [("--width", 1), ("--height", 3), ("--width", 70000)])
+def test_a_size_blender_cannot_render_is_refused_before_blender_starts(blends, tmp_path, flags):
+    """Blender clamps a side to 4 ... 65536 pixels without a word; the command says so instead."""
+    for command in (("render", blends / "cube.blend"), ("render", blends / "cube.blend", "--frames", "1-2"),
+                    ("compare", blends / "cube.blend")):
+        out = tmp_path / ("f_####.png" if "--frames" in command else "out.png")
+        done = tessera(*command, "-o", out, *flags)
+        assert done.returncode == 2, done.stdout[-1000:] + done.stderr[-1000:]
+        assert f"{flags[0]} {flags[1]}" in done.stderr and "4 to 65536" in done.stderr
+        assert "Traceback" not in done.stderr and not list(tmp_path.iterdir())

@@ -23,11 +23,13 @@ import sys
 
 import bpy
 
+from tessera.cli import BLENDER_MAX_SIZE, BLENDER_MIN_SIZE
 from tessera_addon.session import InputError, ensure_registered, open_blend
 
 from .common import AA_MODES, exit_process, run_command, set_image_output, set_tessera_aa
 from .frame_output import blender_image
 from .render_frames import IMAGE_FORMATS as FORMATS   # extension -> (Blender file format, colour mode)
+from .render_frames import check_output
 OVERRIDES = ("lighting", "shading", "texture_filter", "threads")
 
 
@@ -56,16 +58,16 @@ def run(args):
         raise InputError(f"cannot write {args.output!r}: unsupported extension {ext or '(none)'!r}; "
                            f"supported: {', '.join(FORMATS)}")
     out = os.path.abspath(args.output)
-    if not os.path.isdir(os.path.dirname(out)):
-        raise InputError(f"cannot write {args.output!r}: directory {os.path.dirname(out)!r} does not exist")
     if os.path.isdir(out):
         raise InputError(f"cannot write {args.output!r}: it is a directory")
-    if not os.access(os.path.dirname(out), os.W_OK):     # before the render, not after it
-        raise InputError(f"cannot write {args.output!r}: folder {os.path.dirname(out)!r} is not writable")
+    try:      # before the render, not after it; a missing folder is made, as --frames makes it
+        check_output(args.output, [0], samples=False)
+    except ValueError as e:
+        raise InputError(str(e)) from None
     for name in ("width", "height"):
         v = getattr(args, name)
-        if v is not None and not 1 <= v <= 65536:
-            raise InputError(f"--{name} {v} must be between 1 and 65536")
+        if v is not None and not BLENDER_MIN_SIZE <= v <= BLENDER_MAX_SIZE:
+            raise InputError(f"--{name} {v}: Blender renders {BLENDER_MIN_SIZE} to {BLENDER_MAX_SIZE} pixels a side")
     ensure_registered()
     scene = open_blend(args.file)
     r = scene.render
@@ -85,6 +87,7 @@ def run(args):
     fmt, mode = FORMATS[ext]
     set_image_output(r, fmt, mode, "32" if fmt == "OPEN_EXR" else None)
     r.use_file_extension = False
+    os.makedirs(os.path.dirname(out), exist_ok=True)
     try:
         blender_image(r, out, lambda: bpy.ops.render.render(write_still=True), f"frame {scene.frame_current}")
     except (RuntimeError, OSError) as e:      # OSError: the temporary file (tessera.post.DiskFull too)

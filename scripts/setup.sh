@@ -5,9 +5,15 @@
 # Both run the checkout: tessera (core/, its C kernels compiled into core/) and the measuring
 # tools (tools/, with the add-on of addon/) are installed editable, so an edit is tested as
 # it is; the tests refuse kernels older than their sources. The Blender extension bundles
-# the kernels as a stable-ABI (cp311-abi3) wheel, built into dist/ here.
+# the kernels as a stable-ABI (cp311-abi3) wheel, built into dist/ here. The kernels are
+# compiled once (setup.py keeps the binary in .kernel-cache/ by the sources' digest), while
+# the packages install: the wheel compiles them, both editable installs copy that binary.
+# Each step's seconds are printed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+START=$SECONDS
+STEP=$SECONDS
+step() { echo "setup: $1: $((SECONDS - STEP)) s"; STEP=$SECONDS; }
 
 PIP=(-m pip install -q --disable-pip-version-check)
 
@@ -39,17 +45,34 @@ if ! dpkg -s "${MESA[@]}" >/dev/null 2>&1; then
         echo "setup: please install ${MESA[*]} (Debian packages) for headless Blender" >&2
     fi
 fi
+step "system packages"
 
 [ -x .venv/bin/python ] || "$PY313" -m venv .venv
 [ -x .venv311/bin/python ] || "$PY311" -m venv .venv311
-.venv/bin/python "${PIP[@]}" -r requirements/build.txt -r requirements/blender.txt
-.venv311/bin/python "${PIP[@]}" -r requirements/build.txt -r requirements/lts.txt
-
+.venv/bin/python "${PIP[@]}" -r requirements/build.txt
+# The kernels compile (the wheel) while the environments' packages install: the two
+# overlap, the compile on a core of its own.
 rm -rf dist/tessera-*.whl build
-.venv/bin/python -m pip wheel -q --disable-pip-version-check --no-deps --no-build-isolation -w dist .
-# .venv311 last: its build of the kernels is the one in core/, loaded by both
+COMPILE_LOG="$(mktemp)"
+trap 'rm -f "$COMPILE_LOG" "$COMPILE_LOG.seconds"' EXIT
+( started=$SECONDS
+  .venv/bin/python -m pip wheel -q --disable-pip-version-check --no-deps --no-build-isolation -w dist . \
+      >"$COMPILE_LOG" 2>&1
+  echo $((SECONDS - started)) >"$COMPILE_LOG.seconds" ) &
+COMPILING=$!
+.venv/bin/python "${PIP[@]}" -r requirements/blender.txt
+step ".venv: Python packages (bpy 5.3 and the tools)"
+.venv311/bin/python "${PIP[@]}" -r requirements/build.txt -r requirements/lts.txt
+step ".venv311: Python packages (bpy 4.2)"
+if ! wait "$COMPILING" || [ ! -s "$COMPILE_LOG.seconds" ]; then
+    cat "$COMPILE_LOG" >&2
+    echo "setup: the kernels did not compile (above)" >&2
+    exit 1
+fi
+step "waiting for the kernels (their compile and the abi3 wheel: $(cat "$COMPILE_LOG.seconds") s, alongside)"
 for venv in .venv .venv311; do
     "$venv/bin/python" "${PIP[@]}" --no-deps --no-build-isolation -e . -e tools
 done
+step "editable installs (the kernels reused)"
 echo "setup: installed the checkout (core/ as tessera, tools/ as tessera_tools) editable into .venv" \
-     "(Python 3.13, bpy 5.3) and .venv311 (Python 3.11, bpy 4.2 LTS); $(ls dist/tessera-*-cp311-abi3-*.whl) built"
+     "(Python 3.13, bpy 5.3) and .venv311 (Python 3.11, bpy 4.2 LTS); $(ls dist/tessera-*-cp311-abi3-*.whl) built; $((SECONDS - START)) s in all"

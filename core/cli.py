@@ -222,7 +222,7 @@ def _goes_to_farm(args) -> bool:
 BLENDER_MIN_SIZE, BLENDER_MAX_SIZE = 4, 65536
 
 
-def _check_blend_size(args) -> None:
+def check_blend_size(args) -> None:
     """--width/--height of a .blend within what Blender renders, refused before Blender starts
     (it would clamp 1 to 4 and write a 4 x 4 image without a word)."""
     for flag in ("width", "height"):
@@ -233,7 +233,7 @@ def _check_blend_size(args) -> None:
 
 
 def _run_blend(args) -> int:
-    _check_blend_size(args)
+    check_blend_size(args)
     if _goes_to_farm(args):
         return _run_farm(args)
     if args.passes is not None:
@@ -276,7 +276,7 @@ def _run_farm(args) -> int:
 def _run_compare(args) -> int:
     if not _is_blend(args.scene):
         raise ValueError(f"cannot compare {args.scene!r}: not a .blend file")
-    _check_blend_size(args)
+    check_blend_size(args)
     names = ("eevee", "mode", "width", "height", "frame", "aa", "aa_samples", "texture_filter", "eevee_samples",
              "verbose")
     argv = ["-o", args.output, *option_flags(args, names), "--", args.scene]

@@ -253,24 +253,22 @@ def check_blend(path: str) -> None:
 
 
 def check_settings(args) -> None:
-    """The render options every worker would refuse, refused here once (tessera.RenderSettings'
-    rules)."""
-    from tessera.scene import MSAA_COUNTS, SSAA_COUNTS  # noqa: PLC0415
+    """The render options every worker would refuse, refused here once: Blender's size bounds
+    (tessera.cli's), then tessera.RenderSettings' own validation of the rest."""
+    import tessera  # noqa: PLC0415
+    from tessera.cli import check_blend_size  # noqa: PLC0415
 
-    for name in ("width", "height"):
-        value = getattr(args, name)
-        if value is not None and not 1 <= value <= 65536:
-            raise ValueError(f"--{name} {value}: must be between 1 and 65536")
-    if args.threads is not None and args.threads < 0:
-        raise ValueError(f"--threads {args.threads}: must be 0 (all cores) or more")
-    mode, samples = args.aa, args.aa_samples
-    if samples is not None:
-        mode = mode or ("MSAA" if samples > 1 else "NONE")
-        allowed = {"MSAA": MSAA_COUNTS, "SSAA": SSAA_COUNTS}.get(mode)
-        if allowed is not None and samples not in allowed:
-            raise ValueError(f"{mode} takes {', '.join(map(str, allowed))} samples, not {samples}")
-        # TAA's count is the add-on's rule (it needs bpy): a worker's render child refuses it,
-        # and the job ends at the first chunk (farm_child.CannotStart)
+    check_blend_size(args)
+    options = {name: getattr(args, name) for name in ("width", "height", "threads") if getattr(args, name) is not None}
+    mode = args.aa or ("MSAA" if (args.aa_samples or 1) > 1 else "NONE")
+    # TAA's count is the add-on's rule (it needs bpy): a worker's render child refuses it,
+    # and the job ends at the first chunk (farm_child.CannotStart)
+    if args.aa_samples is not None and mode != "TAA":
+        options.update(aa=mode, aa_samples=args.aa_samples)
+    try:
+        tessera.RenderSettings(**options)
+    except ValueError as e:
+        raise ValueError(str(e).removeprefix("render settings: ")) from None
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -222,14 +222,20 @@ def _goes_to_farm(args) -> bool:
 BLENDER_MIN_SIZE, BLENDER_MAX_SIZE = 4, 65536
 
 
+def blend_size_error(flag: str, value: int) -> str:
+    """What is wrong with a --width or --height Blender cannot render."""
+    bound = (f"below Blender's minimum of {BLENDER_MIN_SIZE}" if value < BLENDER_MIN_SIZE
+             else f"above Blender's maximum of {BLENDER_MAX_SIZE}")
+    return f"--{flag} {value}: {bound} pixels a side (Blender renders {BLENDER_MIN_SIZE} to {BLENDER_MAX_SIZE})"
+
+
 def check_blend_size(args) -> None:
     """--width/--height of a .blend within what Blender renders, refused before Blender starts
     (it would clamp 1 to 4 and write a 4 x 4 image without a word)."""
     for flag in ("width", "height"):
         value = getattr(args, flag, None)
         if value is not None and not BLENDER_MIN_SIZE <= value <= BLENDER_MAX_SIZE:
-            raise ValueError(f"--{flag} {value}: Blender renders {BLENDER_MIN_SIZE} to {BLENDER_MAX_SIZE} "
-                             "pixels a side")
+            raise ValueError(blend_size_error(flag, value))
 
 
 def _run_blend(args) -> int:

@@ -303,7 +303,7 @@ def test_a_kill_of_the_command_stops_its_renders_at_once_and_leaves_nothing(tmp_
 
 def test_bad_farm_options_are_clear_errors(tmp_path):
     for argv, message in ((["--workers", 2, "--scheduler", "tcp://127.0.0.1:1"], "not both"),
-                          (["--width", 0], "--width 0: Blender renders 4 to 65536 pixels a side"),
+                          (["--width", 0], "--width 0: below Blender's minimum of 4 pixels a side"),
                           (["--aa", "MSAA", "--aa-samples", 3], "aa_samples 3 must be one of (1, 2, 4, 8, 16) for MSAA"),
                           (["--report-file", tmp_path / "r.jsonl"], "frames.jsonl"),
                           (["--workers", 0], "at least 1"), (["--chunk", 0], "at least 1"),

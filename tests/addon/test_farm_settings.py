@@ -15,8 +15,8 @@ def args(**given):
 
 
 @pytest.mark.parametrize("given, message", [
-    (dict(width=1), "--width 1: Blender renders 4 to 65536"),
-    (dict(height=70000), "--height 70000: Blender renders 4 to 65536"),
+    (dict(width=1), "--width 1: below Blender's minimum of 4"),
+    (dict(height=70000), "--height 70000: above Blender's maximum of 65536"),
     (dict(threads=-1), "threads -1 must be an integer >= 0"),
     (dict(aa="MSAA", aa_samples=3), "aa_samples 3 must be one of (1, 2, 4, 8, 16) for MSAA"),
     (dict(aa="SSAA", aa_samples=8), "for SSAA"),

@@ -23,7 +23,7 @@ import sys
 
 import bpy
 
-from tessera.cli import BLENDER_MAX_SIZE, BLENDER_MIN_SIZE
+from tessera.cli import BLENDER_MAX_SIZE, BLENDER_MIN_SIZE, blend_size_error
 from tessera_addon.session import InputError, ensure_registered, open_blend
 
 from .common import AA_MODES, exit_process, run_command, set_image_output, set_tessera_aa
@@ -67,7 +67,7 @@ def run(args):
     for name in ("width", "height"):
         v = getattr(args, name)
         if v is not None and not BLENDER_MIN_SIZE <= v <= BLENDER_MAX_SIZE:
-            raise InputError(f"--{name} {v}: Blender renders {BLENDER_MIN_SIZE} to {BLENDER_MAX_SIZE} pixels a side")
+            raise InputError(blend_size_error(name, v))
     ensure_registered()
     scene = open_blend(args.file)
     r = scene.render

@@ -1,5 +1,5 @@
 """Frame ranges: frames per second of one plain ``bpy.ops.render.render(animation=True)``
-process and of ``tessera render FILE.blend --frames`` (tessera_tools.farm) on one and two
+process and of ``tessera render FILE.blend --frames`` (tessera_farm) on one and two
 local workers and on one worker of a running Dask cluster, on the same animation, with
 where a frame's time goes.
 
@@ -119,7 +119,7 @@ def run(config, args, address, tmp) -> dict:
     else:
         where = {"1 local worker": ["--workers", "1"], "2 local workers": ["--workers", "2"],
                  "1 Dask worker": ["--scheduler", address]}[config]
-        argv = [sys.executable, "-m", "tessera_tools.farm", args.blend, "--frames", f"{args.first}-{args.last}",
+        argv = [sys.executable, "-m", "tessera_farm", args.blend, "--frames", f"{args.first}-{args.last}",
                 "--chunk", str(args.chunk), *where, *look, "-o", os.path.join(out, "f_####.png")]
     start = time.perf_counter()
     done = subprocess.run(argv, capture_output=True, text=True, env=env, cwd=REPO)

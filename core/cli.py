@@ -3,16 +3,18 @@
 ``tessera render`` without a scene renders the built-in demo here. A .blend
 file (``tessera render FILE.blend``, ``tessera compare FILE.blend``) needs
 Blender: this module never imports bpy; it checks that the interpreter could
-(``importlib.util.find_spec``) and runs the measuring tool in a separate
-process of the same interpreter, ``python -m tessera_tools.render_blend``,
-``tessera_tools.compare`` or ``tessera_tools.aa_study`` (``tessera report``),
-whose output and exit code pass through. ``--frames`` of a .blend goes to
-``tessera_tools.farm`` with the command line as given, so the farm's own options
-(SLURM's, listed by ``python -m tessera_tools.farm --help``) pass through too.
+(``importlib.util.find_spec``) and runs the Blender-side command in a separate
+process of the same interpreter (``python -m``: render-blend, render-frames,
+compare, report), whose output and exit code pass through; the tools' package
+names each command's module (entry points ``tessera.blender_commands``), so this
+module names none. ``--frames`` of a .blend goes to the farm (``tessera_farm``,
+also the ``tessera-farm`` command) with the command line as given, so the farm's
+own options (SLURM's, listed by ``tessera-farm --help``) pass through too.
 """
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import importlib.util
 import os
 import subprocess
@@ -75,14 +77,14 @@ def _add_render(commands) -> None:
     p.add_argument("--frames", default=None, metavar="A-B",
                    help="frames of a .blend (N or A-B): the -o pattern's #### becomes the frame number; images "
                         "by its extension, or with --passes data-set samples (.exr, .npz, .json). Rendered by "
-                        "local worker processes, or a Dask cluster (tessera_tools.farm); the same command "
+                        "local worker processes, or a Dask cluster (tessera_farm); the same command "
                         "again resumes")
     p.add_argument("--workers", type=int, default=None,
                    help="--frames on this many local worker processes (default: cores / 2)")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="--frames on an existing Dask cluster instead")
     p.add_argument("--slurm-jobs", type=int, default=None, metavar="N",
-                   help="--frames on N SLURM jobs (dask-jobqueue; more options: python -m tessera_tools.farm --help)")
+                   help="--frames on N SLURM jobs (dask-jobqueue; more options: tessera-farm --help)")
     p.add_argument("--chunk", type=int, default=None, help="frames per task (default: 4)")
     p.add_argument("--lighting", choices=LIGHTING_MODES, default=None, help="(default: BLINN_PHONG)")
     p.add_argument("--shading", choices=SHADING_MODES, default=None, help="(default: PHONG)")
@@ -137,12 +139,12 @@ def _add_compare(commands) -> None:
 
 
 def _run_report(args) -> int:
-    return run_blender_module("tessera_tools.aa_study", args.report_args)
+    return run_blender_command("report", args.report_args)
 
 
 def _add_report(commands) -> None:
     # Listed for `tessera --help`; main() passes the report's arguments through
-    # untouched (tessera_tools.aa_study parses them and answers --help).
+    # untouched (the report command parses them and answers --help).
     commands.add_parser(
         "report", add_help=False,
         help="anti-aliasing and texture filtering on the sample scenes: error against run time",
@@ -175,17 +177,32 @@ def blender_available() -> bool:
     return _find("bpy")
 
 
-def run_blender_module(module: str, argv: Sequence[str], replace: bool = False) -> int:
-    """``python -m <module> argv`` in a child process of this interpreter; its exit code.
+# The Blender-side commands are a plugin table: the tools' package names the module of each
+# (its entry points "tessera.blender_commands"), so the core names none of them.
+COMMANDS_GROUP = "tessera.blender_commands"
+
+
+def blender_command_module(command: str) -> str:
+    """The module that runs Blender-side ``command`` (compare, report, render-blend,
+    render-frames, farm), from the installed tools' entry points; ValueError if none is."""
+    found = importlib.metadata.entry_points(group=COMMANDS_GROUP, name=command)
+    if not found:
+        raise ValueError(f"the Blender-side commands (tessera_tools, tessera_farm) are not installed beside "
+                         f"tessera, so {command!r} is not available; install them from the checkout: "
+                         "pip install -e tools (scripts/setup.sh does)")
+    return next(iter(found)).value
+
+
+def run_blender_command(command: str, argv: Sequence[str], replace: bool = False) -> int:
+    """Blender-side ``command`` (blender_command_module) in a child process of this interpreter
+    (``python -m``); its exit code.
 
     The child's output and errors go straight to this process's stdout and stderr.
-    ``replace``: this process becomes the module (exec), so that a signal sent to it (Ctrl-C,
-    a kill) reaches the module itself, which handles it (the farm cancels its job)."""
+    ``replace``: this process becomes the command (exec), so that a signal sent to it (Ctrl-C,
+    a kill) reaches the command itself, which handles it (the farm cancels its job)."""
     if not blender_available():
         raise ValueError(BLENDER_NEEDED)
-    if not _find("tessera_tools"):
-        raise ValueError("the measuring tools (tessera_tools) are not installed beside tessera; install them "
-                         "from the checkout: pip install -e tools (scripts/setup.sh does)")
+    module = blender_command_module(command)
     sys.stdout.flush()
     sys.stderr.flush()
     if replace:
@@ -250,7 +267,7 @@ def _run_blend(args) -> int:
     argv = ["-o", args.output, *option_flags(
         args, ("frame", "width", "height", "lighting", "shading", "aa", "aa_samples", "texture_filter", "threads")),
         "--", args.scene]
-    return run_blender_module("tessera_tools.render_blend", argv)
+    return run_blender_command("render-blend", argv)
 
 
 def _demo_only(args) -> None:
@@ -261,22 +278,22 @@ def _demo_only(args) -> None:
 
 
 def _run_frames(args) -> int:
-    """--passes on a .blend's one frame: a data-set sample (tessera_tools.render_frames)."""
+    """--passes on a .blend's one frame: a data-set sample (the render-frames command)."""
     _demo_only(args)
     argv = ["-o", args.output, "--passes", args.passes, *option_flags(
         args, ("frame", "passes_only", "exr_compression", "width", "height", "lighting", "shading", "aa",
                "aa_samples", "texture_filter", "threads")), "--", args.scene]
-    return run_blender_module("tessera_tools.render_frames", argv)
+    return run_blender_command("render-frames", argv)
 
 
 def _run_farm(args) -> int:
-    """--frames of a .blend: tessera_tools.farm with the command line as given."""
+    """--frames of a .blend: the farm with the command line as given."""
     _demo_only(args)
     if args.frames is None:
         raise ValueError("--workers, --scheduler, --slurm-jobs, --chunk: only with --frames A-B")
     if "-o" not in args.raw and "--output" not in args.raw and not any(a.startswith("--output=") for a in args.raw):
         raise ValueError("--frames: give the output pattern, -o out/frame_####.png (#### = the frame number)")
-    return run_blender_module("tessera_tools.farm", args.raw, replace=True)
+    return run_blender_command("farm", args.raw, replace=True)
 
 
 def _run_compare(args) -> int:
@@ -286,7 +303,7 @@ def _run_compare(args) -> int:
     names = ("eevee", "mode", "width", "height", "frame", "aa", "aa_samples", "texture_filter", "eevee_samples",
              "verbose")
     argv = ["-o", args.output, *option_flags(args, names), "--", args.scene]
-    return run_blender_module("tessera_tools.compare", argv)
+    return run_blender_command("compare", argv)
 
 
 def _run_render(args) -> int:

@@ -1,3 +1,4 @@
+import importlib.util
 import subprocess
 import sys
 
@@ -142,10 +143,19 @@ def test_version_and_help(capsys):
 def test_report_arguments_pass_through_to_the_blender_side(monkeypatch):
     from tessera import cli
     seen = []
-    monkeypatch.setattr(cli, "run_blender_module", lambda module, argv: seen.append((module, argv)) or 0)
+    monkeypatch.setattr(cli, "run_blender_command", lambda command, argv: seen.append((command, argv)) or 0)
     assert cli.main(["report", "--runs", "1", "--scenes", "thin_wires", "--help"]) == 0
-    assert seen == [("tessera_tools.aa_study", ["--runs", "1", "--scenes", "thin_wires", "--help"])]
+    assert seen == [("report", ["--runs", "1", "--scenes", "thin_wires", "--help"])]
     assert "report" in cli.build_parser().format_help()
+
+
+def test_each_blender_side_command_is_found_by_name_and_a_missing_one_is_a_clear_error():
+    from tessera import cli
+    for command in ("compare", "report", "render-blend", "render-frames", "farm"):
+        module = cli.blender_command_module(command)
+        assert importlib.util.find_spec(module) is not None, (command, module)
+    with pytest.raises(ValueError, match="'bake' is not available; install them from the checkout"):
+        cli.blender_command_module("bake")
 
 
 class Exec(Exception):
@@ -166,10 +176,10 @@ def test_frames_of_a_blend_become_the_farm_as_given_and_one_sample_goes_to_rende
               "--slurm-jobs", "3", "--slurm-cpus", "4", "-o", "out/frame_####.exr"]
     with pytest.raises(Exec) as became:
         main(frames)
-    assert became.value.args == (sys.executable, [sys.executable, "-m", "tessera_tools.farm", *frames[1:]])
+    assert became.value.args == (sys.executable, [sys.executable, "-m", "tessera_farm", *frames[1:]])
     with pytest.raises(Exec) as became:
         main(["render", "a.blend", "--frames", "1-24", "-o", "out/f_####.png"])
-    assert became.value.args[1] == [sys.executable, "-m", "tessera_tools.farm", "a.blend", "--frames", "1-24",
+    assert became.value.args[1] == [sys.executable, "-m", "tessera_farm", "a.blend", "--frames", "1-24",
                                     "-o", "out/f_####.png"]
     assert main(["render", "a.blend", "--passes", "depth", "--frame", "3", "-o", "one.exr"]) == 0
     assert calls == [[sys.executable, "-m", "tessera_tools.render_frames", "-o", "one.exr", "--passes", "depth",

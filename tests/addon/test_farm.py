@@ -1,4 +1,4 @@
-"""``tessera render FILE.blend --frames A-B`` over worker processes (tessera_tools.farm):
+"""``tessera render FILE.blend --frames A-B`` over worker processes (tessera_farm):
 local workers (a Dask LocalCluster), a real ``dask scheduler`` with two ``dask worker``
 processes, one of them killed mid-job, and a client killed mid-job. Every frame is
 bit-identical to a one-process render, nothing half-written stays, nothing is rendered
@@ -156,7 +156,7 @@ def end(processes):
 def test_a_worker_killed_mid_job_loses_nothing_and_renders_nothing_twice(tmp_path):
     out, ref, log = tmp_path / "farm", tmp_path / "one", open(tmp_path / "cluster.log", "wb")
     sched_file = tmp_path / "scheduler.json"
-    # one chunk at a time per worker, the rest on the scheduler (tessera_tools.farm_cluster.DASK_CONFIG)
+    # one chunk at a time per worker, the rest on the scheduler (tessera_farm.clusters.DASK_CONFIG)
     env = dict(os.environ, DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION="1.0")
     cluster = [dask("scheduler", "--host", "127.0.0.1", "--port", 0, "--dashboard-address", "127.0.0.1:0",
                     "--scheduler-file", sched_file, log=log, env=env)]
@@ -212,7 +212,7 @@ def test_a_worker_killed_mid_job_loses_nothing_and_renders_nothing_twice(tmp_pat
 def test_a_client_killed_mid_job_stops_its_work_and_the_rerun_renders_only_the_missing_frames(tmp_path):
     out = tmp_path / "farm"
     look = ["--aa-samples", 16, "--width", 480, "--height", 360]
-    argv = [sys.executable, "-m", "tessera_tools.farm", TURNTABLE, "--frames", "1-24", "--chunk", 2, "--workers", 2,
+    argv = [sys.executable, "-m", "tessera_farm", TURNTABLE, "--frames", "1-24", "--chunk", 2, "--workers", 2,
             *look, "-o", out / "f_####.png"]
     with open(tmp_path / "first.log", "w") as log:
         client = subprocess.Popen(list(map(str, argv)), cwd=REPO, stdout=log, stderr=subprocess.STDOUT,
@@ -263,7 +263,7 @@ def render_children(output) -> list:
             argv = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if b"tessera_tools.render_server" in argv and str(output).encode() in argv and alive(int(pid)):
+        if b"tessera_farm.render_server" in argv and str(output).encode() in argv and alive(int(pid)):
             found.append(int(pid))
     return found
 

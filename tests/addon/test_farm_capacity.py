@@ -1,12 +1,12 @@
-"""How many local workers ``tessera render --frames --workers N`` starts (tessera_tools.farm_capacity):
+"""How many local workers ``tessera render --frames --workers N`` starts (tessera_farm.capacity):
 at most one a core, and as many as the available memory holds of one worker as measured (a
 real render child with the file open, and a Dask worker's process); the command says what
 was asked and what was started."""
 import re
 
 from child_runs import REPO, tessera
-from tessera_tools import farm, farm_capacity
-from tessera_tools.farm_task import cpus
+from tessera_farm import capacity as farm_capacity, job as farm
+from tessera_farm.task import cpus
 
 TURNTABLE = REPO / "sample_blends" / "turntable.blend"
 GIB = 2 ** 30

@@ -1,4 +1,4 @@
-"""What a frame read, recorded and checked on resume (tessera_tools.frame_inputs, farm_resume):
+"""What a frame read, recorded and checked on resume (tessera_tools.frame_inputs, tessera_farm.resume):
 a texture file edited between two runs of the same command renders the frames that read it
 again, and the command names the file; an untouched one keeps them. And a single data-set
 sample (no --frame) opens the file once the add-on is registered, its .npz deflated."""

@@ -5,7 +5,7 @@ import argparse
 import pytest
 import tessera
 
-from tessera_tools.farm import check_settings
+from tessera_farm.job import check_settings
 
 BASE = dict(width=None, height=None, threads=None, aa=None, aa_samples=None)
 

@@ -1,5 +1,5 @@
-"""The farm's rules one by one, with real processes and files (tessera_tools.farm_task,
-farm, farm_progress): which frames count as done, which files are temporaries, an
+"""The farm's rules one by one, with real processes and files (tessera_farm.task,
+job, progress): which frames count as done, which files are temporaries, an
 earlier attempt's render child stopped, a render child that stops itself when its
 parent dies, the chunks, the progress line, and the SLURM job script."""
 import io
@@ -15,8 +15,8 @@ import pytest
 from child_runs import REPO
 
 from tessera import post
-from tessera_tools import farm, farm_child, farm_task
-from tessera_tools.farm_progress import Progress
+from tessera_farm import child as farm_child, job as farm, task as farm_task
+from tessera_farm.progress import Progress
 
 
 def job(tmp_path, samples=True, ext=".exr"):
@@ -70,7 +70,7 @@ def test_temporaries_are_the_post_writers_hidden_names_of_the_frame_only(tmp_pat
 def fake_render_child(output):
     """A process whose command line is a render child's of ``output`` (it only sleeps)."""
     return subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)", "-m",
-                             "tessera_tools.render_server", "x.blend", "-o", output])
+                             "tessera_farm.render_server", "x.blend", "-o", output])
 
 
 def test_an_earlier_attempts_child_still_rendering_here_is_stopped_first(tmp_path):
@@ -95,7 +95,7 @@ def test_an_earlier_attempts_child_still_rendering_here_is_stopped_first(tmp_pat
 CHILD = r'''
 import os, sys, time
 sys.path.insert(0, sys.argv[1])
-from tessera_tools.farm_child import stop_with_parent
+from tessera_farm.child import stop_with_parent
 stop_with_parent(poll=0.05)
 print(os.getpid(), flush=True)
 try:
@@ -143,7 +143,7 @@ def test_the_progress_line_has_the_count_rate_and_eta():
 def test_the_slurm_job_script_asks_for_the_cpus_and_runs_one_thread(tmp_path):
     blend = tmp_path / "a.blend"
     blend.write_bytes(b"BLENDER")
-    done = subprocess.run([sys.executable, "-m", "tessera_tools.farm", str(blend), "--frames", "1-100", "-o",
+    done = subprocess.run([sys.executable, "-m", "tessera_farm", str(blend), "--frames", "1-100", "-o",
                            str(tmp_path / "out" / "f_####.png"), "--slurm-jobs", "8", "--slurm-cpus", "4",
                            "--slurm-memory", "6GiB", "--slurm-walltime", "02:00:00", "--slurm-queue", "cpu",
                            "--slurm-account", "vision", "--slurm-directive=--constraint=avx2",

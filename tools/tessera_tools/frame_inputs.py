@@ -1,6 +1,6 @@
 """The external files a frame reads, with their state (frame_records.file_state), for the
 frame's record: a resumed job renders a frame again when one of them has changed since
-(farm_resume), as it does for a changed .blend.
+(tessera_farm.resume), as it does for a changed .blend.
 
 What counts: every file the .blend points to outside itself (``bpy.utils.blend_paths``:
 linked libraries, images, caches such as Alembic or USD files, volumes, fonts, sounds,

@@ -3,7 +3,7 @@ image is written to a temporary name beside its path, decoded in full (Blender's
 "Saved" after a short write) and only then renamed into place; a data-set sample's files are
 written by tessera.dataset, which checks their sizes. Each file's size and SHA-256 go into the
 frame's record (``digests``), against which a resumed job checks what is on disk
-(farm_resume).
+(tessera_farm.resume).
 
 A write that runs out of room raises tessera.post.DiskFull naming the file; any other
 failure to render or to write is a RenderError. Needs bpy only where it renders.

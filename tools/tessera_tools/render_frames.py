@@ -26,7 +26,7 @@ Everything is checked before the first render: a bad pass name, frame range or
 output pattern writes nothing. ``--report-file`` gets a JSON line per frame: where its
 time went (frame change, export, core render, Blender's share, file write) and core's
 render report. ``tessera render FILE.blend --frames`` runs FrameRenderer in a farm
-worker's render child (tessera_tools.render_server), kept from chunk to chunk.
+worker's render child (tessera_farm.render_server), kept from chunk to chunk.
 """
 from __future__ import annotations
 

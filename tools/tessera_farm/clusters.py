@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 from tessera.post import DiskFull
 
-from .farm_child import CannotStart, close_render_children, stop_render_children
-from .farm_task import cpus, render_chunk
+from .child import CannotStart, close_render_children, stop_render_children
+from .task import cpus, render_chunk
 
 # One chunk per worker thread on the worker, the rest kept on the scheduler: a chunk queued
 # on a worker that dies would be counted as a failure it never started. A scheduler started
@@ -33,7 +33,7 @@ DASK_CONFIG = {"distributed.scheduler.worker-saturation": 1.0}
 
 
 def add_arguments(p) -> None:
-    g = p.add_argument_group("where the frames are rendered (tessera_tools.farm_cluster)")
+    g = p.add_argument_group("where the frames are rendered (tessera_farm.clusters)")
     g.add_argument("--workers", type=int,
                    help=f"local worker processes (default: cores / 2 = {default_workers()}; 1 needs no Dask)")
     g.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask scheduler")
@@ -62,7 +62,7 @@ class Where:
     description: str
     start: object                        # () -> an executor (Serial or DaskExecutor)
     threads_per_worker: object = None    # Tessera's threads when known here; None: each worker's own
-    local_workers: int = 0               # local Dask workers asked for (farm_capacity caps them)
+    local_workers: int = 0               # local Dask workers asked for (capacity.py caps them)
     starts: bool = True                  # whether start() starts the cluster (else it connects to one)
 
 

@@ -1,6 +1,6 @@
 """A farm worker's render child, seen from both sides: the worker keeps one per task thread
 (``RenderServer``: started, asked for chunks, stopped), and the child keeps the rules of
-stopping (``stop_with_parent``). The child is ``python -m tessera_tools.render_server``; it
+stopping (``stop_with_parent``). The child is ``python -m tessera_farm.render_server``; it
 talks on its stdin (requests) and a pipe of its own (replies), since stdout carries
 Blender's messages. This module never imports bpy.
 """
@@ -27,7 +27,7 @@ class CannotStart(RuntimeError):
 
 
 class RenderServer:
-    """A task thread's render child (tessera_tools.render_server), kept from chunk to chunk of
+    """A task thread's render child (tessera_farm.render_server), kept from chunk to chunk of
     one job: one per thread of this process (a Dask worker runs a task a thread). A child that
     fails, is stopped or belongs to another job (or thread count) is replaced."""
     by_thread: dict = {}
@@ -37,7 +37,7 @@ class RenderServer:
         os.makedirs(folder, exist_ok=True)
         self.log_path = os.path.join(folder, f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:6]}.log")
         read_end, write_end = os.pipe()
-        argv = [sys.executable, "-m", "tessera_tools.render_server", job["blend"], "-o", job["output"],
+        argv = [sys.executable, "-m", "tessera_farm.render_server", job["blend"], "-o", job["output"],
                 "--threads", str(threads), "--reply-fd", str(write_end), *job["render_args"]]
         env = dict(os.environ, TESSERA_LAUNCHED=repr(time.time()))
         with open(self.log_path, "ab") as log:

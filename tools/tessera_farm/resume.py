@@ -1,4 +1,4 @@
-"""Which frames of a range a farm job keeps when the same command runs again (tessera_tools.farm).
+"""Which frames of a range a farm job keeps when the same command runs again (tessera_farm.job).
 
 Every job beside the output leaves per-frame records (frame_records); the newest record of a
 frame says which job's settings wrote it, what its files were (size, time, SHA-256) and what
@@ -13,9 +13,10 @@ import hashlib
 import json
 import os
 
-from .farm_task import JOB_FOLDER, attempts, frame_done, read_frame_records
-from .frame_records import same_state
-from .render_frames import frame_files
+from tessera_tools.frame_records import same_state
+from tessera_tools.render_frames import frame_files
+
+from .task import JOB_FOLDER, attempts, frame_done, read_frame_records
 
 # What decides a frame's files: jobs that differ only in their range, threads or chunk share frames.
 PIXEL_KEYS = ("blend", "blend_sha256", "tessera", "output", "samples", "render_args")

@@ -1,7 +1,7 @@
 """A farm worker's render child: the .blend opened once, then chunk after chunk on request,
 so that a worker pays Blender's start-up and the file's opening once, not once a chunk.
 
-    python -m tessera_tools.render_server FILE.blend -o PATTERN [--passes ...] [render options]
+    python -m tessera_farm.render_server FILE.blend -o PATTERN [--passes ...] [render options]
         --reply-fd N [--idle-exit SECONDS]
 
 Requests come on stdin, a JSON line each: ``{"frames": "A-B", "report_file": PATH}``. Each
@@ -9,7 +9,7 @@ gets one reply line on file descriptor N (stdout carries Blender's own messages)
 ``{"done": [frames]}``, or ``{"error": "...", "disk_full": bool}`` when a frame did not
 render or its files did not fit (the child goes on). The first line on N is ``{"ready": true}`` once the file is open, or
 ``{"error": ...}`` if it cannot be (the child then exits 2). End of stdin, SIGTERM, the
-parent's death (farm_child.stop_with_parent) or ``--idle-exit`` seconds without a request
+parent's death (child.stop_with_parent) or ``--idle-exit`` seconds without a request
 end it; a frame being written when it stops leaves no file behind (the temporary file is
 removed; the frame is rendered again by whoever takes the chunk next).
 """
@@ -22,15 +22,15 @@ import sys
 
 from tessera.post import DiskFull
 
-from .pass_table import parse_passes
-from .render_frames import FrameRenderer, RenderError, build_parser as render_parser, settings_from_args
+from tessera_tools.pass_table import parse_passes
+from tessera_tools.render_frames import FrameRenderer, RenderError, build_parser as render_parser, settings_from_args
 
 IDLE_EXIT_SECONDS = 600.0
 
 
 def build_parser():
     p = render_parser()
-    p.prog = "python -m tessera_tools.render_server"
+    p.prog = "python -m tessera_farm.render_server"
     p.add_argument("--reply-fd", type=int, required=True, help="the file descriptor replies are written to")
     p.add_argument("--idle-exit", type=float, default=IDLE_EXIT_SECONDS,
                    help="exit after this many seconds without a request (default: %(default)s)")
@@ -40,7 +40,7 @@ def build_parser():
 def serve(args) -> int:
     from tessera_addon.session import InputError  # noqa: PLC0415
 
-    from .farm_child import STOPPING, stop_with_parent  # noqa: PLC0415
+    from .child import STOPPING, stop_with_parent  # noqa: PLC0415
 
     stop_with_parent()
     sys.stdout = Unfailing(sys.stdout)    # the log sits beside the frames: a full disk must not end the child
@@ -114,10 +114,10 @@ def requests(idle_exit: float):
 
 
 def main(argv=None) -> int:
-    from .common import run_command  # noqa: PLC0415
+    from tessera_tools.common import run_command  # noqa: PLC0415
     return run_command("render", serve, build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":
-    from .common import exit_process
+    from tessera_tools.common import exit_process
     exit_process(main())

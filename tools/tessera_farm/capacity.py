@@ -14,8 +14,8 @@ from __future__ import annotations
 import importlib
 import tempfile
 
-from .farm_child import RenderServer, close_render_children
-from .farm_task import cpus
+from .child import RenderServer, close_render_children
+from .task import cpus
 
 MEMORY_SHARE = 0.75
 GIB = 2 ** 30
@@ -46,7 +46,7 @@ def process_memory(pid="self", field: str = "VmRSS") -> int:
 def measure_worker(job: dict, threads: int) -> int:
     """The bytes of one worker: a render child started with the job's file and settings (its
     peak once the file is open) and a Dask worker process (this process's RSS, distributed
-    imported). farm_child.CannotStart if the child cannot open the file."""
+    imported). child.CannotStart if the child cannot open the file."""
     importlib.import_module("distributed")      # a Dask worker has it loaded: measured with it
     with tempfile.TemporaryDirectory(prefix="tessera-measure-") as folder:
         try:

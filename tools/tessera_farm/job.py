@@ -1,21 +1,21 @@
 """A frame range of a .blend over worker processes: ``tessera render FILE.blend --frames A-B
 -o out/frame_####.png`` (images) or ``--passes ... -o out/frame_####.exr`` (data-set samples).
 
-    python -m tessera_tools.farm FILE.blend --frames A-B -o PATTERN [--passes P]
+    python -m tessera_farm FILE.blend --frames A-B -o PATTERN [--passes P]
         [--workers N | --scheduler tcp://HOST:PORT | --slurm-jobs N ...] [--chunk K]
         [render_frames' options]
 
-Where the chunks run (tessera_tools.farm_cluster): one local worker, this process's own
+Where the chunks run (tessera_farm.clusters): one local worker, this process's own
 children one after another (no scheduler is needed); N local workers, a Dask LocalCluster
 of N one-thread processes (at most one a core and as many as the memory holds:
-tessera_tools.farm_capacity); ``--scheduler``, an existing Dask cluster; ``--slurm-jobs``,
+tessera_farm.capacity); ``--scheduler``, an existing Dask cluster; ``--slurm-jobs``,
 dask-jobqueue's SLURMCluster. A chunk of ``--chunk`` frames is one task
-(tessera_tools.farm_task.render_chunk), rendered by the worker's render child
-(tessera_tools.render_server), which opens the file once and is kept from chunk to chunk.
+(tessera_farm.task.render_chunk), rendered by the worker's render child
+(tessera_farm.render_server), which opens the file once and is kept from chunk to chunk.
 
 The job: a manifest (the .blend's SHA-256, Tessera's version, the settings, the frames) in
 ``OUT/.tessera-job/<id>/`` before the first task; frames already done are skipped, so the
-same command again resumes (tessera_tools.farm_resume: a frame whose files no longer match
+same command again resumes (tessera_farm.resume: a frame whose files no longer match
 its record, or whose textures, libraries or caches changed, is rendered again; frames that
 other settings wrote are an error, or with ``--overwrite`` rendered again); Dask's retries
 (a chunk whose render failed) and its rescheduling (a chunk whose worker died) run a chunk
@@ -40,18 +40,17 @@ import time
 import uuid
 
 from tessera.cli import option_flags
-
 from tessera.post import DiskFull, no_room
+from tessera_tools.frame_records import sha256_file
+from tessera_tools.pass_table import parse_passes
+from tessera_tools.render_frames import build_parser as render_parser
+from tessera_tools.render_frames import check_output, frame_files, parse_frames
 
-from . import farm_capacity, farm_cluster
-from .farm_progress import Progress
-from .farm_child import CannotStart
-from .farm_resume import check_frames, frames_key
-from .farm_task import ChunkCancelled, attempts, frame_done, job_folder, plan_chunks, read_frame_records, write_json
-from .frame_records import sha256_file
-from .pass_table import parse_passes
-from .render_frames import build_parser as render_parser
-from .render_frames import check_output, frame_files, parse_frames
+from . import capacity, clusters
+from .child import CannotStart
+from .progress import Progress
+from .resume import check_frames, frames_key
+from .task import ChunkCancelled, attempts, frame_done, job_folder, plan_chunks, read_frame_records, write_json
 
 # render_frames' options passed through to every chunk's child
 PASSED = ("passes", "passes_only", "width", "height", "lighting", "shading", "aa", "aa_samples",
@@ -262,7 +261,7 @@ def check_settings(args) -> None:
     options = {name: getattr(args, name) for name in ("width", "height", "threads") if getattr(args, name) is not None}
     mode = args.aa or ("MSAA" if (args.aa_samples or 1) > 1 else "NONE")
     # TAA's count is the add-on's rule (it needs bpy): a worker's render child refuses it,
-    # and the job ends at the first chunk (farm_child.CannotStart)
+    # and the job ends at the first chunk (child.CannotStart)
     if args.aa_samples is not None and mode != "TAA":
         options.update(aa=mode, aa_samples=args.aa_samples)
     try:
@@ -274,7 +273,7 @@ def check_settings(args) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = render_parser()
     p.prog = "tessera render --frames"
-    farm_cluster.add_arguments(p)
+    clusters.add_arguments(p)
     p.add_argument("--chunk", type=int, default=4, help="frames per task (default: %(default)s)")
     p.add_argument("--overwrite", action="store_true",
                    help="render again the range's frames that other settings (or no recorded job) wrote; "
@@ -309,7 +308,7 @@ def _main(args, interrupts) -> int:
         if args.report_file is not None:
             raise ValueError("--report-file: the farm writes every frame's record to OUT/.tessera-job/<job>/frames.jsonl")
         check_settings(args)
-        where = farm_cluster.choose(args)
+        where = clusters.choose(args)
         plan_chunks(frames, args.chunk)
 
         def job_on(where):
@@ -323,14 +322,14 @@ def _main(args, interrupts) -> int:
         print(f"tessera render: error: {e}", file=sys.stderr)
         return 2
     if args.slurm_print_script:
-        print(farm_cluster.slurm_cluster(args).job_script())
+        print(clusters.slurm_cluster(args).job_script())
         return 0
     try:
         if where.local_workers > 1:
-            fitted = farm_capacity.fit(where.local_workers, job,
+            fitted = capacity.fit(where.local_workers, job,
                                        lambda text: print(f"tessera render: warning: {text}", file=sys.stderr))
             if fitted != where.local_workers:
-                where = farm_cluster.local(fitted)
+                where = clusters.local(fitted)
                 job = job_on(where)
         job["redo"], job["run"] = redo, uuid.uuid4().hex     # neither is part of the job's identity
         args.slurm_log_directory = os.path.join(job_folder(job), "slurm")   # not slurm-N.out where this runs

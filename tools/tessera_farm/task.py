@@ -1,8 +1,8 @@
-"""One chunk of a farm job (tessera_tools.farm) on a worker, and the rules its render child keeps.
+"""One chunk of a farm job (tessera_farm.job) on a worker, and the rules its render child keeps.
 
 bpy must run on the main thread of the process that imported it, and Dask runs a task on a
 worker thread, so a task (``render_chunk``) has its frames rendered by a child process,
-``python -m tessera_tools.render_server``: the .blend opened once with the job's settings,
+``python -m tessera_farm.render_server``: the .blend opened once with the job's settings,
 kept from chunk to chunk of the job (``RenderServer``), so a worker pays Blender's start-up
 once; a frame it renders is the same as a one-process render of it (render_frames'
 FrameRenderer renders every frame on its own). The task's thread waits on the child without
@@ -33,9 +33,10 @@ import zipfile
 
 from tessera.post import DiskFull, _remove_quietly, no_room
 
-from .farm_child import RenderServer, alive, stop_process
-from .frame_records import same_state
-from .render_frames import frame_files
+from tessera_tools.frame_records import same_state
+from tessera_tools.render_frames import frame_files
+
+from .child import RenderServer, alive, stop_process
 
 JOB_FOLDER = ".tessera-job"
 
@@ -203,7 +204,7 @@ def _renders_job(pid: int, job: dict) -> bool:
             argv = f.read().split(b"\0")
     except OSError:
         return False
-    return b"tessera_tools.render_server" in argv and os.fsencode(job["output"]) in argv
+    return b"tessera_farm.render_server" in argv and os.fsencode(job["output"]) in argv
 
 
 def stop_earlier_attempts(job: dict, chunk) -> list:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from child_runs import multilayer_exr, exr_channels
-from test_export import add_camera, clean, cube, export, mesh_named, plane, principled
+from export_scenes import add_camera, clean, cube, export, mesh_named, plane, principled
 
 
 def bare_material(name):

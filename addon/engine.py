@@ -26,12 +26,6 @@ from .properties import samples_for
 from .result import stamp_fields, write_frame
 from .settings import render_settings
 
-# Callables told of each frame rendered, (core frame, core scene, export, view
-# layer name, view name), before it goes into Blender's result: the way a
-# headless script (tessera_tools.render_frames) has core's own arrays without
-# reading them back from Blender. A listener that returns True takes the frame:
-# Blender's result is then left unfilled.
-FRAME_LISTENERS = []
 
 # TAA histories carried between frames (scene.tessera.taa_carry_history), by
 # scene datablock and view layer: see taa_history.
@@ -40,6 +34,13 @@ _taa_histories = taa_history.HISTORIES
 
 class TesseraRenderEngine(bpy.types.RenderEngine):
     bl_idname = "TESSERA"
+    # Callables told of each frame rendered, (core frame, core scene, export, view layer
+    # name, view name), before it goes into Blender's result: the way a headless script
+    # (tessera_tools.render_frames) has core's own arrays without reading them back from
+    # Blender. A listener that returns True takes the frame: Blender's result is then left
+    # unfilled. On the class, so that a script finds the list of the engine Blender runs
+    # (session.registered_engine), whichever copy of the add-on registered it.
+    frame_listeners: list = []
     bl_label = "Tessera"
     bl_use_preview = False
     bl_use_postprocess = True
@@ -174,7 +175,7 @@ class TesseraRenderEngine(bpy.types.RenderEngine):
             # every listener is told; one that answers True takes the frame, and
             # Blender's result is left unfilled (nothing will read it)
             taken = [listener(frame, scene_for_view, exported, view_layer.name, view)
-                     for listener in FRAME_LISTENERS]
+                     for listener in type(self).frame_listeners]
             with timed.phase("result write"):
                 if not any(taken):
                     crypto, header = cryptomatte.planes(frame, scene_for_view, exported, view_layer)

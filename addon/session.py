@@ -20,18 +20,23 @@ def ensure_registered():
     Inside Blender, as an installed extension, they already are; in a Python
     that only imported bpy, this package registers itself.
     """
-    if hasattr(bpy.types.Scene, "tessera") and engine_registered("TESSERA"):
+    if hasattr(bpy.types.Scene, "tessera") and registered_engine("TESSERA") is not None:
         return
     from . import register  # noqa: PLC0415 - the package imports this module
     register()
 
 
-def engine_registered(idname):
+def registered_engine(idname):
+    """The registered RenderEngine class of ``idname``, or None: the one Blender renders with,
+    whichever copy of the add-on registered it (the installed extension, bl_ext.<repo>.tessera,
+    or this checkout's, tessera_addon)."""
     def walk(cls):
         for sub in cls.__subclasses__():
             yield sub
             yield from walk(sub)
-    return any(getattr(c, "bl_idname", None) == idname for c in walk(bpy.types.RenderEngine))
+    live = [c for c in walk(bpy.types.RenderEngine) if getattr(c, "bl_idname", None) == idname
+            and getattr(c, "is_registered", True)]
+    return live[-1] if live else None
 
 
 def open_blend(path):

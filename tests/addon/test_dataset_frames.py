@@ -239,6 +239,28 @@ def test_the_python_api_renders_frames_in_a_script(blends, tmp_path):
     assert alpha.shape == (H, W) and alpha.max() == 1.0
 
 
+def test_frames_are_caught_from_the_installed_extension_when_it_is_the_engine_blender_runs(
+        blends, extension_zip, tmp_path):
+    """With the extension installed and enabled (bl_ext.user_default.tessera), the script's
+    frames come from that engine's listeners: the add-on is not registered a second time under
+    the checkout's name, and no frame is lost between the two copies."""
+    script = ("import os, sys, tempfile\n"
+              "os.environ['BLENDER_USER_RESOURCES'] = tempfile.mkdtemp()\n"
+              "import bpy\n"
+              "bpy.ops.extensions.package_install_files(filepath=sys.argv[3], repo='user_default', "
+              "enable_on_install=True)\n"
+              "from tessera_addon.session import registered_engine\n"
+              "from tessera_tools.render_frames import render_frames\n"
+              "done = render_frames(sys.argv[1], '2', sys.argv[2], ('depth',))\n"
+              "print('engine', registered_engine('TESSERA').__module__, [f.number for f in done])\n"
+              "from tessera_tools.common import exit_process\nexit_process(0)\n")
+    done = subprocess.run([sys.executable, "-c", script, str(blends / "anim.blend"), str(tmp_path / "s_##.exr"),
+                           str(extension_zip)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-3000:]
+    assert "engine bl_ext.user_default.tessera.addon.engine [2]" in done.stdout, done.stdout[-2000:]
+    assert np.load(tmp_path / "s_02.npz")["depth"].shape == (H, W)
+
+
 def test_f12_s_multilayer_exr_carries_the_conventions_in_its_header(blends):
     """The engine adds the sidecar's facts to Blender's stamp data: F12's EXR has them."""
     got = header(blends / "f12_2.exr")

@@ -210,7 +210,7 @@ class FrameRenderer:
         import bpy  # noqa: PLC0415
 
         from tessera import dataset  # noqa: PLC0415
-        from tessera_addon import engine  # noqa: PLC0415
+        from tessera_addon.session import registered_engine  # noqa: PLC0415
 
         frames = parse_frames(frames)
         stems = check_output(self.pattern, frames, samples=bool(self.names))
@@ -225,7 +225,8 @@ class FrameRenderer:
 
         done = []
         records = open(report_file, "a") if report_file else None   # noqa: SIM115 - closed below
-        engine.FRAME_LISTENERS.append(listen)
+        listeners = registered_engine("TESSERA").frame_listeners   # the engine Blender runs
+        listeners.append(listen)
         try:
             for number, stem in zip(frames, stems):
                 t0 = time.perf_counter()
@@ -252,7 +253,7 @@ class FrameRenderer:
                 if log is not None:
                     log(f"frame {number}: wrote {', '.join(paths)} in {done[-1].seconds:.2f} s")
         finally:
-            engine.FRAME_LISTENERS.remove(listen)
+            listeners.remove(listen)
             if records is not None:
                 try:
                     records.close()

@@ -16,6 +16,9 @@ STEP=$SECONDS
 step() { echo "setup: $1: $((SECONDS - STEP)) s"; STEP=$SECONDS; }
 
 PIP=(-m pip install -q --disable-pip-version-check)
+# The environments' packages by uv (pinned in requirements/build.txt): bpy's wheels are large,
+# and uv fetches and unpacks them in parallel (here 12 s where pip took 200).
+UV=(.venv/bin/uv pip install -q)
 
 # The first interpreter of the wanted version among the usual places
 # (pyenv shims of inactive versions exist but do not run, so each is tried).
@@ -50,6 +53,7 @@ step "system packages"
 [ -x .venv/bin/python ] || "$PY313" -m venv .venv
 [ -x .venv311/bin/python ] || "$PY311" -m venv .venv311
 .venv/bin/python "${PIP[@]}" -r requirements/build.txt
+step "the build tools (setuptools, wheel, uv)"
 # The kernels compile (the wheel) while the environments' packages install: the two
 # overlap, the compile on a core of its own.
 rm -rf dist/tessera-*.whl build
@@ -60,9 +64,9 @@ trap 'rm -f "$COMPILE_LOG" "$COMPILE_LOG.seconds"' EXIT
       >"$COMPILE_LOG" 2>&1
   echo $((SECONDS - started)) >"$COMPILE_LOG.seconds" ) &
 COMPILING=$!
-.venv/bin/python "${PIP[@]}" -r requirements/blender.txt
+"${UV[@]}" --python .venv/bin/python -r requirements/blender.txt
 step ".venv: Python packages (bpy 5.3 and the tools)"
-.venv311/bin/python "${PIP[@]}" -r requirements/build.txt -r requirements/lts.txt
+"${UV[@]}" --python .venv311/bin/python -r requirements/build.txt -r requirements/lts.txt
 step ".venv311: Python packages (bpy 4.2)"
 if ! wait "$COMPILING" || [ ! -s "$COMPILE_LOG.seconds" ]; then
     cat "$COMPILE_LOG" >&2

@@ -397,7 +397,7 @@ def render_pass(scene: Scene, settings: RenderSettings, *,
     stats = np.zeros(L.STATS_COUNT, np.int64)
     buffers = kernel_buffers(p, sample_offsets(settings.samples), kernel_ids,
                              dict(out_color=color, out_depth=depth, out_normal=normal, out_uv=uv,
-                                  out_coverage=coverage, out_mesh_index=mesh_index,
+                                  out_coverage=coverage, out_pixel_id=mesh_index,
                                   out_sample_triangle=sample_triangle, stats=stats))
     ntiles = len(tile_offsets) - 1
     with report.stage("raster+shade") as st:

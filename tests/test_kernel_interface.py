@@ -161,7 +161,7 @@ def frame_buffers():
     mesh = np.repeat(np.arange(len(scene.meshes), dtype=np.int32), [len(m.triangles) for m in scene.meshes])
     outputs = dict(out_color=np.zeros((H, W, 4), np.float32), out_depth=np.zeros((H, W), np.float32),
                    out_normal=np.zeros((H, W, 3), np.float32), out_uv=np.zeros((H, W, 2), np.float32),
-                   out_coverage=np.zeros((H, W, S), np.int32), out_mesh_index=np.zeros((H, W), np.int32),
+                   out_coverage=np.zeros((H, W, S), np.int32), out_pixel_id=np.zeros((H, W), np.int32),
                    out_sample_triangle=np.zeros((H, W, S), np.int32), stats=np.zeros(L.STATS_COUNT, np.int64))
     buffers = pipeline.kernel_buffers(p, sample_offsets(S), mesh, outputs)
     return buffers, len(p.tile_offsets) - 1

@@ -30,7 +30,7 @@ typedef struct {
     const float *face_normal; /* 3 */
     const int32_t *material;
     const float *facing;    /* +1 front, -1 back (two-sided lighting flips back faces) */
-    const int32_t *mesh;    /* index of the triangle's mesh in the scene (read for P_PASS_MESH_INDEX only) */
+    const int32_t *mesh;    /* the id written to out_pixel_id for each triangle: itself or its mesh (read for P_PASS_MESH_INDEX only) */
 } Corners;
 
 typedef struct {
@@ -38,6 +38,24 @@ typedef struct {
     const int32_t *level_table; /* offset, width, height, pad */
     const int32_t *texture_table; /* first level, level count */
 } Textures;
+
+/* The passes the kernel writes, in core/passes.py's PASS_TABLE order of its
+ * kernel rows (tests/test_passes_table.py compares the two):
+ * OUTPUT(Y, render_tiles' buffer, KernelFrame field, C element, ElementType, the
+ * frame parameter that switches it on or PASS_ALWAYS, values per pixel), Y
+ * passed through to OUTPUT (render_buffers.h's X). Each is H x W x values, top
+ * row first; a buffer switched off is never read or written. */
+#define TESSERA_FRAME_OUTPUTS(OUTPUT, Y) \
+    OUTPUT(Y, out_color, out_color, float, FLOAT32, PASS_ALWAYS, 4)                   /* premultiplied RGBA */ \
+    OUTPUT(Y, out_depth, out_depth, float, FLOAT32, P_PASS_DEPTH, 1) \
+    OUTPUT(Y, out_normal, out_normal, float, FLOAT32, P_PASS_NORMAL, 3) \
+    OUTPUT(Y, out_uv, out_uv, float, FLOAT32, P_PASS_UV, 2) \
+    OUTPUT(Y, out_coverage, out_coverage, int32_t, INT32, P_PASS_COVERAGE, samples)  /* before the depth test */ \
+    OUTPUT(Y, out_pixel_id, out_mesh_index, int32_t, INT32, P_PASS_MESH_INDEX, 1)   /* corners.mesh of the pixel's triangle, MESH_NONE */ \
+    OUTPUT(Y, out_sample_triangle, out_sample_triangle, int32_t, INT32, P_PASS_SAMPLE_TRIANGLE, samples) /* TRIANGLE_NONE */
+#define PASS_ALWAYS (-1)
+
+#define KERNEL_FRAME_OUTPUT(Y, name, field, ctype, type, flag, values) ctype *field;
 
 typedef struct {
     const int32_t *ip;          /* INT_PARAMS: P_* */
@@ -50,13 +68,7 @@ typedef struct {
     const float *materials;
     const float *lights;
     Textures textures;
-    float *out_color;           /* H x W x 4, top row first */
-    float *out_depth;           /* H x W */
-    float *out_normal;          /* H x W x 3 */
-    float *out_uv;              /* H x W x 2 */
-    int32_t *out_coverage;      /* H x W x samples: triangles covering each sample, before the depth test */
-    int32_t *out_mesh_index;    /* H x W: see MESH_NONE */
-    int32_t *out_sample_triangle; /* H x W x samples: each sample's visible triangle, see TRIANGLE_NONE */
+    TESSERA_FRAME_OUTPUTS(KERNEL_FRAME_OUTPUT, _)
     int64_t *stats;             /* STATS_COUNT: the tile workers' statistics are added to these */
 } KernelFrame;
 

@@ -60,13 +60,10 @@ static int check_render_sizes(const Buf *b, long tile_begin, long tile_end)
     if (ip[P_PASS_MESH_INDEX]) NEED(mesh, corners);
     NEED(materials, (Py_ssize_t)MATERIAL_STRIDE * ip[P_N_MATERIALS]);
     NEED(lights, (Py_ssize_t)LIGHT_STRIDE * ip[P_N_LIGHTS]);
-    NEED(out_color, 4 * pixels);
-    if (ip[P_PASS_DEPTH]) NEED(out_depth, pixels);
-    if (ip[P_PASS_NORMAL]) NEED(out_normal, 3 * pixels);
-    if (ip[P_PASS_UV]) NEED(out_uv, 2 * pixels);
-    if (ip[P_PASS_COVERAGE]) NEED(out_coverage, pixels * samples);
-    if (ip[P_PASS_MESH_INDEX]) NEED(out_mesh_index, pixels);
-    if (ip[P_PASS_SAMPLE_TRIANGLE]) NEED(out_sample_triangle, pixels * samples);
+#define NEED_OUTPUT(Y, name, field, ctype, type, flag, values) \
+    if ((flag) == PASS_ALWAYS || ip[flag]) NEED(name, (values) * pixels);
+    TESSERA_FRAME_OUTPUTS(NEED_OUTPUT, _)
+#undef NEED_OUTPUT
     const int32_t *offsets = b[A_tile_offsets].view.buf;
     const int32_t first = offsets[tile_begin], last = offsets[tile_end];
     if (first < 0 || last < first) {

@@ -5,9 +5,11 @@
 #define TESSERA_RENDER_BUFFERS_H
 
 #include "buffers.h"
+#include "kernel_frame.h"
 
 /* X(name, element type, written by the kernel, KernelFrame field), in the
- * order of A_name. */
+ * order of A_name; the outputs are kernel_frame.h's TESSERA_FRAME_OUTPUTS. */
+#define RENDER_OUTPUT(X, name, field, ctype, type, flag, values) X(name, type, 1, field)
 #define TESSERA_RENDER_BUFFERS(X) \
     X(ip, INT32, 0, ip) X(fp, FLOAT32, 0, fp) X(sample_xy, INT32, 0, sample_xy) \
     X(tri_xy, INT32, 0, tri.xy) X(tri_screen, FLOAT64, 0, tri.screen) X(tri_bbox, INT32, 0, tri.bbox) \
@@ -22,9 +24,7 @@
     X(materials, FLOAT32, 0, materials) X(lights, FLOAT32, 0, lights) \
     X(texels, FLOAT32, 0, textures.texels) X(level_table, INT32, 0, textures.level_table) \
     X(texture_table, INT32, 0, textures.texture_table) \
-    X(out_color, FLOAT32, 1, out_color) X(out_depth, FLOAT32, 1, out_depth) X(out_normal, FLOAT32, 1, out_normal) \
-    X(out_uv, FLOAT32, 1, out_uv) X(out_coverage, INT32, 1, out_coverage) \
-    X(out_mesh_index, INT32, 1, out_mesh_index) X(out_sample_triangle, INT32, 1, out_sample_triangle) \
+    TESSERA_FRAME_OUTPUTS(RENDER_OUTPUT, X) \
     X(stats, INT64, 1, stats)
 
 #define RENDER_ENUM(name, type, writable, field) A_##name,

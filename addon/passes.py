@@ -1,10 +1,12 @@
-"""The Blender passes Tessera fills, one row each, and the ones it does not make.
+"""The Blender passes Tessera fills, one row each, keyed to the core pass each is made from,
+and the ones it does not make.
 
 A row: the view-layer flag that switches the pass on (the flag a script written for Cycles
-sets; "tessera.use_pass_..." for Tessera's own), its name in the running Blender (Cycles'
-name: Blender 5 renamed IndexOB, IndexMA, Emit and DiffCol), its channels, the core passes
-it is made from (tessera.passes defines them), and how one band of it is copied from core's
-frame into Blender's order, bottom row first. Combined and Cryptomatte (cryptomatte.py) are
+sets; "tessera.use_pass_..." for Tessera's own), its name by Blender version (Cycles' name:
+Blender 5 renamed IndexOB, IndexMA, Emit and DiffCol), its channel ids and kind, the core
+pass it is made from (tessera.passes.PASS_TABLE defines it: its channels are the Blender
+pass's unless the row says otherwise), and how one band of it is copied from core's frame
+into Blender's order, bottom row first. Combined and Cryptomatte (cryptomatte.py) are
 written beside them.
 
 Background: Depth and Distance are written as 1e10, Cycles' value, rather than inf, so that
@@ -22,8 +24,6 @@ import numpy as np
 
 from . import cryptomatte
 from .result import BACKGROUND_DEPTH, instance_ids, material_index_table, object_index_table
-
-BLENDER_5 = bpy.app.version >= (5, 0, 0)
 
 
 def _band(values, rows, cols):
@@ -54,74 +54,92 @@ def _far(attribute):
     return plane
 
 
-def _uv(frame, scene, exported):
-    if frame.uv is None:
-        return None
-
-    def copy(out, rows, cols):   # Cycles' UVA: the coverage in the third channel
-        np.copyto(out[..., :2], _band(frame.uv, rows, cols))
-        np.copyto(out[..., 2], _band(frame.color, rows, cols)[..., 3])
-    return copy
-
-
-def _looked_up(attribute, make_table):
-    """An id pass (mesh, triangle) through a table made at its first band, so that a pass the
-    result lacks costs nothing; -1 (background) takes the table's trailing 0."""
+def _uv(attribute):
     def plane(frame, scene, exported):
-        values = getattr(frame, attribute)
-        if values is None:
+        if frame.uv is None:
             return None
-        table = []
 
-        def copy(out, rows, cols):
-            if not table:
-                table.append(make_table(scene, exported))
-            np.take(table[0], _band(values, rows, cols), out=out)
+        def copy(out, rows, cols):   # Cycles' UVA: the coverage in the third channel
+            np.copyto(out[..., :2], _band(frame.uv, rows, cols))
+            np.copyto(out[..., 2], _band(frame.color, rows, cols)[..., 3])
         return copy
     return plane
 
 
-def _normal_camera(frame, scene, exported):
-    if frame.normal is None:
-        return None
-    # row vectors: n_camera = R n_world, R the view's rotation (orthonormal: no renormalizing)
-    rotation = scene.camera.view[:3, :3].T.astype(np.float32)
-    return lambda out, rows, cols: np.matmul(_band(frame.normal, rows, cols), rotation, out=out)
+def _looked_up(make_table):
+    """An id pass (mesh, triangle) through a table made at its first band, so that a pass the
+    result lacks costs nothing; -1 (background) takes the table's trailing 0."""
+    def by_attribute(attribute):
+        def plane(frame, scene, exported):
+            values = getattr(frame, attribute)
+            if values is None:
+                return None
+            table = []
+
+            def copy(out, rows, cols):
+                if not table:
+                    table.append(make_table(scene, exported))
+                np.take(table[0], _band(values, rows, cols), out=out)
+            return copy
+        return plane
+    return by_attribute
+
+
+def _normal_camera(attribute):
+    def plane(frame, scene, exported):
+        if frame.normal is None:
+            return None
+        # row vectors: n_camera = R n_world, R the view's rotation (orthonormal: no renormalizing)
+        rotation = scene.camera.view[:3, :3].T.astype(np.float32)
+        return lambda out, rows, cols: np.matmul(_band(frame.normal, rows, cols), rotation, out=out)
+    return plane
 
 
 @dataclass(frozen=True)
 class BlenderPass:
     flag: str
-    name: str
-    channels: int
+    names: tuple                 # ((first Blender version, its name there), ...), oldest first
     chan_id: str
     kind: str
-    core: tuple
-    # (core frame, core scene, export) -> copy(out, rows, cols), or None where the frame lacks the pass
-    plane: Callable
+    core: str                    # the core pass (tessera.passes.SPECS) it is made from
+    # (core pass) -> ((core frame, core scene, export) -> copy(out, rows, cols), or None where the frame
+    # lacks the pass)
+    copy: Callable = _plain
+
+    @property
+    def name(self) -> str:
+        """The pass's name in the running Blender."""
+        return [name for since, name in self.names if bpy.app.version >= since][-1]
+
+    @property
+    def channels(self) -> int:
+        return len(self.chan_id)
+
+    def plane(self, frame, scene, exported):
+        return self.copy(self.core)(frame, scene, exported)
 
 
+ALWAYS = (4, 2, 0)
 PASSES = (
-    BlenderPass("use_pass_z", "Depth", 1, "Z", 'VALUE', ("depth",), _far("depth")),
-    BlenderPass("use_pass_mist", "Mist", 1, "Z", 'VALUE', ("mist",), _plain("mist")),
-    BlenderPass("use_pass_position", "Position", 3, "XYZ", 'VECTOR', ("position",), _plain("position")),
-    BlenderPass("use_pass_normal", "Normal", 3, "XYZ", 'VECTOR', ("normal",), _plain("normal")),
-    BlenderPass("use_pass_vector", "Vector", 4, "XYZW", 'VECTOR', ("vector",), _plain("vector")),
-    BlenderPass("use_pass_uv", "UV", 3, "UVA", 'VECTOR', ("uv",), _uv),
-    BlenderPass("use_pass_object_index", "Object Index" if BLENDER_5 else "IndexOB", 1, "X", 'VALUE', ("mesh",),
-                _looked_up("mesh", object_index_table)),
-    BlenderPass("use_pass_material_index", "Material Index" if BLENDER_5 else "IndexMA", 1, "X", 'VALUE',
-                ("triangle",), _looked_up("triangle", material_index_table)),
-    BlenderPass("use_pass_diffuse_color", "Diffuse Color" if BLENDER_5 else "DiffCol", 3, "RGB", 'COLOR',
-                ("diffuse_color",), _plain("diffuse_color")),
-    BlenderPass("use_pass_emit", "Emission" if BLENDER_5 else "Emit", 3, "RGB", 'COLOR', ("emission",),
-                _plain("emission")),
-    BlenderPass("tessera.use_pass_distance", "Distance", 1, "Z", 'VALUE', ("distance",), _far("distance")),
-    BlenderPass("tessera.use_pass_instance", "InstanceID", 1, "X", 'VALUE', ("mesh",),
-                _looked_up("mesh", lambda scene, exported: instance_ids(scene))),
-    BlenderPass("tessera.use_pass_normal_camera", "NormalCamera", 3, "XYZ", 'VECTOR', ("normal",), _normal_camera),
+    BlenderPass("use_pass_z", ((ALWAYS, "Depth"),), "Z", 'VALUE', "depth", _far),
+    BlenderPass("use_pass_mist", ((ALWAYS, "Mist"),), "Z", 'VALUE', "mist"),
+    BlenderPass("use_pass_position", ((ALWAYS, "Position"),), "XYZ", 'VECTOR', "position"),
+    BlenderPass("use_pass_normal", ((ALWAYS, "Normal"),), "XYZ", 'VECTOR', "normal"),
+    BlenderPass("use_pass_vector", ((ALWAYS, "Vector"),), "XYZW", 'VECTOR', "vector"),
+    BlenderPass("use_pass_uv", ((ALWAYS, "UV"),), "UVA", 'VECTOR', "uv", _uv),
+    BlenderPass("use_pass_object_index", ((ALWAYS, "IndexOB"), ((5, 0, 0), "Object Index")), "X", 'VALUE', "mesh",
+                _looked_up(object_index_table)),
+    BlenderPass("use_pass_material_index", ((ALWAYS, "IndexMA"), ((5, 0, 0), "Material Index")), "X", 'VALUE',
+                "triangle", _looked_up(material_index_table)),
+    BlenderPass("use_pass_diffuse_color", ((ALWAYS, "DiffCol"), ((5, 0, 0), "Diffuse Color")), "RGB", 'COLOR',
+                "diffuse_color"),
+    BlenderPass("use_pass_emit", ((ALWAYS, "Emit"), ((5, 0, 0), "Emission")), "RGB", 'COLOR', "emission"),
+    BlenderPass("tessera.use_pass_distance", ((ALWAYS, "Distance"),), "Z", 'VALUE', "distance", _far),
+    BlenderPass("tessera.use_pass_instance", ((ALWAYS, "InstanceID"),), "X", 'VALUE', "mesh",
+                _looked_up(lambda scene, exported: instance_ids(scene))),
+    BlenderPass("tessera.use_pass_normal_camera", ((ALWAYS, "NormalCamera"),), "XYZ", 'VECTOR', "normal",
+                _normal_camera),
 )
-
 # Passes of Cycles and Eevee that a rasterizer without global illumination does not make
 # (Environment waits for the world's light), by their names in Blender's UI.
 NOT_MADE = (
@@ -172,7 +190,7 @@ def register_passes(engine, scene, view_layer):
 
 def core_passes(view_layer) -> tuple:
     """The core passes the view layer's switched-on Blender passes are made from."""
-    wanted = [name for row in switched_on(view_layer) for name in row.core]
+    wanted = [row.core for row in switched_on(view_layer)]
     return tuple(dict.fromkeys(wanted)) + cryptomatte.core_passes(view_layer)
 
 

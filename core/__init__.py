@@ -15,7 +15,7 @@ from .camera import look_at, orthographic, perspective, viewport_matrix
 from .frame import Frame, RenderCancelled
 from .passes import Mist
 from .progressive import ProgressiveRenderer, ViewFrame
-from .pipeline import MemoryBudgetError, check_budget, estimate_memory, frame_memory
+from .budget import MemoryBudgetError, check_budget, estimate_memory, frame_memory
 from .renderer import render
 from .report import RenderReport
 from .scene import (Camera, Material, Mesh, MeshPose, PointLight, RenderSettings, Scene,

@@ -11,13 +11,15 @@ import numpy as np
 
 from . import pipeline
 from .frame import Frame
+from .passes import SPECS
+from .plan import Stage
 from .post import fxaa
 from .samples import STANDARD_SAMPLES_16THS, halton, halton_jitter, sample_offsets, stratified_jitter  # noqa: F401
 from .temporal import (CURRENT_WEIGHT, HISTORY_SAMPLES, TemporalHistory, clip_to_box,  # noqa: F401
                        reproject, render_temporal, taa_blend)
 
-# The pass a super-sampled frame's passes (depth, normal, uv) are taken from:
-# the sub-sample closest to the pixel centre.
+# The sub-sample a super-sampled frame's "centre" passes (depth, normal, uv, ...) are taken
+# from: the one closest to the pixel centre.
 _CENTRE = {2: 1, 3: 1, 4: 2}
 
 
@@ -39,29 +41,33 @@ def _box_down(image: np.ndarray, k: int) -> np.ndarray:
     return image.reshape(H, k, W, k, *image.shape[2:]).mean(axis=(1, 3), dtype=np.float64).astype(np.float32)
 
 
+def _sub_sampled(spec, values, k: int, H: int, W: int):
+    """A pass of a k x k supersampled frame as the image's pass (PassSpec.supersampled)."""
+    c = _CENTRE[k]
+    if spec.supersampled == "mean":       # resolved by coverage: the sub-samples are the pixel's samples
+        return _box_down(values, k)
+    if spec.supersampled == "sum":
+        return values.reshape(H, k, W, k).sum(axis=(1, 3))[..., None]
+    centre = np.ascontiguousarray(values[c::k, c::k])
+    # "centre/k": in the big frame's pixels, k of which make one of the image's
+    return centre / np.float32(k) if spec.supersampled == "centre/k" else centre
+
+
 def render_supersampled(scene, settings, *, progress=None, cancel=None):
     """SSAA k x k: the frame rendered at k times the resolution, shaded at every
-    sample, then a box resolve (the mean of each k x k block)."""
+    sample, then a box resolve (the mean of each k x k block); each pass as its row of
+    the pass table says (the centre sub-sample's, the mean, the sum)."""
     k = int(round(np.sqrt(settings.aa_samples)))
     region = None
     if settings.region is not None:
         region = tuple(v * k for v in settings.region)
     big = _replace(settings, width=settings.width * k, height=settings.height * k, aa="NONE", region=region)
     frame = pipeline.render_pass(scene, big, progress=progress, cancel=cancel)
-    with frame.report.stage("resolve", f"SSAA {k}x{k}: box filter over {k * k} shaded samples per pixel"):
-        c = _CENTRE[k]
-        pick = lambda a: None if a is None else np.ascontiguousarray(a[c::k, c::k])  # noqa: E731
-        frame = Frame(color=_box_down(frame.color, k), depth=pick(frame.depth), normal=pick(frame.normal),
-                               uv=pick(frame.uv), report=frame.report, distance=pick(frame.distance),
-                               triangle=pick(frame.triangle), mesh=pick(frame.mesh),
-                               # in the big frame's pixels: k of them make one of the image's
-                               vector=None if frame.vector is None else pick(frame.vector) / np.float32(k),
-                               coverage=None if frame.coverage is None else
-                               frame.coverage.reshape(settings.height, k, settings.width, k).sum(axis=(1, 3))[..., None],
-                               cryptomatte=_sub_samples(frame.cryptomatte, k, settings),
-                               position=pick(frame.position),
-                               # a pass resolved by coverage: the sub-samples are the pixel's samples
-                               mist=None if frame.mist is None else _box_down(frame.mist, k))
+    H, W = settings.height, settings.width
+    with frame.report.stage("resolve", f"SSAA {k}x{k}: box filter over {k * k} shaded samples per pixel",
+                            stage=Stage.RESOLVE):
+        passes = {name: _sub_sampled(SPECS[name], values, k, H, W) for name, values in frame.passes.items()}
+        frame = Frame(_box_down(frame.color, k), frame.report, passes, _sub_samples(frame.cryptomatte, k, settings))
     return frame
 
 

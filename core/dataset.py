@@ -9,7 +9,6 @@ has a final name; a disk without room is tessera.post.DiskFull, naming the file.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import zipfile
@@ -213,4 +212,4 @@ def write_sample(stem, frame, camera, extra=None, only=None, exr_compression="zi
 
 
 def _only(frame, only):
-    return dataclasses.replace(frame, **{name: None for name in PASS_CONVENTIONS if name not in only})
+    return frame.without([name for name in PASS_CONVENTIONS if name not in only])

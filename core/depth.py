@@ -5,16 +5,16 @@ on equal keys the triangle submitted first keeps the sample, a tie-break that
 does not depend on threads because a tile is always walked in submission
 order). See kernels/raster.c.
 
-The passes made from the depth buffer are here too (their definitions: passes.py):
-Distance and Position from the depth of each pixel centre's surface, Mist from the
-triangle each sample sees, its own ray meeting that triangle's plane.
+The passes made from the depth buffer are here too (their rows: passes.py; their post
+steps: frame_passes.py): Distance and Position from the depth of each pixel centre's
+surface, Mist from the triangle each sample sees, its own ray meeting that triangle's plane.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .limits import SUBPIXEL_ONE
-from .passes import MIST_FALLOFFS, Mist
+from .passes import Mist
 from .samples import sample_offsets
 
 # Samples evaluated at once by mist_pass: bounds its float64 temporaries to some tens of MB
@@ -140,20 +140,3 @@ def mist_pass(sample_triangle: np.ndarray, corner_position: np.ndarray, camera, 
         out[r0:r0 + rows] = np.clip(1.0 - clear.sum(axis=2) / S, 0.0, 1.0)
     return out
 
-
-def surface_passes(report, passes, depth, sample_triangle, corner_position, camera, origin, region, mist):
-    """(distance, position, mist) of one rasterization, each None unless ``passes`` ask for it:
-    ``camera`` is the pass's own (jittered) camera, ``corner_position`` pipeline.prepare's corners."""
-    distance = position = mist_values = None
-    if "distance" in passes:
-        with report.stage("distance pass", "from depth along each pixel centre's ray (camera space)"):
-            distance = distance_from_depth(depth, camera, region)
-    if "position" in passes:
-        with report.stage("position pass", "world space, from depth along each pixel centre's ray"):
-            position = position_from_depth(depth, camera)
-    if "mist" in passes:
-        falloff = MIST_FALLOFFS[mist.falloff]
-        with report.stage("mist pass", f"start {mist.start:g}, depth {mist.depth:g}, falloff {falloff:g}, at each "
-                                       f"of the {sample_triangle.shape[2]} samples' own ray"):
-            mist_values = mist_pass(sample_triangle, corner_position, camera, origin, mist)
-    return distance, position, mist_values

@@ -27,7 +27,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from .cryptomatte import metadata
-from .scene import PASSES
+from .passes import PASSES, SPECS
 from .texture import linear_to_srgb
 
 VIEWS = ("Standard",)
@@ -42,14 +42,12 @@ FORMATS = {
 }
 _COLOR_NAMES = {1: ("Y",), 3: ("R", "G", "B"), 4: ("R", "G", "B", "A")}
 _HALF_MAX = 65504.0
-# Passes without an entry get channels "<pass>.0", "<pass>.1", ...
-_PASS_CHANNELS = {"depth": ("Z",), "distance": ("distance",), "normal": ("normal.X", "normal.Y", "normal.Z"),
-                  "uv": ("uv.U", "uv.V"), "triangle": ("triangle",), "mesh": ("mesh",),
-                  "vector": ("vector.X", "vector.Y", "vector.Z", "vector.W")}
+# Passes whose row names no EXR channels get "<pass>.0", "<pass>.1", ...
+_PASS_CHANNELS = {spec.name: spec.exr for spec in SPECS.values() if spec.exr}
 # Passes whose +inf marks the background (only NaN and -inf are broken there)
-_INF_BACKGROUND = ("depth", "distance")
+_INF_BACKGROUND = tuple(spec.name for spec in SPECS.values() if spec.clear == float("inf"))
 # Ids are written as 32-bit floats, which hold every integer below 2^24 exactly
-_ID_PASSES = ("triangle", "mesh")
+_ID_PASSES = tuple(spec.name for spec in SPECS.values() if spec.public and spec.post == "ids")
 _EXACT_IDS = 1 << 24
 _HALF_OK = ("color", "normal", "uv")
 

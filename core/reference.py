@@ -182,7 +182,7 @@ def shade_points(p, t, sx, sy):
     uv = _interp(corners.uv[orig], w, 2)
     for m in np.unique(mats):
         mat = scene.materials[m]
-        if mat.texture is None or id(mat.texture) not in p.texture_index:
+        if mat.texture is None or id(mat.texture) not in p.resolve.texture_index:
             continue
         sel = mats == m
         filt = mat.filter or settings.texture_filter
@@ -199,7 +199,7 @@ def shade_points(p, t, sx, sy):
             tex = sample(mat.texture, uv[sel, 0], uv[sel, 1], filt, mat.wrap, lod)
         kd[sel] *= tex[:, :3]
     P = _interp(corners.position[orig], w, 3)
-    facing = p.facing[orig].astype(np.float64)[:, None] if settings.two_sided else 1.0
+    facing = p.resolve.facing[orig].astype(np.float64)[:, None] if settings.two_sided else 1.0
     face_n = corners.face_normal[orig].astype(np.float64)
     if settings.shading == "FLAT":
         n = face_n

@@ -18,6 +18,8 @@ import numpy as np
 from . import pipeline
 from .samples import halton_jitter
 from .limits import MESH_NONE
+from .passes import SPECS
+from .plan import Reason, Stage
 
 # YCoCg: luma and two chroma axes, where a box around the neighbourhood hugs
 # the colours much more tightly than in RGB (Karis, "High quality temporal supersampling").
@@ -293,36 +295,36 @@ def render_temporal(scene, settings, *, progress=None, cancel=None, history: Tem
     reprojected = history is not None and history.valid_for(settings)
     start = history.samples if reprojected else 0
     frame, total, other, first_jitter = None, None, None, None
-    with pipeline.RenderReport().stage("taa") as taa_stage:
+    with pipeline.RenderReport().timed("taa", Stage.RESOLVE, Reason.REQUESTED, sub_frames=count,
+                                       reprojected=None) as taa_stage:
         for n, (jx, jy) in enumerate(halton_jitter(count, start), start=1):
             sub_progress = None if progress is None else (lambda f, n=n: progress((n - 1 + f) / count))
             frame_n = pipeline.render_pass(scene, single, progress=sub_progress, cancel=cancel, jitter=(jx, jy))
             if frame is None:
                 frame, first_jitter = frame_n, (jx, jy)   # its report and passes stand for all
                 total = frame_n.color.astype(np.float64)
-                mist = None if frame_n.mist is None else frame_n.mist.astype(np.float64)
+                # resolved by coverage: each sub-frame is one sample of the pixel
+                means = {name: values.astype(np.float64) for name, values in frame_n.passes.items()
+                         if SPECS[name].supersampled == "mean"}
                 if history is not None:
                     other = np.full(frame_n.mesh_index.shape, SINGLE, np.int32)
                 continue
             total += frame_n.color
-            if mist is not None:   # resolved by coverage: each sub-frame is one sample of the pixel
-                mist += frame_n.mist
+            for name, total_n in means.items():
+                total_n += frame_n.passes[name]
             if history is not None:
                 other = other_meshes(frame.mesh_index, other, frame_n.mesh_index)
         color = (total / count).astype(np.float32)
-        detail = ", weight 1/n (the frame alone)"
         if reprojected:
             r = reproject(history, scene, frame.depth, frame.mesh_index, first_jitter, other)
             seen = history_samples(r)
             blended = taa_blend(r.color, color, count / (seen + count), r.motion)
             color = np.where(r.valid[..., None], blended, color)
-            detail = (f", history reprojected per object for {r.valid.mean():.0%} of the pixels, "
-                      "clipped to the 3x3 YCoCg neighbourhood where they moved")
-    taa_stage.detail = f"{count} Halton(2,3)-jittered sub-frames{detail}; time is all sub-frames"
+            taa_stage.facts["reprojected"] = float(r.valid.mean())
     frame.report.stages.append(taa_stage)
     frame.color = color
-    if mist is not None:
-        frame.mist = (mist / count).astype(np.float32)
+    for name, total_n in means.items():
+        frame.passes[name] = (total_n / count).astype(np.float32)
     if history is not None:
         if not reprojected:
             history.reset()

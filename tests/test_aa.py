@@ -321,7 +321,7 @@ def test_taa_history_follows_a_moving_object_without_a_ghost():
     for f in range(12):
         scene = _card_scene(W, H, card_offset=(-1.0 + 0.2 * f, 0.0, 0.0))
         frame = tessera.render(scene, settings, history=history)
-    assert "history reprojected per object" in str(frame.report)
+    assert frame.report.plan.facts("taa")["reprojected"] > 0.5
     truth = render_ground_truth(scene, tessera.RenderSettings(W, H, lighting="UNLIT")).color
     # pixels whose 5x5 neighbourhood is all wall (or all card) in the truth
     for colour in ((0.2, 0.3, 0.4), (0.9, 0.6, 0.1)):
@@ -362,6 +362,6 @@ def test_taa_across_frames_uses_history_and_stays_finite():
                                       scene.camera.projection)
         frames.append(tessera.render(scene, demo_settings(W, H, aa="TAA", aa_samples=2), history=history))
     assert history.valid_for(demo_settings(W, H)) and all(np.isfinite(f.color).all() for f in frames)
-    assert "history reprojected per object" in str(frames[-1].report)
-    assert "the frame alone" in str(frames[0].report)
+    assert frames[-1].report.plan.facts("taa")["reprojected"] > 0
+    assert frames[0].report.plan.facts("taa")["reprojected"] is None        # the frame alone
     assert frames[-1].depth is None and frames[-1].mesh_index is None   # only used internally

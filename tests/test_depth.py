@@ -5,6 +5,7 @@ import pytest
 import tessera
 from tessera.clip import clip_triangles
 from tessera.depth import reversed_depth
+from tessera.plan import Reason
 
 
 def _plane(z, half, name, material):
@@ -52,7 +53,7 @@ def test_floor_through_the_camera_is_clipped_at_the_near_plane():
     cam = tessera.Camera(tessera.look_at(eye, (0, 10, 0.6)), tessera.perspective(np.radians(70), W / H, 0.05, 200))
     floor = tessera.Mesh([[-50, -50, 0], [50, -50, 0], [50, 50, 0], [-50, 50, 0]], [[0, 1, 2], [0, 2, 3]], name="floor")
     frame = tessera.render(tessera.Scene([floor], [], [], cam), tessera.RenderSettings(W, H, passes=("depth",)))
-    assert "crossed a plane" in str(frame.report)
+    assert frame.report.plan.reason("clip") is Reason.TRIANGLES_CROSS
     inv = np.linalg.inv(cam.projection @ cam.view)
     checked = 0
     for r in range(H):

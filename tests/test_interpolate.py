@@ -158,10 +158,8 @@ def test_clipped_ground_plane_interpolates_like_the_unclipped_surface():
     frame = render_quad(floor, camera, Material("m"), passes=("uv", "depth"))
     depth_of_corners = -(floor.positions @ camera.view[2, :3] + camera.view[2, 3])
     assert (depth_of_corners < 0).any()                            # some corner is behind the eye
-    # "N triangles crossed a plane": more crossings than triangles, so after the near
-    # plane the guard band cut the pieces again
-    clip_stage = next(s for s in frame.report.stages if s.name == "clip")
-    assert int(clip_stage.detail.split()[0]) > len(floor.triangles), clip_stage.detail
+    # more crossings than triangles: after the near plane the guard band cut the pieces again
+    assert frame.report.plan.facts("clip")["cuts"] > len(floor.triangles), frame.report.plan.facts("clip")
     sx, sy = pixel_centres()
     P = floor.hit(camera, sx, sy)
     analytic = floor.uv_at(P)

@@ -164,7 +164,7 @@ def frame_buffers():
                    out_coverage=np.zeros((H, W, S), np.int32), out_pixel_id=np.zeros((H, W), np.int32),
                    out_sample_triangle=np.zeros((H, W, S), np.int32), stats=np.zeros(L.STATS_COUNT, np.int64))
     buffers = pipeline.kernel_buffers(p, sample_offsets(S), mesh, outputs)
-    return buffers, len(p.tile_offsets) - 1
+    return buffers, len(p.bins.tile_offsets) - 1
 
 
 def test_render_tiles_takes_the_buffers_it_names(frame_buffers):

@@ -133,7 +133,8 @@ CASES = ([f"demo-{s}-{a}" for s in ("FLAT", "GOURAUD", "PHONG") for a in (1, 4)]
 
 
 def render_in_child(tmp_path, names, **env):
-    """Render every case in one child process with `env`: {name: dict of arrays, 'variant': text}."""
+    """Render every case in one child process with `env`: {name: dict of arrays, and the shading
+    variant's name, build and share of the covered pixels}."""
     out = tmp_path / ("frames_" + "_".join(f"{k}{v}" for k, v in sorted(env.items())) + ".npz")
     code = ("import sys, numpy as np, tessera; sys.path.insert(0, sys.argv[1]); import test_lanes as T\n"
             "arrays = {}\n"
@@ -141,7 +142,10 @@ def render_in_child(tmp_path, names, **env):
             "    scene, settings = T.case(name)\n"
             "    f = tessera.render(scene, settings)\n"
             "    for p in ('color',) + T.PASSES: arrays[name + '/' + p] = getattr(f, p)\n"
-            "    arrays[name + '/variant'] = np.array([s.detail for s in f.report.stages if s.name == 'shading variant'][0])\n"
+            "    v = f.report.plan.facts('shading variant')\n"
+            "    arrays[name + '/variant'] = np.array(str(v['variant']))\n"
+            "    arrays[name + '/build'] = np.array(str(v['build']))\n"
+            "    arrays[name + '/share'] = np.array(100.0 * v['lane_pixels'] / max(v['covered'], 1))\n"
             "np.savez(sys.argv[2], **arrays)\n")
     subprocess.run([sys.executable, "-c", code, os.path.dirname(__file__), str(out), *names], check=True,
                    env=dict(os.environ, **env))
@@ -163,7 +167,7 @@ def renders(tmp_path_factory):
 @pytest.mark.parametrize("name", CASES)
 def test_lanes_agree_with_the_general_path(renders, name):
     lanes, general = renders["lanes"][name], renders["general"][name]
-    assert "lanes off" in str(general["variant"]) and "float32 lanes" in str(lanes["variant"])
+    assert str(general["variant"]) == "None" and str(lanes["variant"]) != "None"     # lanes off, on
     peak = max(1.0, np.abs(general["color"]).max())
     assert np.isfinite(lanes["color"]).all()
     assert np.abs(lanes["color"] - general["color"]).max() <= COLOR_TOLERANCE * peak
@@ -180,7 +184,7 @@ def test_avx2_and_baseline_builds_are_bit_identical(renders, name):
     if not tessera._kernels.lane_variant(np.zeros(L.INT_PARAMS, np.int32), np.zeros(L.MATERIAL_STRIDE, np.float32))[1] == "avx2":
         pytest.fail("this machine has AVX2 (the CI machines do): the AVX2 build should run")
     lanes, baseline = renders["lanes"][name], renders["baseline"][name]
-    assert "baseline build" in str(baseline["variant"]) and "avx2 build" in str(lanes["variant"])
+    assert str(baseline["build"]) == "baseline" and str(lanes["build"]) == "avx2"
     for what in ("color",) + PASSES:
         np.testing.assert_array_equal(lanes[what], baseline[what], err_msg=what)
 
@@ -188,7 +192,7 @@ def test_avx2_and_baseline_builds_are_bit_identical(renders, name):
 def test_most_pixels_run_in_lanes_and_the_extreme_triangles_do_not(renders):
     """The report's share; the triangle whose uvs exceed LANE_MAX_UV and the
     sliver leave their pixels to the general path, so those pixels equal it exactly."""
-    share = {name: float(str(r["variant"]).split(":")[1].split("%")[0]) for name, r in renders["lanes"].items()}
+    share = {name: float(r["share"]) for name, r in renders["lanes"].items()}
     assert share["demo-PHONG-1"] > 85 and share["textured-REPEAT-TRILINEAR"] > 85
     assert share["dense"] < 5   # a dense mesh's tiny triangles cost less on the general path
     assert share["demo-PHONG-4"] < share["demo-PHONG-1"]   # edge pixels of MSAA on the general path
@@ -205,7 +209,7 @@ def test_most_pixels_run_in_lanes_and_the_extreme_triangles_do_not(renders):
                                           ("soup-GOURAUD", "prelit"), ("unlit", "unlit_textured"),
                                           ("demo-FLAT-1", "prelit_textured")])
 def test_the_report_names_the_variant_the_scene_needs(renders, name, variant):
-    assert str(renders["lanes"][name]["variant"]).startswith(variant + " in 8 float32 lanes")
+    assert str(renders["lanes"][name]["variant"]) == variant
 
 
 def test_a_scene_without_specular_runs_the_diffuse_variant():
@@ -213,5 +217,4 @@ def test_a_scene_without_specular_runs_the_diffuse_variant():
     for m in scene.materials:
         m.ks = np.zeros(3)
     frame = tessera.render(scene, demo_settings(48, 32))
-    detail = [s.detail for s in frame.report.stages if s.name == "shading variant"][0]
-    assert detail.startswith("phong_diffuse_textured in 8 float32 lanes"), detail
+    assert frame.report.plan.facts("shading variant")["variant"] == "phong_diffuse_textured"

@@ -56,7 +56,7 @@ def test_distance_alone_is_background_inf_and_leaves_depth_out():
     assert covered.any() and (~covered).any()
     assert np.isinf(frame.distance[~covered]).all()
     assert frame.distance[covered] == pytest.approx(5.0, rel=0.02)
-    assert "distance pass" in str(frame.report)
+    assert frame.report.ran("distance pass")
 
 
 def sphere_and_plane():

@@ -53,8 +53,7 @@ def test_passes_only_combined_is_the_flat_base_colour_and_the_report_says_what_w
     for stage in ("lighting", "texture", "vertex colours"):
         assert report.skipped(stage), stage
     assert report.ran("passes only") and not report.ran("texture")
-    text = str(report)
-    assert "passes only" in text and "data passes mesh" in text
+    assert report.plan.facts("passes only")["passes"] == ("mesh",)
     # the sphere's pixels hold its kd exactly (no light), the quad's the material's plain kd (1 for a texture)
     sphere = frame.mesh == 1
     assert sphere.any() and np.allclose(frame.color[sphere][:, :3], (0.8, 0.1, 0.1))

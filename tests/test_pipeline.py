@@ -6,6 +6,7 @@ import pytest
 
 import tessera
 from tessera.demo import demo_scene, demo_settings
+from tessera.plan import Reason
 from tessera.shapes import uv_sphere
 
 
@@ -33,7 +34,7 @@ def test_report_lists_every_stage_with_its_time():
 def test_untextured_scene_skips_texture_sampling_and_derivatives():
     frame = tessera.render(_sphere_scene(), tessera.RenderSettings(32, 32))
     assert frame.report.skipped("texture")
-    assert "no UV derivatives" in str(frame.report)
+    assert frame.report.plan.reason("texture") is Reason.NO_VISIBLE_TEXTURE
     frame = tessera.render(_sphere_scene(textured=True), tessera.RenderSettings(32, 32, texture_filter="BILINEAR"))
     assert frame.report.ran("texture") and frame.report.skipped("uv derivatives")
     frame = tessera.render(_sphere_scene(textured=True), tessera.RenderSettings(32, 32, texture_filter="TRILINEAR"))

@@ -71,7 +71,7 @@ for _ in range(3):
     started.append(_kernels.pool_counts()["threads_started"] - before)
 np.save({path!r}, np.concatenate([frame.color.ravel(), frame.depth.ravel()]))
 counters = {{k: v for k, v in frame.report.counters.items() if not k.endswith("cpu_ms")}}
-threads = [s.detail for s in frame.report.stages if s.name == "threads"][0]
+threads = frame.report.plan.facts("threads")
 print(json.dumps(dict(pooled=_kernels.pool_counts()["pooled"], started=started, counters=counters, threads=threads)))
 """
 
@@ -82,8 +82,8 @@ def test_tessera_pool_0_starts_threads_per_call_and_renders_the_same_bits(tmp_pa
     # pooled: one worker, started in the first frame and never again; per call: every frame starts threads
     assert pooled["pooled"] and pooled["started"] == [1, 0, 0]
     assert not spawned["pooled"] and all(n >= 1 for n in spawned["started"])
-    assert "pooled workers (1 kept between frames)" in pooled["threads"]
-    assert "started per call (TESSERA_POOL=0)" in spawned["threads"]
+    assert pooled["threads"]["pooled"] and pooled["threads"]["workers"] == 1       # kept between frames
+    assert not spawned["threads"]["pooled"]                                          # started per call
     assert pooled["counters"] == spawned["counters"]
     assert np.array_equal(np.load(tmp_path / "pool.npy"), np.load(tmp_path / "spawn.npy"))
 

@@ -167,7 +167,7 @@ def test_zero_area_triangles_are_dropped_and_reported():
     tris = [[(3, 3), (10, 10), (20, 20)], [(5, 5), (5.001, 5.001), (5, 5)]]
     frame = render_flat([flat_mesh(tris)], 32, 32)
     assert frame.color[..., 3].sum() == 0
-    assert "2 zero-area after snapping" in str(frame.report)
+    assert frame.report.plan.facts("setup")["degenerate"] == 2
 
 
 def test_c_triangle_setup_equals_the_numpy_setup(rng):

@@ -21,6 +21,7 @@ import tessera
 from tessera import (Camera, Material, Mesh, PointLight, RenderSettings, Scene, SpotLight, SunLight,
                      Texture, look_at, orthographic, perspective)
 from tessera.limits import COLOR_MAX, LIGHT_MIN_DISTANCE
+from tessera.plan import Reason
 from tessera.shapes import checker, cube, grid_plane, uv_sphere
 
 from analytic import rays
@@ -84,7 +85,7 @@ def test_zero_area_after_snapping_draws_nothing_and_leaves_neighbours_alone():
     alone = render_flat([flat_mesh(quad)], W, H, aa="MSAA", aa_samples=16, passes=ALL_PASSES)
     both = render_flat([flat_mesh(slivers, name="slivers"), flat_mesh(quad)], W, H, aa="MSAA",
                        aa_samples=16, passes=ALL_PASSES)
-    assert "3 zero-area after snapping" in str(both.report)
+    assert both.report.plan.facts("setup")["degenerate"] == 3
     for name in ("color", "coverage", "depth", "normal", "uv"):
         assert np.array_equal(getattr(both, name), getattr(alone, name)), name
 
@@ -339,7 +340,7 @@ def test_triangle_crossing_the_near_plane():
     cam = _camera_at_origin(W, H, near=near)
     tri = np.array([(-0.5, -0.4, -0.3), (0.6, -0.3, -0.2), (0.1, 0.5, -6)], np.float32)
     frame = tessera.render(Scene([Mesh(tri, [[0, 1, 2]])], WHITE, [], cam), RenderSettings(W, H, passes=ALL_PASSES))
-    assert "crossed a plane" in str(frame.report)
+    assert frame.report.plan.reason("clip") is Reason.TRIANGLES_CROSS
     assert _check_against_rays(frame, cam, tri[None].astype(np.float64), W, H) > 100
     check_passes(frame, near, 100.0)
 
@@ -1251,7 +1252,7 @@ def test_a_fan_through_the_guard_band_covers_every_sample_once(camera):
         scene = Scene([Mesh(pts.astype(np.float32), tris)], WHITE, [], cam)
         frame = tessera.render(scene, RenderSettings(W, H, aa="MSAA", aa_samples=16, passes=("coverage",),
                                                      lighting="UNLIT"))
-    assert "crossed a plane" in str(frame.report)
+    assert frame.report.plan.reason("clip") is Reason.TRIANGLES_CROSS
     assert (frame.coverage == 1).all()
 
 
@@ -1272,7 +1273,7 @@ def test_a_fan_across_the_near_plane_covers_what_it_should_once():
     frame = tessera.render(Scene([Mesh(pts, tris)], WHITE, [], cam),
                            RenderSettings(W, H, aa="MSAA", aa_samples=S, passes=("coverage", "depth"),
                                           lighting="UNLIT"))
-    assert "crossed a plane" in str(frame.report)
+    assert frame.report.plan.reason("clip") is Reason.TRIANGLES_CROSS
     behind = axial_depth(cam, pts.astype(np.float64)) < 0
     assert behind.sum() > 100
     rim64 = pts[1:, :2].astype(np.float64)

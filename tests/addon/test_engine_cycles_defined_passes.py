@@ -242,3 +242,17 @@ def test_one_warning_names_every_pass_tessera_does_not_make(clean_scene, tmp_pat
     assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
     out = capfd.readouterr()
     assert "does not make" not in out.out + out.err
+
+
+def test_every_blender_pass_is_keyed_to_a_core_pass_and_a_plain_copy_has_its_channels(tessera_addon):
+    from installed_extension import addon_module
+    from tessera.passes import SPECS
+    passes = addon_module("passes")
+    for row in passes.PASSES:
+        assert row.core in SPECS and SPECS[row.core].public, row.flag
+        if row.copy in (passes._plain, passes._far):
+            assert row.channels == SPECS[row.core].channels, row.flag
+    names = {row.flag: row.name for row in passes.PASSES}
+    blender_5 = bpy.app.version >= (5, 0, 0)
+    assert names["use_pass_object_index"] == ("Object Index" if blender_5 else "IndexOB")
+    assert names["use_pass_emit"] == ("Emission" if blender_5 else "Emit")

@@ -7,7 +7,6 @@ timings (frame_times).
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import os
 import socket
@@ -90,7 +89,7 @@ def frame_record(done, process=None) -> dict:
     process's start-up (``process``)."""
     import resource  # noqa: PLC0415 - POSIX only, as the farm is
 
-    report = dataclasses.asdict(done.report) if dataclasses.is_dataclass(done.report) else str(done.report)
+    report = done.report.record() if hasattr(done.report, "record") else str(done.report)
     record = {"frame": done.number, "files": list(done.paths), "digests": done.digests, "inputs": done.inputs,
               "seconds": done.seconds, "times": done.times,
               "report": report, "pid": os.getpid(), "host": socket.gethostname(), "time": time.time(),

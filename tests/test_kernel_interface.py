@@ -12,6 +12,7 @@ from tessera import _kernels, pipeline
 from tessera import limits as L
 from tessera.aa import sample_offsets
 from tessera.demo import demo_scene, demo_settings
+from tessera.passes import KERNEL_PASSES, SPECS
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 CODE_GROUPS = ("WRAP_CODES", "FILTER_CODES", "LIGHTING_CODES", "SHADING_CODES")
@@ -159,10 +160,8 @@ def frame_buffers():
     p = pipeline.prepare(scene, settings)
     W, H, S = settings.width, settings.height, settings.samples
     mesh = np.repeat(np.arange(len(scene.meshes), dtype=np.int32), [len(m.triangles) for m in scene.meshes])
-    outputs = dict(out_color=np.zeros((H, W, 4), np.float32), out_depth=np.zeros((H, W), np.float32),
-                   out_normal=np.zeros((H, W, 3), np.float32), out_uv=np.zeros((H, W, 2), np.float32),
-                   out_coverage=np.zeros((H, W, S), np.int32), out_pixel_id=np.zeros((H, W), np.int32),
-                   out_sample_triangle=np.zeros((H, W, S), np.int32), stats=np.zeros(L.STATS_COUNT, np.int64))
+    outputs = {f"out_{name}": np.zeros(SPECS[name].shape(H, W, S), SPECS[name].dtype) for name in KERNEL_PASSES}
+    outputs["stats"] = np.zeros(L.STATS_COUNT, np.int64)
     buffers = pipeline.kernel_buffers(p, sample_offsets(S), mesh, outputs)
     return buffers, len(p.bins.tile_offsets) - 1
 

@@ -40,9 +40,9 @@ def test_every_pass_is_made_from_passes_of_the_table_defined_before_it():
 def test_the_pixel_id_buffer_holds_triangles_exactly_when_a_pass_reads_triangles():
     assert passes.pixel_ids(("mesh",)) == "mesh" and passes.pixel_ids(("mesh_index", "depth")) == "mesh"
     assert passes.pixel_ids(("mesh", "triangle")) == "triangle" and passes.pixel_ids(("vector",)) == "triangle"
-    assert passes.kernel_flags(("distance",)) == {"P_PASS_DEPTH": True, "P_PASS_NORMAL": False, "P_PASS_UV": False,
-                                                   "P_PASS_COVERAGE": False, "P_PASS_MESH_INDEX": False,
-                                                   "P_PASS_SAMPLE_TRIANGLE": False}
+    flags = passes.kernel_flags(("distance",))
+    assert set(flags) == {spec.kernel_flag for spec in PASS_TABLE if spec.kernel_flag}
+    assert {flag for flag, on in flags.items() if on} == {"P_PASS_DEPTH"}      # the depth it is made from
 
 
 ALL = tuple(n for n in passes.PASSES if n not in passes.MATERIAL_PASSES) + passes.INTERNAL_PASSES

@@ -116,4 +116,30 @@ LANE_INLINE f8 f8_clamp_color(f8 c, float color_max)
     return f8_select(c > f8_set(0.0f), f8_min(c, f8_set(color_max)), f8_set(0.0f));
 }
 
+/* ---- one formula for the general path and the lanes ----------------------
+ * A formula written with + - * /, compares and the operators below reads the
+ * same for a double (the general path), a float and an f8 (the lanes):
+ * LANE_GENERIC defines it once for each type, and _Generic picks the type's
+ * copy where it is called. Each scalar operator is its f8 operator's
+ * definition, lane by lane (min and max as minps/maxps: the second operand
+ * where either is NaN), so the copies differ only in precision and width. */
+LANE_INLINE double d_select(int mask, double a, double b) { return mask ? a : b; }
+LANE_INLINE double d_min(double a, double b) { return a < b ? a : b; }
+LANE_INLINE double d_max(double a, double b) { return a > b ? a : b; }
+LANE_INLINE float s_select(int mask, float a, float b) { return mask ? a : b; }
+LANE_INLINE float s_min(float a, float b) { return a < b ? a : b; }
+LANE_INLINE float s_max(float a, float b) { return a > b ? a : b; }
+
+#define lane_select(mask, a, b) _Generic((a), f8: f8_select, float: s_select, default: d_select)(mask, a, b)
+#define lane_min(a, b) _Generic((a), f8: f8_min, float: s_min, default: d_min)(a, b)
+#define lane_max(a, b) _Generic((a), f8: f8_max, float: s_max, default: d_max)(a, b)
+/* the constant c in the type of x (a broadcast for lanes) */
+#define lane_const(x, c) _Generic((x), f8: f8_set((float)(c)), float: (float)(c), default: (double)(c))
+
+/* LANE_GENERIC(name, F): F(double, double, name_double) and F(f8, float,
+ * name_f8), each F(T, S, function) defining `function` on the lane type T
+ * whose scalar is S; lane_call(name, x, ...) calls the copy of x's type. */
+#define LANE_GENERIC(name, F) F(double, double, name##_double) F(f8, float, name##_f8)
+#define lane_call(name, x, ...) _Generic((x), f8: name##_f8, default: name##_double)(x, __VA_ARGS__)
+
 #endif

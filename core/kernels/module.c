@@ -8,9 +8,13 @@
  * render_buffers.h), so a wrong array raises TypeError or ValueError naming
  * the argument instead of being read as garbage.
  *
- * One translation unit: this file includes every other .c file, so the
- * compiler can inline sampling and shading into the tile loops; setup.py
- * compiles this file alone. Each file says what it offers the others in its
+ * Three translation units: this file includes the files of the module and
+ * the general path, so the compiler can inline them into the tile loops;
+ * build_avx2.c and build_baseline.c each include build.c, the stages whose
+ * hot loops run in vectors (the block rasterizer's lanes, the batched
+ * lighting, the lanes' sampling and shading) compiled for one target, called
+ * through dispatch.c (builds.h). setup.py compiles the three, which share no
+ * hot inlining, in parallel. Each file says what it offers the others in its
  * header (raster.h, interpolate.h, texture.h, shade.h, resolve.h, ...) and
  * includes the headers of what it uses, so each compiles on its own
  * (gcc -fsyntax-only) and the order of the includes below does not matter.
@@ -38,10 +42,8 @@
 #include "raster_blocks.c"
 #include "interpolate.c"
 #include "texture.c"
-#include "shade.c"
 #include "lane_setup.c"
-#include "texture_lanes.c"
-#include "shade_lanes.c"
+#include "dispatch.c"
 #include "resolve.c"
 #include "scratch.c"
 #include "post.c"
@@ -454,7 +456,6 @@ PyMODINIT_FUNC PyInit__kernels(void)
     if (!m) return NULL;
     choose_lighting_build();
     choose_lanes_build();
-    choose_texture_lanes_build();
     pool_init();
     const char *why = NULL;
     if (choose_raster_build(&why) < 0) {

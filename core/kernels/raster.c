@@ -62,7 +62,7 @@ static void rasterize_triangle_scalar(const KernelFrame *f, int32_t t, int tx0, 
     edge_setup(xy, &e);
     /* Depth as a plane in fixed-point screen coordinates: exact barycentric
      * weights in double, so the key is as precise as its float32 storage. */
-    const double d0 = dz[0], d1 = dz[1], d2 = dz[2];
+    const double d[3] = {dz[0], dz[1], dz[2]};
     int64_t sample_e[MAX_SAMPLES][3];
     for (int s = 0; s < samples; s++)
         for (int k = 0; k < 3; k++)
@@ -115,11 +115,11 @@ static void rasterize_triangle_scalar(const KernelFrame *f, int32_t t, int tx0, 
                 int64_t e1 = row[1] + sample_e[s][1];
                 int64_t e2 = row[2] + sample_e[s][2];
                 tested++;
-                if ((e0 | e1 | e2) < 0) continue;
+                if (!edges_inside(e0, e1, e2)) continue;
                 if (coverage) coverage[base + s]++;
                 /* undo the bias so the weights are the true barycentrics */
-                double w0 = (double)(e0 - e.bias[0]), w1 = (double)(e1 - e.bias[1]), w2 = (double)(e2 - e.bias[2]);
-                float key = (float)((w0 * d0 + w1 * d1 + w2 * d2) * e.inv_area2);
+                const double w[3] = {(double)(e0 - e.bias[0]), (double)(e1 - e.bias[1]), (double)(e2 - e.bias[2])};
+                float key = (float)depth_plane(w, d, e.inv_area2);
                 if (key > depth[base + s]) {
                     depth[base + s] = key;
                     ids[base + s] = t;

@@ -16,8 +16,8 @@ LANES_INLINE f32x8 LANES_NAME(lane_keys)(const BlockTriangle *r, const i32x8 v[3
         hi[k] = LANES_TO_F64(high_half(e));
         if (offsets) { lo[k] += base[k]; hi[k] += base[k]; }
     }
-    f32x4 a = __builtin_convertvector((lo[0] * r->d[0] + lo[1] * r->d[1] + lo[2] * r->d[2]) * r->inv_area2, f32x4);
-    f32x4 b = __builtin_convertvector((hi[0] * r->d[0] + hi[1] * r->d[1] + hi[2] * r->d[2]) * r->inv_area2, f32x4);
+    f32x4 a = __builtin_convertvector(depth_plane(lo, r->d, r->inv_area2), f32x4);
+    f32x4 b = __builtin_convertvector(depth_plane(hi, r->d, r->inv_area2), f32x4);
     return __builtin_shufflevector(a, b, 0, 1, 2, 3, 4, 5, 6, 7);
 }
 
@@ -35,7 +35,7 @@ LANES_INLINE void LANES_NAME(run_block_vectors)(const RasterLanes *l, const Bloc
         corner[k] = r->e.a[k] * (X0 << SUBPIXEL_BITS) + r->e.b[k] * ((int64_t)y0 << SUBPIXEL_BITS) + r->e.c[k] - o[k];
     }
     const int groups = w >> l->group_shift, S = l->samples;
-    const i32x8 before = LANES_SPLAT_I32(x0 - 1), after = LANES_SPLAT_I32(x1), outside = LANES_SPLAT_I32(-1);
+    const i32x8 before = LANES_SPLAT_I32(x0 - 1), after = LANES_SPLAT_I32(x1);
     if (partial) {
         int c0 = x0 > X0 ? x0 : (int)X0, c1 = x1 < X0 + w ? x1 : (int)X0 + w;
         n->tested += (int64_t)(y1 - y0) * (c1 - c0) * S;
@@ -53,7 +53,7 @@ LANES_INLINE void LANES_NAME(run_block_vectors)(const RasterLanes *l, const Bloc
             for (int h = 0; h < vectors; h++, at += LANES) {
                 i32x8 v[3] = {(i32x8)row[h][0], (i32x8)row[h][1], (i32x8)row[h][2]};
                 for (int k = 0; k < 3; k++) row[h][k] += r->group_step[k];
-                i32x8 inside = ((v[0] | v[1] | v[2]) > outside) & columns;
+                i32x8 inside = edges_inside(v[0], v[1], v[2]) & columns;
                 if (SKIP_EMPTY_VECTORS && !any_lane(inside)) continue;
                 f32x8 key = LANES_NAME(lane_keys)(r, v, base, offsets);
                 f32x8 old;

@@ -6,7 +6,6 @@
 #include <stdint.h>
 #include <string.h>
 #include "shade.h"
-#include "dispatch.h"
 
 static inline uint64_t bits_of(double x) { uint64_t b; memcpy(&b, &x, 8); return b; }
 static inline double double_of(uint64_t b) { double x; memcpy(&x, &b, 8); return x; }
@@ -98,10 +97,7 @@ static inline __attribute__((always_inline)) void light_terms_batch_body(const K
             if (type == LIGHT_SPOT) {
                 for (int i = 0; i < n; i++) {
                     double cos_angle = -(lx[i] * ldx + ly[i] * ldy + lz[i] * ldz);
-                    double t = (cos_angle - outer) * inv_soft;
-                    t = t < 0 ? 0 : (t > 1 ? 1 : t);
-                    double hard = cos_angle >= outer ? 1.0 : 0.0;
-                    scale[i] *= soft ? t * t * (3 - 2 * t) : hard;
+                    scale[i] = spot_cone(scale[i], cos_angle, outer, inv_soft, soft);
                 }
             }
         }
@@ -122,32 +118,4 @@ static inline __attribute__((always_inline)) void light_terms_batch_body(const K
             lb->specular[0][i] += ir * ks_factor; lb->specular[1][i] += ig * ks_factor; lb->specular[2][i] += ib * ks_factor;
         }
     }
-}
-
-/* The same body compiled twice: for AVX2 + FMA (4 doubles a lane, fused
- * multiply-adds) and for the x86-64 baseline; the CPU decides once. */
-__attribute__((target("avx2,fma"), optimize("fp-contract=fast", "no-trapping-math")))
-static void light_terms_batch_avx2(const KernelFrame *f, LightBatch *lb)
-{
-    light_terms_batch_body(f, lb);
-}
-
-static void light_terms_batch_baseline(const KernelFrame *f, LightBatch *lb)
-{
-    light_terms_batch_body(f, lb);
-}
-
-static int lighting_uses_avx2 = 0;
-
-/* Once, when the module loads (before any thread): TESSERA_SIMD=0 forces
- * the baseline (the tests compare the two). */
-static void choose_lighting_build(void)
-{
-    lighting_uses_avx2 = avx2_build_allowed(1);
-}
-
-static void light_terms_batch(const KernelFrame *f, LightBatch *lb)
-{
-    if (lighting_uses_avx2) light_terms_batch_avx2(f, lb);
-    else light_terms_batch_baseline(f, lb);
 }

@@ -5,6 +5,7 @@
 #include <math.h>
 #include <stdint.h>
 #include "kernel_frame.h"
+#include "lanes.h"
 
 typedef struct { double x, y, z; } Vec3;
 
@@ -27,6 +28,23 @@ static inline float clamp_color(double c)
     return c < COLOR_MAX ? (float)c : COLOR_MAX;
 }
 
+/* A spot light's cone on `scale` (its I / r^2): 1 within the inner cone, 0
+ * outside the outer, smoothstep between in t = (cos - cos_outer) / (cos_inner
+ * - cos_outer) (inv_soft its 1 / (cos_inner - cos_outer); `soft` when
+ * cos_inner > cos_outer), a hard edge at the outer cone otherwise. One source
+ * for the general path (double) and the lanes (f8, shade_lanes.c); NumPy's
+ * is core/shade.py, the independent reference. */
+#define SPOT_CONE(T, S, function) \
+    LANE_INLINE T function(T scale, T cos_angle, S cos_outer, S inv_soft, int soft) \
+    { \
+        if (!soft) return lane_select(cos_angle >= cos_outer, scale, lane_const(scale, 0)); \
+        T t = lane_min(lane_max((cos_angle - cos_outer) * inv_soft, lane_const(scale, 0)), lane_const(scale, 1)); \
+        return scale * (t * t * (3 - 2 * t)); \
+    }
+LANE_GENERIC(spot_cone, SPOT_CONE)
+#undef SPOT_CONE
+#define spot_cone(scale, ...) lane_call(spot_cone, scale, __VA_ARGS__)
+
 /* ---- the lighting, for a batch of points, SIMD-friendly ------------------
  *
  * Per-pixel Phong lighting is most of a frame's shading time, and for one
@@ -44,9 +62,11 @@ typedef struct {
     double diffuse[3][LIGHT_BATCH], specular[3][LIGHT_BATCH];
 } LightBatch;
 
+#ifndef TESSERA_BUILD   /* dispatch.c: module.c's translation unit only */
 /* Once, when the module loads (before any thread). */
 static void choose_lighting_build(void);
-/* Diffuse and specular light sums of the batch's points. */
+/* Diffuse and specular light sums of the batch's points (shade.c's, in the build chosen). */
 static void light_terms_batch(const KernelFrame *f, LightBatch *lb);
+#endif
 
 #endif

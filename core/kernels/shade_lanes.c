@@ -11,7 +11,6 @@
 #include <stddef.h>
 #include <stdlib.h>
 #include "shade_lanes.h"
-#include "dispatch.h"
 #include "lanes.h"
 #include "shade.h"
 #include "texture.h"
@@ -92,13 +91,8 @@ LANE_INLINE void light_lanes(const KernelFrame *f, int li, LaneSurface *s, const
         if (type == LIGHT_SPOT) {
             const float outer = L[LIGHT_COS_OUTER], inner = L[LIGHT_COS_INNER];
             f8 cos_angle = -(l[0] * L[LIGHT_DIRECTION] + l[1] * L[LIGHT_DIRECTION + 1] + l[2] * L[LIGHT_DIRECTION + 2]);
-            if (inner > outer) {
-                f8 t = (cos_angle - f8_set(outer)) * f8_set(1.0f / (inner - outer));
-                t = f8_min(f8_max(t, zero), one);
-                scale = scale * (t * t * (f8_set(3.0f) - f8_set(2.0f) * t));
-            } else {
-                scale = f8_select(cos_angle >= f8_set(outer), scale, zero);
-            }
+            const int soft = inner > outer;
+            scale = spot_cone(scale, cos_angle, outer, soft ? 1.0f / (inner - outer) : 0.0f, soft);
         }
     }
     f8 ndl = DOT3(n, l);
@@ -294,7 +288,7 @@ LANE_INLINE void finish_lanes(const KernelFrame *f, const LaneFrame *lf, const L
 LANE_INLINE void shade_queue_body(const KernelFrame *f, const LaneTriangle *cache, LaneQueue *q,
                                   const int lighting, const int textured, const int with_specular)
 {
-    LaneFrame lf;
+    LaneFrame lf = {0};   /* every field is set below; GCC cannot tell through the per-variant copies */
     for (int c = 0; c < 3; c++) {
         lf.ambient[c] = f->fp[F_AMBIENT + c];
         lf.eye[c] = f->fp[F_EYE + c];
@@ -338,58 +332,4 @@ LANE_INLINE void shade_queue_body(const KernelFrame *f, const LaneTriangle *cach
                 if (!surface[j].skip) light_lanes(f, li, &surface[j], with_specular);
     for (int j = 0; j < groups; j++)
         if (!surface[j].skip) finish_lanes(f, &lf, &records[j], q, j * LANES, &surface[j], lighting, with_specular);
-}
-
-#define LANE_VARIANT_CASES \
-    switch (variant) { \
-    case LANES_UNLIT: shade_queue_body(f, cache, q, LIGHT_KIND_UNLIT, 0, 0); break; \
-    case LANES_UNLIT_TEXTURED: shade_queue_body(f, cache, q, LIGHT_KIND_UNLIT, 1, 0); break; \
-    case LANES_PRELIT: shade_queue_body(f, cache, q, LIGHT_KIND_PRELIT, 0, 0); break; \
-    case LANES_PRELIT_TEXTURED: shade_queue_body(f, cache, q, LIGHT_KIND_PRELIT, 1, 0); break; \
-    case LANES_PHONG_DIFFUSE: shade_queue_body(f, cache, q, LIGHT_KIND_PHONG, 0, 0); break; \
-    case LANES_PHONG_DIFFUSE_TEXTURED: shade_queue_body(f, cache, q, LIGHT_KIND_PHONG, 1, 0); break; \
-    case LANES_PHONG: shade_queue_body(f, cache, q, LIGHT_KIND_PHONG, 0, 1); break; \
-    case LANES_PHONG_TEXTURED: shade_queue_body(f, cache, q, LIGHT_KIND_PHONG, 1, 1); break; \
-    }
-
-__attribute__((target("avx2,fma")))
-static void shade_lane_queue_avx2(const KernelFrame *f, int variant, const LaneTriangle *cache, LaneQueue *q)
-{
-    LANE_VARIANT_CASES
-}
-
-static void shade_lane_queue_baseline(const KernelFrame *f, int variant, const LaneTriangle *cache, LaneQueue *q)
-{
-    LANE_VARIANT_CASES
-}
-
-static int lanes_avx2 = 0, lanes_enabled = 1;
-
-static void choose_lanes_build(void)
-{
-    const char *lanes = getenv("TESSERA_LANES");
-    lanes_avx2 = avx2_build_allowed(1);
-    lanes_enabled = !(lanes && lanes[0] == '0');
-}
-
-static int lanes_use_avx2(void) { return lanes_avx2; }
-
-static int lane_variant(const KernelFrame *f)
-{
-    if (!lanes_enabled) return LANES_OFF;
-    const int textured = f->ip[P_HAS_TEXTURES] != 0;
-    if (f->ip[P_LIGHTING] != LIGHTING_BLINN_PHONG) return textured ? LANES_UNLIT_TEXTURED : LANES_UNLIT;
-    if (f->ip[P_SHADING] != SHADING_PHONG) return textured ? LANES_PRELIT_TEXTURED : LANES_PRELIT;
-    /* specular is left out of the loop when no material has any */
-    int specular = !f->ip[P_SKIP_UNUSED];
-    for (int m = 0; m < f->ip[P_N_MATERIALS] && !specular; m++)
-        specular = f->materials[(int64_t)MATERIAL_STRIDE * m + MAT_HAS_SPECULAR] != 0;
-    if (specular) return textured ? LANES_PHONG_TEXTURED : LANES_PHONG;
-    return textured ? LANES_PHONG_DIFFUSE_TEXTURED : LANES_PHONG_DIFFUSE;
-}
-
-static void shade_lane_queue(const KernelFrame *f, int variant, const LaneTriangle *cache, LaneQueue *q)
-{
-    if (lanes_avx2) shade_lane_queue_avx2(f, variant, cache, q);
-    else shade_lane_queue_baseline(f, variant, cache, q);
 }

@@ -71,6 +71,7 @@ typedef struct {
     X(LANES_PHONG) X(LANES_PHONG_TEXTURED)
 enum { LANES_OFF = -1, TESSERA_LANE_VARIANTS(TESSERA_ENUM_NAME) LANE_VARIANTS };
 
+#ifndef TESSERA_BUILD   /* dispatch.c and lane_setup.c: module.c's translation unit only */
 /* Once, when the module loads: the AVX2 build or the baseline (TESSERA_SIMD=0),
  * and whether the lanes run at all (TESSERA_LANES=0: every pixel on the general path). */
 static void choose_lanes_build(void);
@@ -82,5 +83,6 @@ static void lane_triangle_setup(const KernelFrame *f, int32_t t, LaneTriangle *r
 static void shade_lane_queue(const KernelFrame *f, int variant, const LaneTriangle *cache, LaneQueue *q);
 /* 1 when the AVX2 build runs. */
 static int lanes_use_avx2(void);
+#endif
 
 #endif

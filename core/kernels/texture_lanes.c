@@ -15,7 +15,6 @@
  * keeps their fraction and u - floor(u) is exact. */
 #include <math.h>
 #include "texture_lanes.h"
-#include "dispatch.h"
 
 typedef float f4 __attribute__((vector_size(16)));
 /* unaligned loads of texels, one or two at a time */
@@ -298,35 +297,4 @@ LANE_INLINE void sample_lanes(const Textures *tx, int texture, int filter, int w
         trilinear_lanes(tx, first, count, u, v, lod, wrap, rgb);
     }
     for (int c = 0; c < 3; c++) rgb[c] = (f8)((i8)rgb[c] & live);
-}
-
-/* The sampler is its own function, one per build, not inlined into each
- * shading variant: the variants' code (and what the compiler makes of it)
- * stays as it is without texturing, and the sampler's wrap and filter cases
- * are compiled once. Vectors pass by address: the two builds' calling
- * conventions for 32-byte vectors differ. */
-#define SAMPLE_LANES_ENTRY(name, attributes) \
-    attributes __attribute__((noinline)) static void name( \
-        const Textures *tx, int texture, int filter, int wrap, const f8 *u, const f8 *v, const f8 *duv, \
-        float lod_bias, unsigned active, f8 *rgb) \
-    { \
-        switch (wrap) { \
-        case WRAP_REPEAT: sample_lanes(tx, texture, filter, WRAP_REPEAT, *u, *v, duv, lod_bias, active, rgb); break; \
-        case WRAP_EXTEND: sample_lanes(tx, texture, filter, WRAP_EXTEND, *u, *v, duv, lod_bias, active, rgb); break; \
-        case WRAP_MIRROR: sample_lanes(tx, texture, filter, WRAP_MIRROR, *u, *v, duv, lod_bias, active, rgb); break; \
-        default: sample_lanes(tx, texture, filter, WRAP_CLIP, *u, *v, duv, lod_bias, active, rgb); break; \
-        } \
-    }
-SAMPLE_LANES_ENTRY(sample_texture_lanes_avx2, __attribute__((target("avx2,fma"))))
-SAMPLE_LANES_ENTRY(sample_texture_lanes_baseline, )
-
-static int texture_lanes_avx2 = 0;
-
-static void choose_texture_lanes_build(void) { texture_lanes_avx2 = avx2_build_allowed(1); }
-
-LANE_INLINE void sample_texture_lanes(const Textures *tx, int texture, int filter, int wrap, f8 u, f8 v,
-                                      const f8 duv[4], float lod_bias, unsigned active, f8 rgb[3])
-{
-    if (texture_lanes_avx2) sample_texture_lanes_avx2(tx, texture, filter, wrap, &u, &v, duv, lod_bias, active, rgb);
-    else sample_texture_lanes_baseline(tx, texture, filter, wrap, &u, &v, duv, lod_bias, active, rgb);
 }

@@ -12,7 +12,4 @@
 LANE_INLINE void sample_texture_lanes(const Textures *tx, int texture, int filter, int wrap, f8 u, f8 v,
                                       const f8 duv[4], float lod_bias, unsigned active, f8 rgb[3]);
 
-/* Chooses the AVX2 or the baseline build of the sampler (dispatch.h's rule), once at load. */
-static void choose_texture_lanes_build(void);
-
 #endif

@@ -88,11 +88,9 @@ def _write_stamp(folder):
 
 kernels = Extension(
     "tessera._kernels",
-    # Three translation units, each including its stages' files so the compiler
-    # can inline sampling and shading into their loops: the module and the
-    # general path (module.c), and the vector stages' AVX2 and baseline builds
-    # (build.c, builds.h).
-    sources=["core/kernels/module.c", "core/kernels/build_avx2.c", "core/kernels/build_baseline.c"],
+    # Translation units that each include their stages' files, so the compiler
+    # can inline sampling and shading into their loops (core/kernels/module.c).
+    sources=kernel_sources["translation_units"](HERE),
     depends=[os.path.relpath(str(p), HERE) for p in kernel_sources["sources"]()],
     define_macros=[("Py_LIMITED_API", "0x030B0000")],
     py_limited_api=True,

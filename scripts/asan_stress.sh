@@ -14,8 +14,9 @@ trap 'rm -rf "$WORK"' EXIT
 cp -r core "$WORK/tessera"
 rm -f "$WORK"/tessera/_kernels*.so
 INCLUDE="$("$PY" -c "import sysconfig; print(sysconfig.get_paths()['include'])")"
+mapfile -t SOURCES < <("$PY" -c "import runpy; print(*runpy.run_path('scripts/kernel_sources.py')['translation_units'](), sep='\n')")
 cc -shared -fPIC -O1 -g -fsanitize=address -fno-omit-frame-pointer -std=c11 -pthread -fno-math-errno \
-   -fno-trapping-math -DPy_LIMITED_API=0x030B0000 -I"$INCLUDE" core/kernels/module.c \
+   -fno-trapping-math -DPy_LIMITED_API=0x030B0000 -I"$INCLUDE" "${SOURCES[@]}" \
    -o "$WORK/tessera/_kernels.abi3.so" -lm
 [ $# -gt 0 ] || set -- tests/test_kernel_bounds.py -k "not faults_one_byte"
 # The harness's own test is left out by default: it faults on purpose, which ASan reports as an error.

@@ -5,11 +5,21 @@ import pathlib
 
 KERNELS = pathlib.Path(__file__).resolve().parents[1] / "core" / "kernels"
 STAMP = "_kernels.sources"   # the digest's file, beside the compiled module
+# The files compiled, each a translation unit that includes the others it needs
+# (core/kernels/module.c): they share no hot inlining, so they compile in parallel,
+# the longest first (on two cores the other two then take the second core).
+TRANSLATION_UNITS = ("build_baseline.c", "build_avx2.c", "module.c")
 
 
 def sources():
     """Every C source and header of the kernels, sorted."""
     return sorted(p for p in KERNELS.iterdir() if p.suffix in (".c", ".h"))
+
+
+def translation_units(root=None):
+    """The translation units' paths, relative to ``root`` (the checkout by default)."""
+    root = pathlib.Path(root) if root is not None else KERNELS.parents[1]
+    return [str((KERNELS / name).relative_to(root)) for name in TRANSLATION_UNITS]
 
 
 def digest():

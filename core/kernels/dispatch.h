@@ -1,6 +1,6 @@
 /* The one rule for choosing a stage's AVX2 build over its baseline build,
- * read by every stage that has both (raster_blocks.c, shade.c, shade_lanes.c)
- * once when the module loads. */
+ * read by dispatch.c for every stage that has both (builds.h) once when the
+ * module loads. */
 #ifndef TESSERA_DISPATCH_H
 #define TESSERA_DISPATCH_H
 

@@ -124,22 +124,39 @@ LANE_INLINE f8 f8_clamp_color(f8 c, float color_max)
  * definition, lane by lane (min and max as minps/maxps: the second operand
  * where either is NaN), so the copies differ only in precision and width. */
 LANE_INLINE double d_select(int mask, double a, double b) { return mask ? a : b; }
+LANE_INLINE double d_floor(double a) { return __builtin_floor(a); }
+LANE_INLINE double d_ceil(double a) { return __builtin_ceil(a); }
+LANE_INLINE double d_sqrt(double a) { return __builtin_sqrt(a); }
+LANE_INLINE double d_log2(double a) { return __builtin_log2(a); }
 LANE_INLINE double d_min(double a, double b) { return a < b ? a : b; }
 LANE_INLINE double d_max(double a, double b) { return a > b ? a : b; }
 LANE_INLINE float s_select(int mask, float a, float b) { return mask ? a : b; }
 LANE_INLINE float s_min(float a, float b) { return a < b ? a : b; }
 LANE_INLINE float s_max(float a, float b) { return a > b ? a : b; }
 
+/* log2 x: libm's in double, ln x / ln 2 with f8_log in the lanes */
+LANE_INLINE f8 f8_log2(f8 a) { return f8_set(1.44269504f) * f8_log(a); }
+LANE_INLINE f8 f8_ceil(f8 a) { return -f8_floor(-a); }
+
 #define lane_select(mask, a, b) _Generic((a), f8: f8_select, float: s_select, default: d_select)(mask, a, b)
 #define lane_min(a, b) _Generic((a), f8: f8_min, float: s_min, default: d_min)(a, b)
 #define lane_max(a, b) _Generic((a), f8: f8_max, float: s_max, default: d_max)(a, b)
+#define lane_floor(a) _Generic((a), f8: f8_floor, default: d_floor)(a)
+#define lane_ceil(a) _Generic((a), f8: f8_ceil, default: d_ceil)(a)
+#define lane_sqrt(a) _Generic((a), f8: f8_sqrt, default: d_sqrt)(a)
+#define lane_log2(a) _Generic((a), f8: f8_log2, default: d_log2)(a)
 /* the constant c in the type of x (a broadcast for lanes) */
 #define lane_const(x, c) _Generic((x), f8: f8_set((float)(c)), float: (float)(c), default: (double)(c))
+/* the largest magnitude x's formulas take as finite, and the value they give
+ * where it is exceeded: far past any other (an infinity would need care in
+ * the lanes' integer conversions) */
+#define lane_huge(x) _Generic((x), f8: f8_set(3.0e38f), float: 3.0e38f, default: 1e300)
+#define lane_far(x) _Generic((x), f8: f8_set(3.0e38f), float: 3.0e38f, default: __builtin_inf())
 
 /* LANE_GENERIC(name, F): F(double, double, name_double) and F(f8, float,
  * name_f8), each F(T, S, function) defining `function` on the lane type T
- * whose scalar is S; lane_call(name, x, ...) calls the copy of x's type. */
+ * whose scalar is S; lane_generic(name, x) is the copy for x's type. */
 #define LANE_GENERIC(name, F) F(double, double, name##_double) F(f8, float, name##_f8)
-#define lane_call(name, x, ...) _Generic((x), f8: name##_f8, default: name##_double)(x, __VA_ARGS__)
+#define lane_generic(name, x) _Generic((x), f8: name##_f8, default: name##_double)
 
 #endif

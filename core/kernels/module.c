@@ -13,8 +13,8 @@
  * build_avx2.c and build_baseline.c each include build.c, the stages whose
  * hot loops run in vectors (the block rasterizer's lanes, the batched
  * lighting, the lanes' sampling and shading) compiled for one target, called
- * through dispatch.c (builds.h). setup.py compiles the three, which share no
- * hot inlining, in parallel. Each file says what it offers the others in its
+ * through dispatch.c (builds.h). The three share no hot inlining, so they
+ * compile in parallel. Each file says what it offers the others in its
  * header (raster.h, interpolate.h, texture.h, shade.h, resolve.h, ...) and
  * includes the headers of what it uses, so each compiles on its own
  * (gcc -fsyntax-only) and the order of the includes below does not matter.

@@ -43,7 +43,7 @@ static inline float clamp_color(double c)
     }
 LANE_GENERIC(spot_cone, SPOT_CONE)
 #undef SPOT_CONE
-#define spot_cone(scale, ...) lane_call(spot_cone, scale, __VA_ARGS__)
+#define spot_cone(scale, ...) lane_generic(spot_cone, scale)(scale, __VA_ARGS__)
 
 /* ---- the lighting, for a batch of points, SIMD-friendly ------------------
  *

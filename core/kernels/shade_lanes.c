@@ -288,7 +288,7 @@ LANE_INLINE void finish_lanes(const KernelFrame *f, const LaneFrame *lf, const L
 LANE_INLINE void shade_queue_body(const KernelFrame *f, const LaneTriangle *cache, LaneQueue *q,
                                   const int lighting, const int textured, const int with_specular)
 {
-    LaneFrame lf = {0};   /* every field is set below; GCC cannot tell through the per-variant copies */
+    LaneFrame lf;
     for (int c = 0; c < 3; c++) {
         lf.ambient[c] = f->fp[F_AMBIENT + c];
         lf.eye[c] = f->fp[F_EYE + c];

@@ -4,17 +4,6 @@
 #include <math.h>
 #include "texture.h"
 
-/* Coordinate in texels. The period is taken out before scaling so that
- * u = 1e6 + 0.3 keeps the precision of 0.3; EXTEND and CLIP give the same
- * answer anywhere past the edge, so clamping keeps huge u out of overflow. */
-static inline double wrap_scaled(double u, int size, int wrap)
-{
-    if (wrap == WRAP_REPEAT) return (u - floor(u)) * size;
-    if (wrap == WRAP_MIRROR) return (u - 2.0 * floor(u * 0.5)) * size;
-    double x = u * size;
-    return x < -2.0 ? -2.0 : (x > size + 2.0 ? size + 2.0 : x);
-}
-
 /* Integer texel index under the wrap mode; -1 means "outside" (CLIP). */
 static inline int wrap_index(int64_t i, int n, int wrap)
 {
@@ -51,7 +40,7 @@ static Texel sample_nearest(const Textures *tx, int level, double u, double v, i
 {
     const int32_t *lv = tx->level_table + 4 * level;
     int w = lv[1], h = lv[2];
-    int64_t i = (int64_t)floor(wrap_scaled(u, w, wrap)), j = (int64_t)floor(wrap_scaled(v, h, wrap));
+    int64_t i = (int64_t)floor(wrap_scaled(u, (double)w, wrap)), j = (int64_t)floor(wrap_scaled(v, (double)h, wrap));
     return texel_fetch(tx, level, wrap_index(i, w, wrap), wrap_index(j, h, wrap));
 }
 
@@ -59,7 +48,7 @@ static Texel sample_bilinear(const Textures *tx, int level, double u, double v, 
 {
     const int32_t *lv = tx->level_table + 4 * level;
     int w = lv[1], h = lv[2];
-    double x = wrap_scaled(u, w, wrap) - 0.5, y = wrap_scaled(v, h, wrap) - 0.5;
+    double x = wrap_scaled(u, (double)w, wrap) - 0.5, y = wrap_scaled(v, (double)h, wrap) - 0.5;
     double fx0 = floor(x), fy0 = floor(y);
     double fx = x - fx0, fy = y - fy0;
     int64_t i0 = (int64_t)fx0, j0 = (int64_t)fy0;
@@ -76,25 +65,12 @@ static Texel sample_bilinear(const Textures *tx, int level, double u, double v, 
     return r;
 }
 
-/* D = log2 L, L = max(|(du/dx, dv/dx)|, |(du/dy, dv/dy)|) in level-0 texels. */
-static inline double mip_level(double dudx, double dvdx, double dudy, double dvdy, int w, int h)
-{
-    double ux = dudx * w, vx = dvdx * h, uy = dudy * w, vy = dvdy * h;
-    double lx = ux * ux + vx * vx, ly = uy * uy + vy * vy;
-    double l2 = lx > ly ? lx : ly;
-    if (!(l2 == l2) || l2 > 1e300) return INFINITY;
-    return 0.5 * log2(l2);
-}
-
 static Texel sample_trilinear(const Textures *tx, int texture, double u, double v, double lod, int wrap)
 {
     int first = tx->texture_table[2 * texture], count = tx->texture_table[2 * texture + 1];
-    double top = count - 1;
-    if (!(lod > 0)) lod = 0;          /* also catches NaN and -inf */
-    if (lod > top) lod = top;
-    int l0 = (int)floor(lod);
+    double frac;
+    int l0 = (int)mip_level(lod, (double)(count - 1), &frac);
     int l1 = l0 + 1 < count ? l0 + 1 : count - 1;
-    double frac = lod - l0;
     Texel a = sample_bilinear(tx, first + l0, u, v, wrap);
     if (frac == 0) return a;
     Texel b = sample_bilinear(tx, first + l1, u, v, wrap);
@@ -110,23 +86,14 @@ static Texel sample_trilinear(const Textures *tx, int texture, double u, double 
  * axes are the screen derivatives. N trilinear probes spread along the major
  * axis cover its length, each at the level of the minor axis, so the long
  * direction is neither blurred (trilinear's max rule) nor aliased. */
-static Texel sample_anisotropic(const Textures *tx, int texture, double u, double v,
-                                double dudx, double dvdx, double dudy, double dvdy, int wrap, double lod_bias)
+static Texel sample_anisotropic(const Textures *tx, int texture, double u, double v, const double duv[4], int wrap,
+                                double lod_bias)
 {
     const int32_t *lv0 = tx->level_table + 4 * tx->texture_table[2 * texture];
-    double w = lv0[1], h = lv0[2];
-    double lx = sqrt(dudx * dudx * w * w + dvdx * dvdx * h * h);
-    double ly = sqrt(dudy * dudy * w * w + dvdy * dvdy * h * h);
-    double major = lx > ly ? lx : ly, minor = lx > ly ? ly : lx;
-    double au = lx > ly ? dudx : dudy, av = lx > ly ? dvdx : dvdy;   /* major axis, in uv */
+    double major, minor, au, av;
+    const double probes = anisotropic_probes(duv, (double)lv0[1], (double)lv0[2], &major, &minor, &au, &av);
     if (!(major < 1e300) || !(minor < 1e300)) return sample_trilinear(tx, texture, u, v, INFINITY, wrap);
-    int n = 1;
-    if (minor > 0) {
-        double ratio = ceil(major / minor);
-        n = ratio < MAX_ANISOTROPY ? (int)ratio : MAX_ANISOTROPY;
-    } else if (major > 0) {
-        n = MAX_ANISOTROPY;
-    }
+    const int n = (int)probes;
     /* a bias shrinks (or grows) the whole footprint: the probes' span with it */
     double scale = exp2(lod_bias);
     au *= scale;
@@ -135,7 +102,7 @@ static Texel sample_anisotropic(const Textures *tx, int texture, double u, doubl
     if (n == 1) return sample_trilinear(tx, texture, u, v, lod, wrap);
     double r = 0, g = 0, b = 0, a = 0;
     for (int i = 0; i < n; i++) {
-        double t = (i + 0.5) / n - 0.5;
+        double t = probe_offset((double)n, i);
         Texel p = sample_trilinear(tx, texture, u + t * au, v + t * av, lod, wrap);
         r += p.r; g += p.g; b += p.b; a += p.a;
     }
@@ -150,9 +117,7 @@ static Texel sample_texture(const Textures *tx, int texture, int filter, int wra
     if (!isfinite(u) || !isfinite(v)) { Texel zero = {0, 0, 0, 0}; return zero; }
     if (filter == FILTER_NEAREST) return sample_nearest(tx, first, u, v, wrap);
     if (filter == FILTER_BILINEAR) return sample_bilinear(tx, first, u, v, wrap);
-    if (filter == FILTER_ANISOTROPIC)
-        return sample_anisotropic(tx, texture, u, v, duv[0], duv[1], duv[2], duv[3], wrap, lod_bias);
+    if (filter == FILTER_ANISOTROPIC) return sample_anisotropic(tx, texture, u, v, duv, wrap, lod_bias);
     const int32_t *lv = tx->level_table + 4 * first;
-    double lod = mip_level(duv[0], duv[1], duv[2], duv[3], lv[1], lv[2]) + lod_bias;
-    return sample_trilinear(tx, texture, u, v, lod, wrap);
+    return sample_trilinear(tx, texture, u, v, mip_lod(duv, (double)lv[1], (double)lv[2], lod_bias), wrap);
 }

@@ -14,6 +14,7 @@
  * The uvs arrive with whole periods taken out (lane_setup.c), so float32
  * keeps their fraction and u - floor(u) is exact. */
 #include <math.h>
+#include "texture.h"
 #include "texture_lanes.h"
 
 typedef float f4 __attribute__((vector_size(16)));
@@ -23,14 +24,6 @@ typedef float f8_unaligned __attribute__((vector_size(32), aligned(4)));
 
 /* x in every lane (as f8_set: one broadcast, not seven inserts) */
 LANE_INLINE i8 i8_set(int32_t x) { return __builtin_shuffle((i8){x}, (i8){0}); }
-
-/* The texel coordinate of texture.c's wrap_scaled. */
-LANE_INLINE f8 wrap_scaled_lanes(f8 u, f8 size, int wrap)
-{
-    if (wrap == WRAP_REPEAT) return (u - f8_floor(u)) * size;
-    if (wrap == WRAP_MIRROR) return (u - f8_set(2.0f) * f8_floor(u * f8_set(0.5f))) * size;
-    return f8_min(f8_max(u * size, f8_set(-2.0f)), size + f8_set(2.0f));
-}
 
 /* The texel index of texture.c's wrap_index; -1 outside (CLIP). After
  * wrap_scaled an index lies in [-1, n] (REPEAT) or [-1, 2n] (MIRROR). */
@@ -92,7 +85,7 @@ LANE_INLINE void taps_lanes(const Textures *tx, i8 level, f8 u, f8 v, int wrap, 
     const Level lv = level_lanes(tx, level);
     const i8 offset = lv.offset, w = lv.width, h = lv.height;
     f8 wf = __builtin_convertvector(w, f8), hf = __builtin_convertvector(h, f8);
-    f8 x = wrap_scaled_lanes(u, wf, wrap), y = wrap_scaled_lanes(v, hf, wrap);
+    f8 x = wrap_scaled(u, wf, wrap), y = wrap_scaled(v, hf, wrap);
     const i8 zero = {0};
     if (nearest) {
         i8 i = wrap_index_lanes(__builtin_convertvector(f8_floor(x), i8), w, wrap);
@@ -195,11 +188,8 @@ LANE_INLINE void filter_lanes(const Textures *tx, const Taps *taps, int wrap, in
 LANE_INLINE void trilinear_lanes(const Textures *tx, int first, int count, f8 u, f8 v, f8 lod, int wrap, f8 rgb[3])
 {
     const i8 first8 = i8_set(first), last = i8_set(count - 1);
-    f8 top = __builtin_convertvector(last, f8);
-    lod = f8_select(lod > f8_set(0.0f), lod, f8_set(0.0f));   /* also NaN */
-    lod = f8_min(lod, top);
-    f8 l0 = f8_floor(lod), frac = lod - l0;
-    i8 level0 = __builtin_convertvector(l0, i8);
+    f8 frac;
+    i8 level0 = __builtin_convertvector(mip_level(lod, (float)(count - 1), &frac), i8);
     i8 level1 = level0 + 1;
     level1 = (i8)f8_select(level1 > last, (f8)last, (f8)level1);
     Taps taps;
@@ -221,22 +211,16 @@ LANE_INLINE void anisotropic_lanes(const Textures *tx, int first, int count, f8 
                                    float lod_bias, int wrap, f8 rgb[3])
 {
     const int32_t *lv0 = tx->level_table + 4 * first;
-    const f8 w = f8_set((float)lv0[1]), h = f8_set((float)lv0[2]), zero = f8_set(0.0f), one = f8_set(1.0f);
-    f8 lx = f8_sqrt(duv[0] * duv[0] * w * w + duv[1] * duv[1] * h * h);
-    f8 ly = f8_sqrt(duv[2] * duv[2] * w * w + duv[3] * duv[3] * h * h);
-    i8 x_major = lx > ly;
-    f8 major = f8_select(x_major, lx, ly), minor = f8_select(x_major, ly, lx);
-    f8 au = f8_select(x_major, duv[0], duv[2]), av = f8_select(x_major, duv[1], duv[3]);
+    const f8 zero = f8_set(0.0f), one = f8_set(1.0f);
+    f8 major, minor, au, av;
+    f8 n = anisotropic_probes(duv, (float)lv0[1], (float)lv0[2], &major, &minor, &au, &av);
     /* float32 overflows where double does not, but past 2^127 texels the lod is the top level either way */
     i8 no_footprint = ~((major <= f8_set(3.0e38f)) & (minor <= f8_set(3.0e38f)));
-    f8 ratio = -f8_floor(-(major / f8_select(minor > zero, minor, one)));   /* ceil */
-    f8 n = f8_select(minor > zero, f8_min(ratio, f8_set((float)MAX_ANISOTROPY)),
-                     f8_select(major > zero, f8_set((float)MAX_ANISOTROPY), one));
     n = f8_select(no_footprint, one, n);
     const f8 scale = f8_set((float)exp2((double)lod_bias));   /* a bias scales the footprint, the probes' span with it */
     au = au * scale;
     av = av * scale;
-    f8 lod = f8_set(1.44269504f) * f8_log(major / n) + f8_set(lod_bias);
+    f8 lod = f8_log2(major / n) + f8_set(lod_bias);
     lod = f8_select(major > zero, lod, zero);   /* no extent: level 0, as -inf clamps to it */
     lod = f8_select(no_footprint, f8_set(3.0e38f), lod);
     const i8 n_lanes = __builtin_convertvector(n, i8);
@@ -249,7 +233,7 @@ LANE_INLINE void anisotropic_lanes(const Textures *tx, int first, int count, f8 
     f8 sum[3] = {zero, zero, zero};
     const i8 one_probe = n_lanes == 1;
     for (int p = 0; p < probes; p++) {
-        f8 t = f8_set((float)p + 0.5f) / n - f8_set(0.5f);
+        f8 t = probe_offset(n, p);
         f8 pu = f8_select(one_probe, u, u + t * au), pv = f8_select(one_probe, v, v + t * av);
         /* a probe past float32's range has no texel (double keeps it; such a footprint is all one texel) */
         i8 probing = (n_lanes > p) & (pu - pu == zero) & (pv - pv == zero);
@@ -287,14 +271,8 @@ LANE_INLINE void sample_lanes(const Textures *tx, int texture, int filter, int w
     } else if (filter == FILTER_ANISOTROPIC) {
         anisotropic_lanes(tx, first, count, u, v, d, lod_bias, wrap, rgb);
     } else {
-        /* D = log2 L, L the longer footprint axis in level-0 texels (texture.c's mip_level) */
         const int32_t *lv0 = tx->level_table + 4 * first;
-        f8 w0 = f8_set((float)lv0[1]), h0 = f8_set((float)lv0[2]);
-        f8 ux = d[0] * w0, vx = d[1] * h0, uy = d[2] * w0, vy = d[3] * h0;
-        f8 l2 = f8_max(ux * ux + vx * vx, uy * uy + vy * vy);
-        f8 lod = f8_set(0.5f * 1.44269504f) * f8_log(l2) + f8_set(lod_bias);
-        lod = f8_select((l2 != l2) | (l2 > f8_set(3.0e38f)), f8_set(3.0e38f), lod);   /* no footprint: the smallest level */
-        trilinear_lanes(tx, first, count, u, v, lod, wrap, rgb);
+        trilinear_lanes(tx, first, count, u, v, mip_lod(d, (float)lv0[1], (float)lv0[2], lod_bias), wrap, rgb);
     }
     for (int c = 0; c < 3; c++) rgb[c] = (f8)((i8)rgb[c] & live);
 }

@@ -110,8 +110,10 @@ static Texel sample_anisotropic(const Textures *tx, int texture, double u, doubl
     return out;
 }
 
-static Texel sample_texture(const Textures *tx, int texture, int filter, int wrap,
-                            double u, double v, const double duv[4], double lod_bias)
+/* Out of line: inlined into its one caller in module.c's translation unit
+ * (resolve.c's general path), it made the shade stage 3 % slower. */
+__attribute__((noinline)) static Texel sample_texture(const Textures *tx, int texture, int filter, int wrap,
+                                                      double u, double v, const double duv[4], double lod_bias)
 {
     int first = tx->texture_table[2 * texture];
     if (!isfinite(u) || !isfinite(v)) { Texel zero = {0, 0, 0, 0}; return zero; }

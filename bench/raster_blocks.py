@@ -30,9 +30,12 @@ def _child(cases, runs, threads):
     sys.path.insert(0, HERE)
     import llvmpipe as L
     import tessera
-    make = {"a": lambda: L.sphere_case("a", "a", 500), "b": lambda: L.sphere_case("b", "b", 500, samples=4),
-            "c1": lambda: L.fill_case("c1", "c1", 1), "c4": lambda: L.fill_case("c4", "c4", 4),
-            "s10k": lambda: L.sphere_case("s", "s", 50), "e": lambda: L.textured_case("e", "e")}
+    # the case builders take keyword arguments only (they become the case's spec)
+    make = {"a": lambda: L.sphere_case(key="a", label="a", rings=500),
+            "b": lambda: L.sphere_case(key="b", label="b", rings=500, samples=4),
+            "c1": lambda: L.fill_case(key="c1", label="c1", samples=1),
+            "c4": lambda: L.fill_case(key="c4", label="c4", samples=4),
+            "s10k": lambda: L.sphere_case(key="s", label="s", rings=50), "e": lambda: L.textured_case(key="e", label="e")}
     out = {"build": tessera._kernels.raster_build()}
     for key in cases:
         case = make[key]()

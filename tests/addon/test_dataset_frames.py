@@ -1,5 +1,5 @@
-"""``tessera render FILE.blend --passes ... --frames A-B -o out/frame_####.exr`` (issue 14,
-item 5): per frame a multilayer EXR, an .npz and a JSON sidecar whose passes are the
+"""``tessera render FILE.blend --passes ... --frames A-B -o out/frame_####.exr``, data-set
+frames from the command line: per frame a multilayer EXR, an .npz and a JSON sidecar whose passes are the
 engine's own (F12's Depth, IndexOB, IndexMA, InstanceID), the conventions in the EXR's
 header; passes-only leaves the colour work out and says so; bad input writes nothing.
 

@@ -327,7 +327,7 @@ def _main(args, interrupts) -> int:
     try:
         if where.local_workers > 1:
             fitted = capacity.fit(where.local_workers, job,
-                                       lambda text: print(f"tessera render: warning: {text}", file=sys.stderr))
+                                  lambda text: print(f"tessera render: warning: {text}", file=sys.stderr))
             if fitted != where.local_workers:
                 where = clusters.local(fitted)
                 job = job_on(where)

@@ -23,7 +23,7 @@ import sys
 
 import bpy
 
-from tessera.cli import BLENDER_MAX_SIZE, BLENDER_MIN_SIZE, blend_size_error
+from tessera.cli import check_blend_size
 from tessera_addon.session import InputError, ensure_registered, open_blend
 
 from .common import AA_MODES, exit_process, run_command, set_image_output, set_tessera_aa
@@ -62,12 +62,9 @@ def run(args):
         raise InputError(f"cannot write {args.output!r}: it is a directory")
     try:      # before the render, not after it; a missing folder is made, as --frames makes it
         check_output(args.output, [0], samples=False)
+        check_blend_size(args)
     except ValueError as e:
         raise InputError(str(e)) from None
-    for name in ("width", "height"):
-        v = getattr(args, name)
-        if v is not None and not BLENDER_MIN_SIZE <= v <= BLENDER_MAX_SIZE:
-            raise InputError(blend_size_error(name, v))
     ensure_registered()
     scene = open_blend(args.file)
     r = scene.render
